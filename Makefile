@@ -1,0 +1,36 @@
+# make demo  -- set up, then register the shared 3DMatch redkitchen pair with the published weights
+# make test  -- set up, then run the test suite (what CI runs)
+VENV       ?= .venv
+BIN        := $(VENV)/bin
+SHARED     ?= ../shared
+CHECKPOINT ?= $(SHARED)/weights/mvdesc-3dmatch
+PAIR       := $(SHARED)/data/3dmatch/fragments/7-scenes-redkitchen
+OUT        ?= out
+
+.PHONY: setup test test-slow demo bench clean
+
+setup: $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml scripts/setup.sh
+	bash scripts/setup.sh
+	touch $@
+
+test: setup
+	$(BIN)/python -m pytest -q
+
+test-slow: setup
+	$(BIN)/python -m pytest -q --runslow
+
+demo: setup
+	mkdir -p $(OUT)
+	$(BIN)/mvdesc register $(PAIR)/cloud_bin_1.ply $(PAIR)/cloud_bin_0.ply \
+	  --source-keypoints $(PAIR)/cloud_bin_1.keypoints.txt --target-keypoints $(PAIR)/cloud_bin_0.keypoints.txt \
+	  --checkpoint $(CHECKPOINT) --seed 0 --json $(OUT)/redkitchen_1_to_0.json
+	$(BIN)/python benchmarks/compare_transform.py $(OUT)/redkitchen_1_to_0.json $(PAIR)/gt.log 0 1
+
+bench: setup
+	$(BIN)/python benchmarks/redkitchen_pair.py --checkpoint $(CHECKPOINT) --shared $(SHARED)
+	$(BIN)/python benchmarks/speed.py --checkpoint $(CHECKPOINT) --shared $(SHARED)
+
+clean:
+	rm -rf $(VENV) $(OUT) .pytest_cache

@@ -1,0 +1,214 @@
+"""``mvdesc`` command line: describe, register, import-weights, info.
+
+Results go to stdout (JSON) or files; progress and messages go to stderr.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from enum import Enum
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, help="Learned multi-view descriptors for 3D point clouds.")
+
+CHECKPOINT_ENV = "MVDESC_CHECKPOINT"
+
+
+class Device(str, Enum):
+    cpu = "cpu"
+    cuda = "cuda"
+
+
+class Precision(str, Enum):
+    fp32 = "fp32"
+    bf16 = "bf16"
+
+
+def _fail(message: str, code: int = 2) -> None:
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(code)
+
+
+def _load(checkpoint: Optional[Path], device: str):
+    from .checkpoint import CheckpointError, load_model
+
+    path = checkpoint or (Path(os.environ[CHECKPOINT_ENV]) if os.environ.get(CHECKPOINT_ENV) else None)
+    if path is None:
+        _fail(f"no checkpoint: pass --checkpoint PATH (a .safetensors file or the published weights folder) or set {CHECKPOINT_ENV}")
+    try:
+        return load_model(path, device=device)
+    except CheckpointError as exc:
+        _fail(str(exc))
+
+
+def _radius(value: Optional[str]):
+    if value is None or value == "per-point":
+        return value
+    try:
+        return float(value)
+    except ValueError:
+        _fail(f"--radius must be a number of metres or 'per-point', got {value!r}")
+
+
+def _origin(value: str) -> tuple[float, float, float]:
+    try:
+        xyz = tuple(float(v) for v in value.split(","))
+    except ValueError:
+        xyz = ()
+    if len(xyz) != 3:
+        _fail(f"--sensor-origin must be 'x,y,z' in metres, got {value!r}")
+    return xyz  # type: ignore[return-value]
+
+
+@app.command()
+def describe(
+    cloud: Path = typer.Argument(..., help="Point cloud file (PLY binary/ascii, PCD, XYZ), metres."),
+    keypoints: Optional[Path] = typer.Option(None, "--keypoints", help=".txt (one 0-based index per line) or .npy int array."),
+    num_keypoints: Optional[int] = typer.Option(None, "--num-keypoints", min=1, help="Sample N keypoints (seeded) instead."),
+    checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", help=f"Checkpoint file or published weights folder (default ${CHECKPOINT_ENV})."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Output .npy (float32, K x D, keypoint order). Default: CLOUD.mvdesc.npy"),
+    device: Device = typer.Option(Device.cpu, "--device"),
+    precision: Precision = typer.Option(Precision.fp32, "--precision"),
+    radius: Optional[str] = typer.Option(None, "--radius", help="Point radius in metres or 'per-point' (default: the model's, 0.025)."),
+    dist_factor: Optional[float] = typer.Option(None, "--dist-factor", help="Viewpoint distance multiplier (3 for outdoor scans)."),
+    knn: int = typer.Option(30, "--knn", min=3, help="Neighbours for normal estimation (when the file has none)."),
+    sensor_origin: str = typer.Option("0,0,0", "--sensor-origin", help="Normals are oriented toward this point, 'x,y,z' metres."),
+    batch_size: int = typer.Option(32, "--batch-size", min=1),
+    seed: int = typer.Option(0, "--seed", help="Seed for --num-keypoints sampling."),
+) -> None:
+    """Compute descriptors for keypoints of one cloud."""
+    import numpy as np
+
+    from .cloud import InputError, read_keypoints, scale_warning
+    from .inference import DescribeStats
+    from .inference import describe as run_describe
+    from .pipeline import prepare
+
+    if keypoints is not None and num_keypoints is not None:
+        _fail("give --keypoints or --num-keypoints, not both")
+    lm = _load(checkpoint, device.value)
+    try:
+        kp = read_keypoints(keypoints) if keypoints is not None else None
+        prep = prepare(cloud, kp, num_keypoints, seed=seed, knn=knn, sensor_origin=_origin(sensor_origin))
+        warning = scale_warning(prep.cloud.points)
+        if warning:
+            typer.echo(f"warning: {warning}", err=True)
+        stats = DescribeStats()
+        t0 = time.perf_counter()
+        desc = run_describe(prep.cloud, prep.keypoints, lm, radius=_radius(radius), dist_factor=dist_factor,
+                            batch_size=batch_size, device=device.value, precision=precision.value, stats=stats)
+    except InputError as exc:
+        _fail(f"{exc.code}: {exc.message}")
+    out = out or cloud.with_suffix(".mvdesc.npy")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    np.save(out, desc.astype(np.float32))
+    if keypoints is None:
+        kp_out = out.with_name(out.name.removesuffix(".npy") + ".keypoints.npy")
+        np.save(kp_out, prep.keypoints)
+        typer.echo(f"sampled keypoints written to {kp_out}", err=True)
+    secs = time.perf_counter() - t0
+    typer.echo(
+        f"{len(desc)} descriptors ({desc.shape[1]}-d) written to {out} in {secs:.1f} s "
+        f"(render {stats.render_s:.1f} s, network {stats.network_s:.1f} s; model {lm.model_id})",
+        err=True,
+    )
+
+
+@app.command()
+def register(
+    source: Path = typer.Argument(..., help="Source cloud: moved into the target's frame."),
+    target: Path = typer.Argument(..., help="Target cloud."),
+    source_keypoints: Optional[Path] = typer.Option(None, "--source-keypoints"),
+    target_keypoints: Optional[Path] = typer.Option(None, "--target-keypoints"),
+    num_keypoints: Optional[int] = typer.Option(None, "--num-keypoints", min=1, help="Keypoints sampled per cloud without a keypoint file (default 1000)."),
+    checkpoint: Optional[Path] = typer.Option(None, "--checkpoint"),
+    seed: int = typer.Option(0, "--seed", min=0, help="RANSAC (and keypoint sampling) seed."),
+    icp: bool = typer.Option(False, "--icp", help="Refine with point-to-plane ICP on the full clouds."),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the JSON result here."),
+    distance: float = typer.Option(0.05, "--distance", help="RANSAC inlier distance, metres."),
+    max_iterations: int = typer.Option(50_000, "--max-iterations", min=1),
+    confidence: float = typer.Option(0.999, "--confidence"),
+    device: Device = typer.Option(Device.cpu, "--device"),
+    precision: Precision = typer.Option(Precision.fp32, "--precision"),
+    radius: Optional[str] = typer.Option(None, "--radius"),
+    dist_factor: Optional[float] = typer.Option(None, "--dist-factor"),
+) -> None:
+    """Register SOURCE onto TARGET; prints the rigid transform (source -> target) as JSON."""
+    from .cloud import InputError, read_keypoints
+    from .inference import DescribeStats
+    from .pipeline import register_clouds
+    from .registration import IcpOptions, RansacOptions
+
+    lm = _load(checkpoint, device.value)
+    t0 = time.perf_counter()
+    try:
+        opts = RansacOptions(distance=distance, max_iterations=max_iterations, confidence=confidence, seed=seed)
+        skp = read_keypoints(source_keypoints) if source_keypoints else None
+        tkp = read_keypoints(target_keypoints) if target_keypoints else None
+        stats = DescribeStats()
+        result, src, tgt = register_clouds(
+            source, target, lm, source_keypoints=skp, target_keypoints=tkp, num_keypoints=num_keypoints,
+            ransac=opts, icp=IcpOptions(distance=distance) if icp else None, radius=_radius(radius),
+            dist_factor=dist_factor, device=device.value, precision=precision.value, stats=stats,
+        )
+    except InputError as exc:
+        _fail(f"{exc.code}: {exc.message}")
+    summary = result.summary()
+    summary.update(
+        {
+            "source": str(source),
+            "target": str(target),
+            "num_source_keypoints": int(len(src.keypoints)),
+            "num_target_keypoints": int(len(tgt.keypoints)),
+            "model": lm.model_id,
+            "timing_s": {"total": round(time.perf_counter() - t0, 3), "render": round(stats.render_s, 3),
+                         "network": round(stats.network_s, 3)},
+        }
+    )
+    text = json.dumps(summary, indent=2)
+    if json_out:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(text + "\n")
+    typer.echo(text)
+
+
+@app.command("import-weights")
+def import_weights(
+    folder: Path = typer.Argument(..., help="Folder with net_{renderer,cnn,pool,embed}_<epoch>.pth (published MVDesc)."),
+    out: Path = typer.Argument(..., help="Output checkpoint (.safetensors)."),
+) -> None:
+    """Convert the published MVDesc weights into one mvdesc checkpoint file."""
+    from .checkpoint import CheckpointError, import_published, save_checkpoint
+
+    try:
+        model, meta = import_published(folder)
+    except CheckpointError as exc:
+        _fail(str(exc))
+    digest = save_checkpoint(model, out, meta)
+    typer.echo(json.dumps({"checkpoint": str(out), "sha256": digest}))
+
+
+@app.command()
+def info(checkpoint: Optional[Path] = typer.Option(None, "--checkpoint")) -> None:
+    """Print a checkpoint's id, config, viewpoints and metadata as JSON."""
+    lm = _load(checkpoint, "cpu")
+    rho, phi, theta = (t.detach().tolist() for t in lm.model.renderer.clamped_viewpoints())
+    typer.echo(json.dumps({
+        "model": lm.model_id, "sha256": lm.sha256, "path": lm.path, "config": lm.model.cfg.to_dict(),
+        "viewpoints": {"rho": rho, "phi": phi, "theta": theta, "up": lm.model.renderer.up.detach().tolist()},
+        "meta": lm.meta,
+    }, indent=2))
+
+
+def main() -> None:  # pragma: no cover - console entry point
+    app()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,38 @@
+"""Training losses (doc sections 1 and 4). Not imported by the network or inference code."""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+from .render.renderer import MultiViewRenderer
+
+
+def pairwise_distances(a: torch.Tensor, b: torch.Tensor, eps: float = 1e-6) -> torch.Tensor:
+    """Euclidean distances (n, m) between rows of ``a`` (n, D) and ``b`` (m, D); the squared
+    distance is clamped at ``eps`` before the root so the gradient stays finite."""
+    sq = (a * a).sum(1, keepdim=True) + (b * b).sum(1)[None, :] - 2.0 * a @ b.T
+    return sq.clamp(min=eps).sqrt()
+
+
+def batch_hard_triplet_loss(anchors: torch.Tensor, positives: torch.Tensor, margin: float = 1.0) -> torch.Tensor:
+    """``mean_i relu(margin + D_ii - min_{j != i} D_ij)`` with ``D = pairwise_distances(anchors,
+    positives)``: row ``i`` of both inputs is a matching pair; every other row is a negative."""
+    if anchors.shape != positives.shape or anchors.shape[0] < 2:
+        raise ValueError("need matching (n, D) anchors and positives with n >= 2")
+    d = pairwise_distances(anchors, positives)
+    n = d.shape[0]
+    pos = d.diagonal()
+    eye = torch.eye(n, dtype=torch.bool, device=d.device)
+    neg = d.masked_fill(eye, float("inf")).min(dim=1).values
+    return F.relu(margin + pos - neg).mean()
+
+
+def viewpoint_range_loss(renderer: MultiViewRenderer) -> torch.Tensor:
+    """``L_OV = sum_{x in (theta, phi, rho)} mean_k relu(|x_k - (a+b)/2| - (b-a)/2)`` on the
+    raw (unclamped) viewpoint parameters, ``[a, b]`` their allowed ranges."""
+    c = renderer.cfg
+    total = renderer.rho.new_zeros(())
+    for value, (lo, hi) in ((renderer.theta, c.theta_range), (renderer.phi, c.phi_range), (renderer.rho, c.rho_range)):
+        total = total + F.relu((value - (lo + hi) / 2.0).abs() - (hi - lo) / 2.0).mean()
+    return total

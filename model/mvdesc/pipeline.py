@@ -1,0 +1,72 @@
+"""Two clouds in, a transform out: describe both clouds' keypoints, then :func:`register`.
+
+Shared by ``mvdesc register`` and the service's ``/v1/register``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .checkpoint import LoadedModel
+from .cloud import DEFAULT_KNN, CloudLike, PointCloud, as_cloud, check_keypoints, sample_keypoints, with_normals
+from .inference import DescribeStats, describe
+from .network import MVDescModel
+from .registration import IcpOptions, RansacOptions, Registration, register
+
+DEFAULT_NUM_KEYPOINTS = 1000
+
+
+@dataclass
+class PreparedCloud:
+    cloud: PointCloud
+    keypoints: np.ndarray
+
+
+def prepare(
+    cloud: CloudLike, keypoints=None, num_keypoints: int | None = None, seed: int = 0, knn: int = DEFAULT_KNN,
+    sensor_origin=(0.0, 0.0, 0.0),
+) -> PreparedCloud:
+    """Read/validate a cloud, give it normals, and fix its keypoints (given, or sampled with ``seed``)."""
+    pc = with_normals(as_cloud(cloud), knn=knn, sensor_origin=sensor_origin)
+    if keypoints is not None:
+        kp = check_keypoints(keypoints, len(pc))
+    else:
+        kp = sample_keypoints(len(pc), num_keypoints or DEFAULT_NUM_KEYPOINTS, seed)
+    return PreparedCloud(pc, kp)
+
+
+def register_clouds(
+    source: CloudLike,
+    target: CloudLike,
+    model: MVDescModel | LoadedModel,
+    *,
+    source_keypoints=None,
+    target_keypoints=None,
+    num_keypoints: int | None = None,
+    ransac: RansacOptions | None = None,
+    icp: IcpOptions | None = None,
+    radius: float | str | None = None,
+    dist_factor: float | None = None,
+    device: str = "cpu",
+    precision: str = "fp32",
+    progress: bool | None = None,
+    stats: DescribeStats | None = None,
+) -> tuple[Registration, PreparedCloud, PreparedCloud]:
+    """Register ``source`` onto ``target``; the result maps source into target's frame.
+
+    Keypoints not given are sampled (``num_keypoints``, default 1000 or all points if fewer),
+    seeded by the RANSAC seed. Returns the registration and both prepared clouds.
+    """
+    opts = ransac or RansacOptions()
+    src = prepare(source, source_keypoints, num_keypoints, seed=opts.seed)
+    tgt = prepare(target, target_keypoints, num_keypoints, seed=opts.seed + 1)
+    kwargs = dict(radius=radius, dist_factor=dist_factor, device=device, precision=precision, progress=progress, stats=stats)
+    d_src = describe(src.cloud, src.keypoints, model, **kwargs)
+    d_tgt = describe(tgt.cloud, tgt.keypoints, model, **kwargs)
+    result = register(
+        src.cloud.points[src.keypoints], tgt.cloud.points[tgt.keypoints], d_src, d_tgt, opts, icp,
+        source_cloud=src.cloud.points, target_cloud=tgt.cloud.points, target_normals=tgt.cloud.normals,
+    )
+    return result, src, tgt

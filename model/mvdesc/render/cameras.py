@@ -1,0 +1,160 @@
+"""Cameras: viewpoint parameters -> model-view-projection matrices -> projected points.
+
+Coordinate conventions (written once; every other module follows them)
+----------------------------------------------------------------------
+* World frame: the point cloud's own frame, in metres.
+* Viewpoint ``k``: spherical coordinates ``(rho_k, phi_k, theta_k)`` in the local reference
+  frame (LRF) of a keypoint ``p`` with unit normal ``n``. Eye in the LRF:
+  ``e = (rho sin(phi) cos(theta), rho sin(phi) sin(theta), rho cos(phi))``.
+* LRF at ``p`` (rows x, y, z): ``z = n/|n|``, ``x = normalize(u x z)`` with ``u = up/|up|``,
+  ``y = normalize(z x x)``. Eye in world coordinates: ``p + e_x x + e_y y + e_z z``.
+* Look-at camera (OpenGL): ``f = normalize(eye - p)``, ``r = normalize(up x f)``,
+  ``v = normalize(f x r)``; world->camera rotation has rows ``[r; v; f]`` and translation
+  ``-R eye``. The camera looks along ``-f``; ``p`` lies at negative camera z.
+* Projection: OpenGL perspective (vertical fov, aspect 1, near, far).
+* "NDC" in this package means the OpenGL normalised device coordinates mapped to ``[0, 1]``:
+  ``ndc = (clip_xyz / clip_w + 1) / 2``. A point is inside the frustum when all three lie in
+  ``[0, 1]``. ``ndc_z`` is the (non-linear) z-buffer key; ``depth`` is the linear camera
+  depth in metres.
+* Screen: pixel ``(px, py)``, ``0 <= px, py <= S-1``, has its centre at
+  ``(px/(S-1), py/(S-1))`` in NDC units and is stored at image row ``S-1-py``, column ``px``
+  (``py = 0`` is the bottom row).
+* Point discs: world radius ``r_w`` (already multiplied by the radius ratio) becomes the
+  screen radius ``r_s = r_w / (tan(fov/2) * depth)`` in NDC units (twice the geometric
+  projection; kept as the published model was trained with it).
+
+Shapes: ``B`` keypoints, ``V`` views, ``N`` cloud points, ``M = B*V`` images.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+W_EPS = 1e-5  # points with |clip_w| below this are skipped
+RADIUS_EPS = 1e-5  # points with a world disc radius below this are skipped
+
+
+def perspective_matrix(fov_deg: float, znear: float, zfar: float, aspect: float = 1.0) -> torch.Tensor:
+    """OpenGL perspective projection, (4, 4) float32. Computed in float64, then rounded."""
+    t = math.tan(math.radians(fov_deg) / 2.0)
+    m = torch.zeros(4, 4, dtype=torch.float64)
+    m[0, 0] = 1.0 / aspect / t
+    m[1, 1] = 1.0 / t
+    m[2, 2] = -(zfar + znear) / (zfar - znear)
+    m[2, 3] = -2.0 * zfar * znear / (zfar - znear)
+    m[3, 2] = -1.0
+    return m.to(torch.float32)
+
+
+def spherical_to_local(rho: torch.Tensor, phi: torch.Tensor, theta: torch.Tensor) -> torch.Tensor:
+    """Eye positions in the keypoint's LRF. ``rho, phi, theta``: (V,) -> (V, 3) metres."""
+    return torch.stack(
+        (rho * torch.sin(phi) * torch.cos(theta), rho * torch.sin(phi) * torch.sin(theta), rho * torch.cos(phi)),
+        dim=1,
+    )
+
+
+def local_frames(normals: torch.Tensor, up: torch.Tensor) -> torch.Tensor:
+    """LRF axes per keypoint. ``normals``: (B, 3), ``up``: (3,) -> (B, 3, 3), rows x, y, z."""
+    z = F.normalize(normals, dim=1)
+    u = F.normalize(up.view(1, 3), dim=1).expand_as(z)
+    x = F.normalize(torch.cross(u, z, dim=1), dim=1)
+    y = F.normalize(torch.cross(z, x, dim=1), dim=1)
+    return torch.stack((x, y, z), dim=1)
+
+
+def look_at(eye: torch.Tensor, center: torch.Tensor, up: torch.Tensor) -> torch.Tensor:
+    """World->camera matrices. ``eye``: (B, V, 3), ``center``: (B, 3), ``up``: (3,) -> (B, V, 4, 4)."""
+    front = F.normalize(eye - center[:, None, :], dim=2)
+    up_b = up.view(1, 1, 3).expand_as(front)
+    right = F.normalize(torch.cross(up_b, front, dim=2), dim=2)
+    upv = F.normalize(torch.cross(front, right, dim=2), dim=2)
+    rot = torch.stack((right, upv, front), dim=2)  # (B, V, 3, 3) rows r, v, f
+    trans = -torch.matmul(rot, eye[..., None])  # (B, V, 3, 1)
+    top = torch.cat((rot, trans), dim=3)
+    bottom = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=eye.dtype, device=eye.device).expand(*eye.shape[:2], 1, 4)
+    return torch.cat((top, bottom), dim=2)
+
+
+def camera_matrices(
+    centers: torch.Tensor,
+    normals: torch.Tensor,
+    eye_local: torch.Tensor,
+    up: torch.Tensor,
+    proj: torch.Tensor,
+) -> torch.Tensor:
+    """Model-view-projection matrices for every (keypoint, view).
+
+    ``centers``, ``normals``: (B, 3); ``eye_local``: (V, 3) eye positions in the LRF (metres,
+    already scaled by any distance factor); ``up``: (3,); ``proj``: (4, 4) -> (B, V, 4, 4).
+    """
+    axes = local_frames(normals, up)  # (B, 3, 3)
+    eye = torch.matmul(eye_local.view(1, -1, 1, 3), axes.view(-1, 1, 3, 3)).squeeze(2) + centers[:, None, :]
+    view = look_at(eye, centers, up)
+    return torch.matmul(proj.to(view.dtype).view(1, 1, 4, 4), view)
+
+
+@dataclass
+class ProjectedPoints:
+    """Cloud points projected into ``M`` images; every field is (M, N).
+
+    ``x, y, z``: NDC in [0, 1] (``z`` is the z-buffer key); ``depth``: linear camera depth in
+    metres; ``radius``: disc radius in NDC units; ``valid``: inside the frustum with a
+    usable disc. Values where ``valid`` is False are unspecified.
+    """
+
+    x: torch.Tensor
+    y: torch.Tensor
+    z: torch.Tensor
+    depth: torch.Tensor
+    radius: torch.Tensor
+    valid: torch.Tensor
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return tuple(self.x.shape)  # type: ignore[return-value]
+
+
+def ndc_to_depth(z: torch.Tensor, znear: float, zfar: float) -> torch.Tensor:
+    """Linear camera depth (metres) from the [0, 1] NDC z."""
+    return 2.0 * znear * zfar / (zfar + znear - (2.0 * z - 1.0) * (zfar - znear))
+
+
+def project_points(
+    points: torch.Tensor,
+    radii: torch.Tensor,
+    mvp: torch.Tensor,
+    znear: float,
+    zfar: float,
+    tan_half_fov: float,
+) -> ProjectedPoints:
+    """Project a cloud into ``M`` cameras.
+
+    ``points``: (N, 3) metres; ``radii``: (N,) world disc radii in metres (radius ratio
+    applied); ``mvp``: (M, 4, 4). Differentiable in ``mvp`` and ``points``.
+    """
+    xyz = points.to(mvp.dtype)
+    rot = mvp[:, :, :3]  # (M, 4, 3)
+    clip = torch.matmul(rot, xyz.T) + mvp[:, :, 3:4]  # (M, 4, N)
+    cx, cy, cz, cw = clip.unbind(1)
+    w_ok = cw.abs() >= W_EPS
+    safe_w = torch.where(w_ok, cw, torch.ones_like(cw))
+    x = (cx / safe_w + 1.0) * 0.5
+    y = (cy / safe_w + 1.0) * 0.5
+    z = (cz / safe_w + 1.0) * 0.5
+    rad = radii.to(mvp.dtype)
+    valid = (
+        w_ok
+        & (x >= 0) & (x <= 1)
+        & (y >= 0) & (y <= 1)
+        & (z >= 0) & (z <= 1)
+        & (rad >= RADIUS_EPS)[None, :]
+    )
+    # Invalid entries get a harmless depth so that no inf/NaN reaches autograd.
+    depth = ndc_to_depth(torch.where(valid, z, torch.full_like(z, 0.5)), znear, zfar)
+    radius = rad[None, :] / (tan_half_fov * depth)
+    return ProjectedPoints(x=x, y=y, z=z, depth=depth, radius=radius, valid=valid)

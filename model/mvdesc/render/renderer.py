@@ -1,0 +1,141 @@
+"""Multi-view renderer with learnable viewpoints: hard z-buffer forward, soft backward."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from ..config import RenderConfig
+from .cameras import camera_matrices, perspective_matrix, project_points, spherical_to_local
+from .rasterize import rasterize
+from .soft import SoftSettings, soft_rasterize, soft_vjp
+from .viewpoints import initial_viewpoints
+
+
+FORWARD_ELEMENTS = 4_000_000  # images x points projected per step of the forward pass
+
+
+@dataclass(frozen=True)
+class _RasterArgs:
+    soft: SoftSettings
+    backend: str
+
+
+class HardSoftRasterize(torch.autograd.Function):
+    """Forward: hard z-buffer depth images. Backward: the gradient of the soft images.
+
+    ``mvp``: (M, 4, 4); ``points``: (N, 3); ``radii``: (N,) world radii -> (M, S, S).
+    Only ``mvp`` receives a gradient.
+    """
+
+    @staticmethod
+    def forward(ctx, mvp, points, radii, args: _RasterArgs):  # type: ignore[override]
+        cfg = args.soft
+        # Project a few images at a time: (M, N) temporaries of the whole cloud stay small.
+        step = max(1, FORWARD_ELEMENTS // max(points.shape[0], 1))
+        parts = []
+        for a in range(0, mvp.shape[0], step):
+            proj = project_points(points, radii, mvp[a:a + step], cfg.znear, cfg.zfar, cfg.tan_half_fov)
+            parts.append(rasterize(proj, cfg.image_size, cfg.znear, cfg.zfar, backend=args.backend))
+        s = cfg.image_size
+        image = torch.cat(parts, 0) if parts else mvp.new_zeros((0, s, s))
+        ctx.save_for_backward(mvp, points, radii)
+        ctx.args = args
+        return image
+
+    @staticmethod
+    def backward(ctx, grad_image):  # type: ignore[override]
+        mvp, points, radii = ctx.saved_tensors
+        grad_mvp = None
+        if ctx.needs_input_grad[0]:
+            grad_mvp = soft_vjp(mvp, points, radii, grad_image, ctx.args.soft)
+        return grad_mvp, None, None, None
+
+
+class MultiViewRenderer(nn.Module):
+    """Renders ``V`` depth images of a cloud around each keypoint.
+
+    Parameters (``nn.Parameter`` for the ``learned`` rule, buffers otherwise): ``rho``,
+    ``phi``, ``theta`` (V,) and ``up`` (3,); buffer ``proj_mat`` (4, 4). See
+    :mod:`mvdesc.render.cameras` for every convention.
+    """
+
+    def __init__(self, cfg: RenderConfig):
+        super().__init__()
+        self.cfg = cfg
+        rho, phi, theta = initial_viewpoints(cfg)
+        up = torch.tensor(cfg.up, dtype=torch.float32)
+        for name, value in (("rho", rho), ("phi", phi), ("theta", theta), ("up", up)):
+            if cfg.viewpoints == "learned":
+                self.register_parameter(name, nn.Parameter(value))
+            else:
+                self.register_buffer(name, value)
+        self.register_buffer("proj_mat", perspective_matrix(cfg.fov_deg, cfg.znear, cfg.zfar))
+        self.tan_half_fov = math.tan(math.radians(cfg.fov_deg) / 2.0)
+        # (point, pixel) pairs held at once by the soft backward pass: bounds its memory
+        self.soft_max_candidates = 4_000_000
+
+    @property
+    def num_views(self) -> int:
+        return self.cfg.num_views
+
+    def clamped_viewpoints(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(rho, phi, theta)`` clamped to their ranges, (V,) each."""
+        c = self.cfg
+        return (
+            self.rho.clamp(*c.rho_range),
+            self.phi.clamp(*c.phi_range),
+            self.theta.clamp(*c.theta_range),
+        )
+
+    def camera_matrices(self, centers: torch.Tensor, normals: torch.Tensor, dist_factor: float = 1.0) -> torch.Tensor:
+        """(B, 3) keypoints and unit normals -> (B, V, 4, 4) MVP matrices."""
+        rho, phi, theta = self.clamped_viewpoints()
+        eye_local = spherical_to_local(rho * dist_factor, phi, theta)
+        dtype = centers.dtype
+        return camera_matrices(centers, normals.to(dtype), eye_local.to(dtype), self.up.to(dtype), self.proj_mat)
+
+    def soft_settings(self) -> SoftSettings:
+        c = self.cfg
+        return SoftSettings(
+            image_size=c.image_size, znear=c.znear, zfar=c.zfar, tan_half_fov=self.tan_half_fov,
+            sigma=c.sigma, gamma=c.gamma, dist_ratio=c.dist_ratio, max_candidates=self.soft_max_candidates,
+        )
+
+    def forward(
+        self,
+        points: torch.Tensor,
+        radii: torch.Tensor,
+        centers: torch.Tensor,
+        normals: torch.Tensor,
+        dist_factor: float = 1.0,
+        backend: str = "auto",
+    ) -> torch.Tensor:
+        """Depth images (B, V, S, S), metres, 0 = empty.
+
+        ``points``: (N, 3) the whole cloud; ``radii``: (N,) world point radii in metres
+        before the radius ratio; ``centers``, ``normals``: (B, 3) keypoints and their normals
+        (facing the sensor); ``dist_factor`` scales every viewpoint distance.
+        """
+        b = centers.shape[0]
+        mvp = self.camera_matrices(centers, normals, dist_factor).reshape(-1, 4, 4)
+        world_r = radii.to(mvp.dtype) * self.cfg.radius_ratio
+        args = _RasterArgs(self.soft_settings(), backend)
+        images = HardSoftRasterize.apply(mvp, points.to(mvp.dtype), world_r, args)
+        s = self.cfg.image_size
+        return images.view(b, -1, s, s)
+
+    def render_soft(
+        self, points: torch.Tensor, radii: torch.Tensor, centers: torch.Tensor, normals: torch.Tensor,
+        dist_factor: float = 1.0,
+    ) -> torch.Tensor:
+        """The soft images (B, V, S, S) the backward pass differentiates (plain autograd)."""
+        b = centers.shape[0]
+        mvp = self.camera_matrices(centers, normals, dist_factor).reshape(-1, 4, 4)
+        c = self.cfg
+        proj = project_points(points.to(mvp.dtype), radii.to(mvp.dtype) * c.radius_ratio, mvp,
+                              c.znear, c.zfar, self.tan_half_fov)
+        return soft_rasterize(proj, self.soft_settings()).view(b, -1, c.image_size, c.image_size)

@@ -1,0 +1,151 @@
+"""The ``mvdesc`` command-line contract (describe, register, import-weights, info)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import open3d as o3d
+import pytest
+from scipy.spatial import cKDTree
+from typer.testing import CliRunner
+
+from conftest import FRAGMENTS, WEIGHTS, need
+from mvdesc.cli import app
+from mvdesc.registration import rotation_error_deg, translation_error
+from mvdesc.threedmatch import read_gt_log
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def scene_ply(tmp_path_factory, scene):
+    path = tmp_path_factory.mktemp("cli") / "scene.ply"
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(scene[::3].astype(np.float64)))
+    o3d.io.write_point_cloud(str(path), pcd)
+    return path
+
+
+def test_describe_with_keypoint_files(tmp_path, scene_ply, tiny_checkpoint):
+    (tmp_path / "k.txt").write_text("5\n0\n17\n")
+    np.save(tmp_path / "k.npy", np.array([5, 0, 17]))
+    outs = []
+    for kfile in ("k.txt", "k.npy"):
+        out = tmp_path / f"{kfile}.out.npy"
+        res = runner.invoke(app, ["describe", str(scene_ply), "--keypoints", str(tmp_path / kfile),
+                                  "--checkpoint", str(tiny_checkpoint), "--out", str(out)])
+        assert res.exit_code == 0, res.output
+        d = np.load(out)
+        assert d.dtype == np.float32 and d.shape == (3, 32)
+        np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0, atol=1e-5)
+        outs.append(d)
+    np.testing.assert_array_equal(outs[0], outs[1])
+    # rows follow keypoint order
+    (tmp_path / "rev.txt").write_text("17\n0\n5\n")
+    out = tmp_path / "rev.npy"
+    res = runner.invoke(app, ["describe", str(scene_ply), "--keypoints", str(tmp_path / "rev.txt"),
+                              "--checkpoint", str(tiny_checkpoint), "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    np.testing.assert_allclose(np.load(out), outs[0][::-1], atol=1e-6)
+
+
+def test_describe_sampled_keypoints_are_saved(tmp_path, scene_ply, tiny_checkpoint):
+    out = tmp_path / "d.npy"
+    res = runner.invoke(app, ["describe", str(scene_ply), "--num-keypoints", "4", "--checkpoint",
+                              str(tiny_checkpoint), "--out", str(out), "--precision", "bf16"])
+    assert res.exit_code == 0, res.output
+    kp = np.load(tmp_path / "d.keypoints.npy")
+    assert np.load(out).shape == (4, 32) and len(set(kp.tolist())) == 4
+
+
+def test_describe_errors_are_clear(tmp_path, scene_ply, tiny_checkpoint):
+    (tmp_path / "oob.txt").write_text("0\n99999999\n")
+    res = runner.invoke(app, ["describe", str(scene_ply), "--keypoints", str(tmp_path / "oob.txt"),
+                              "--checkpoint", str(tiny_checkpoint)])
+    assert res.exit_code == 2 and "keypoint_out_of_range" in res.output and "Traceback" not in res.output
+    res = runner.invoke(app, ["describe", str(scene_ply), "--num-keypoints", "3"], env={"MVDESC_CHECKPOINT": ""})
+    assert res.exit_code == 2 and "no checkpoint" in res.output
+    res = runner.invoke(app, ["describe", str(tmp_path / "none.ply"), "--num-keypoints", "3",
+                              "--checkpoint", str(tiny_checkpoint)])
+    assert res.exit_code == 2 and "cloud_not_found" in res.output
+
+
+def test_register_json_contract(tmp_path, scene_ply, tiny_checkpoint):
+    out = tmp_path / "r.json"
+    res = runner.invoke(app, ["register", str(scene_ply), str(scene_ply), "--num-keypoints", "40",
+                              "--checkpoint", str(tiny_checkpoint), "--seed", "7", "--json", str(out)])
+    assert res.exit_code == 0, res.output
+    printed = json.loads(res.stdout)
+    written = json.loads(out.read_text())
+    assert printed == written
+    for key in ("transformation", "fitness", "inlier_rmse", "num_correspondences", "num_inliers"):
+        assert key in printed
+    t = np.array(printed["transformation"])
+    assert t.shape == (4, 4) and np.allclose(t[3], [0, 0, 0, 1])
+    assert printed["seed"] == 7 and printed["num_source_keypoints"] == 40
+
+
+def real_pair_keypoints(tmp_path, count=64):
+    """Keypoint files for the redkitchen pair: fragment-0 keypoints and their counterparts."""
+    from mvdesc.cloud import read_cloud, read_keypoints
+
+    truth = read_gt_log(FRAGMENTS / "gt.log")[(0, 1)]
+    p0 = read_cloud(FRAGMENTS / "cloud_bin_0.ply").points
+    p1 = read_cloud(FRAGMENTS / "cloud_bin_1.ply").points
+    kp0 = read_keypoints(FRAGMENTS / "cloud_bin_0.keypoints.txt")
+    inv = np.linalg.inv(truth)
+    dist, nn = cKDTree(p1).query(p0[kp0] @ inv[:3, :3].T + inv[:3, 3])
+    ok = dist < 0.01
+    np.savetxt(tmp_path / "k0.txt", kp0[ok][:count], fmt="%d")
+    np.save(tmp_path / "k1.npy", nn[ok][:count])
+    return truth
+
+
+def test_register_real_pair_through_console_script(tmp_path):
+    """The installed ``mvdesc`` entry point on real fragments (source = 1, target = 0)."""
+    need(WEIGHTS, FRAGMENTS / "cloud_bin_0.ply", FRAGMENTS / "cloud_bin_1.ply")
+    truth = real_pair_keypoints(tmp_path)
+    exe = shutil.which("mvdesc") or f"{sys.executable} -m mvdesc.cli"
+    cmd = exe.split() + [
+        "register", str(FRAGMENTS / "cloud_bin_1.ply"), str(FRAGMENTS / "cloud_bin_0.ply"),
+        "--source-keypoints", str(tmp_path / "k1.npy"), "--target-keypoints", str(tmp_path / "k0.txt"),
+        "--checkpoint", str(WEIGHTS), "--seed", "0", "--json", str(tmp_path / "r.json"),
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    t = np.array(json.loads(proc.stdout)["transformation"])
+    assert rotation_error_deg(t, truth) < 5.0 and translation_error(t, truth) < 0.10
+
+
+@pytest.mark.slow
+def test_register_acceptance_500_keypoints(tmp_path):
+    """Issue acceptance: ``mvdesc register`` on the first 500 keypoints of each fragment."""
+    need(WEIGHTS, FRAGMENTS / "cloud_bin_0.ply")
+    for i in (0, 1):
+        lines = (FRAGMENTS / f"cloud_bin_{i}.keypoints.txt").read_text().split()[:500]
+        (tmp_path / f"k{i}.txt").write_text("\n".join(lines) + "\n")
+    res = runner.invoke(app, [
+        "register", str(FRAGMENTS / "cloud_bin_1.ply"), str(FRAGMENTS / "cloud_bin_0.ply"),
+        "--source-keypoints", str(tmp_path / "k1.txt"), "--target-keypoints", str(tmp_path / "k0.txt"),
+        "--checkpoint", str(WEIGHTS),
+    ])
+    assert res.exit_code == 0, res.output
+    truth = read_gt_log(FRAGMENTS / "gt.log")[(0, 1)]
+    t = np.array(json.loads(res.stdout)["transformation"])
+    assert rotation_error_deg(t, truth) < 5.0 and translation_error(t, truth) < 0.10
+
+
+def test_import_weights_and_info(tmp_path):
+    need(WEIGHTS)
+    out = tmp_path / "published.safetensors"
+    res = runner.invoke(app, ["import-weights", str(WEIGHTS), str(out)])
+    assert res.exit_code == 0, res.output
+    digest = json.loads(res.stdout)["sha256"]
+    res = runner.invoke(app, ["info", "--checkpoint", str(out)])
+    assert res.exit_code == 0, res.output
+    info = json.loads(res.stdout)
+    assert info["sha256"] == digest and info["config"]["net"]["fusion"] == "soft"
+    assert len(info["viewpoints"]["rho"]) == 8 and "3DMatch" in info["meta"]["trained_on"]

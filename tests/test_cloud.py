@@ -1,0 +1,146 @@
+"""Point cloud input: real Open3D I/O, validation, normals, radii, keypoint files."""
+
+from __future__ import annotations
+
+import numpy as np
+import open3d as o3d
+import pytest
+
+from mvdesc.cloud import (
+    InputError,
+    as_cloud,
+    check_keypoints,
+    estimate_normals,
+    point_radii,
+    read_cloud,
+    read_keypoints,
+    sample_keypoints,
+    scale_warning,
+    with_normals,
+)
+
+
+def write_o3d(path, points, normals=None, ascii=False):
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
+    if normals is not None:
+        pcd.normals = o3d.utility.Vector3dVector(normals.astype(np.float64))
+    assert o3d.io.write_point_cloud(str(path), pcd, write_ascii=ascii)
+
+
+@pytest.mark.parametrize("name,ascii", [("c.ply", False), ("c.ply", True), ("c.pcd", False), ("c.pcd", True)])
+def test_read_formats(tmp_path, scene, name, ascii):
+    pts = scene[:500]
+    write_o3d(tmp_path / name, pts, ascii=ascii)
+    pc = read_cloud(tmp_path / name)
+    assert pc.points.dtype == np.float32 and pc.points.shape == (500, 3)
+    np.testing.assert_allclose(pc.points, pts, atol=1e-5)
+    assert pc.normals is None
+
+
+def test_file_normals_are_used_and_normalised(tmp_path, scene):
+    pts = scene[:200]
+    nrm = np.tile([[0.0, 0.0, -2.0]], (200, 1))
+    write_o3d(tmp_path / "n.ply", pts, nrm)
+    pc = with_normals(read_cloud(tmp_path / "n.ply"))
+    assert pc.normals_source == "file"
+    np.testing.assert_allclose(pc.normals, np.tile([[0.0, 0.0, -1.0]], (200, 1)), atol=1e-6)
+
+
+def test_zero_normals_in_file_rejected(tmp_path, scene):
+    nrm = np.tile([[0.0, 0.0, 1.0]], (50, 1))
+    nrm[7] = 0
+    write_o3d(tmp_path / "z.ply", scene[:50], nrm)
+    with pytest.raises(InputError) as e:
+        read_cloud(tmp_path / "z.ply")
+    assert e.value.code == "normals_invalid" and "index 7" in e.value.message
+
+
+def test_nan_and_inf_rejected(tmp_path):
+    body = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n"
+    (tmp_path / "nan.ply").write_text(body + "0 0 0\nnan 1 1\n1 2 3\n")
+    with pytest.raises(InputError) as e:
+        read_cloud(tmp_path / "nan.ply")
+    assert e.value.code == "cloud_nonfinite" and "index 1" in e.value.message
+    with pytest.raises(InputError) as e:
+        as_cloud(np.array([[0, 0, 0], [np.inf, 0, 0]], dtype=np.float32))
+    assert e.value.code == "cloud_nonfinite"
+
+
+def test_empty_missing_and_malformed(tmp_path):
+    body = "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nend_header\n"
+    (tmp_path / "empty.ply").write_text(body)
+    (tmp_path / "junk.ply").write_bytes(b"\x00\x01garbage")
+    (tmp_path / "cloud.obj").write_text("v 0 0 0\n")
+    codes = {}
+    for name in ("empty.ply", "junk.ply", "nothere.ply", "cloud.obj"):
+        with pytest.raises(InputError) as e:
+            read_cloud(tmp_path / name)
+        codes[name] = e.value.code
+    assert codes == {"empty.ply": "cloud_unreadable", "junk.ply": "cloud_unreadable",
+                     "nothere.ply": "cloud_not_found", "cloud.obj": "cloud_bad_format"}
+    for bad, code in ((np.zeros((0, 3)), "cloud_empty"), (np.zeros((4, 2)), "cloud_bad_shape")):
+        with pytest.raises(InputError) as e:
+            as_cloud(bad)
+        assert e.value.code == code
+
+
+def test_estimated_normals_face_the_sensor(scene):
+    nrm = estimate_normals(scene, knn=30)
+    np.testing.assert_allclose(np.linalg.norm(nrm, axis=1), 1.0, atol=1e-5)
+    assert ((-scene * nrm).sum(1) > 0).all()  # toward the origin
+    floor = np.isclose(scene[:, 1], 0.5, atol=0.005) & (np.abs(scene[:, 0]) < 0.4) & (scene[:, 2] < 1.25)
+    assert np.abs(nrm[floor, 1]).min() > 0.99  # PCA normal of the plane
+    origin = np.array([0.0, 5.0, 1.5])  # a sensor below the floor: floor normals flip
+    flipped = estimate_normals(scene, knn=30, sensor_origin=origin)
+    assert (((origin - scene) * flipped).sum(1) >= 0).all()
+    assert (flipped[floor, 1] > 0.99).all()
+
+
+def test_per_point_radius_matches_brute_force():
+    g = np.random.default_rng(0)
+    pts = g.uniform(0, 0.3, (700, 3)).astype(np.float32)
+    pts[10] = pts[11]  # a duplicate counts as a neighbour at distance 0
+    pts[699] = [5.0, 5.0, 5.0]  # isolated: radius 0
+    r = point_radii(pts, "per-point", chunk=128)
+    d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+    for i in (0, 10, 11, 345, 699):
+        nb = d[i][(d[i] <= 0.075) & (np.arange(700) != i)]
+        expect = 0.5 * nb.mean() if len(nb) else 0.0
+        assert r[i] == pytest.approx(expect, rel=1e-5, abs=1e-7), i
+    assert r[699] == 0
+    assert (point_radii(pts, 0.025) == 0.025).all()
+    with pytest.raises(InputError):
+        point_radii(pts, -1.0)
+    with pytest.raises(InputError):
+        point_radii(pts, "auto")
+
+
+def test_keypoint_files_and_validation(tmp_path):
+    (tmp_path / "k.txt").write_text("3\n0\n\n7\n")
+    np.save(tmp_path / "k.npy", np.array([3, 0, 7], dtype=np.int32))
+    np.testing.assert_array_equal(read_keypoints(tmp_path / "k.txt"), [3, 0, 7])
+    np.testing.assert_array_equal(read_keypoints(tmp_path / "k.npy"), [3, 0, 7])
+    (tmp_path / "bad.txt").write_text("1\n2.5\n")
+    with pytest.raises(InputError, match="bad.txt:2"):
+        read_keypoints(tmp_path / "bad.txt")
+    np.save(tmp_path / "f.npy", np.array([0.5, 1.0]))
+    with pytest.raises(InputError) as e:
+        read_keypoints(tmp_path / "f.npy")
+    assert e.value.code == "keypoints_bad_dtype"
+    with pytest.raises(InputError) as e:
+        check_keypoints([0, 10], 10)
+    assert e.value.code == "keypoint_out_of_range" and "keypoints[1] = 10" in e.value.message
+    with pytest.raises(InputError) as e:
+        check_keypoints([-1], 10)
+    assert e.value.code == "keypoint_out_of_range"
+    with pytest.raises(InputError) as e:
+        check_keypoints([1, 1], 10, allow_duplicates=False)
+    assert e.value.code == "keypoint_duplicate"
+    kp = sample_keypoints(100, 30, seed=4)
+    assert len(set(kp.tolist())) == 30 and np.array_equal(kp, sample_keypoints(100, 30, seed=4))
+    assert len(sample_keypoints(10, 30)) == 10
+
+
+def test_scale_warning_for_millimetres(scene):
+    assert scale_warning(scene) is None
+    assert "millimetres" in scale_warning(scene * 1000.0)

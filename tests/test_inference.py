@@ -1,0 +1,80 @@
+"""describe(): the one inference path."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from mvdesc.checkpoint import load_checkpoint
+from mvdesc.cloud import InputError, PointCloud, estimate_normals
+from mvdesc.inference import DescribeStats, describe
+
+
+@pytest.fixture(scope="module")
+def model(tiny_checkpoint):
+    return load_checkpoint(tiny_checkpoint)
+
+
+@pytest.fixture(scope="module")
+def cloud(scene):
+    pts = scene[::3]
+    return PointCloud(pts, estimate_normals(pts), "estimated")
+
+
+def test_batching_backend_and_order_do_not_change_results(model, cloud):
+    kp = np.array([0, 50, 400, 1200, 2500, 3000, 10])
+    ref = describe(cloud, kp, model, batch_size=32)
+    assert ref.shape == (7, 32) and ref.dtype == np.float32
+    np.testing.assert_allclose(np.linalg.norm(ref, axis=1), 1.0, atol=1e-5)
+    np.testing.assert_allclose(describe(cloud, kp, model, batch_size=2), ref, atol=1e-5)
+    np.testing.assert_allclose(describe(cloud, kp, model, backend="torch"), ref, atol=1e-6)
+    np.testing.assert_allclose(describe(cloud, kp[::-1], model), ref[::-1], atol=1e-5)
+    assert not np.allclose(ref[0], ref[1])
+
+
+def test_inputs_paths_arrays_and_stats(model, cloud, tmp_path):
+    st = DescribeStats()
+    from_array = describe(cloud.points, [3, 30], model, stats=st)  # normals estimated
+    np.testing.assert_allclose(from_array, describe(cloud, [3, 30], model), atol=1e-5)
+    assert st.keypoints == 2 and st.render_s > 0 and st.network_s > 0
+    assert describe(cloud, [], model).shape == (0, 32)
+    pp = describe(cloud, [3, 30], model, radius="per-point")
+    assert pp.shape == (2, 32) and not np.allclose(pp, from_array)
+    far = describe(cloud, [3, 30], model, dist_factor=3.0)
+    assert not np.allclose(far, from_array)
+
+
+def test_bf16_is_close_to_fp32(model, cloud):
+    kp = [5, 500, 1500]
+    a = describe(cloud, kp, model)
+    b = describe(cloud, kp, model, precision="bf16")
+    assert ((a * b).sum(1) > 0.98).all()
+
+
+def test_bad_arguments(model, cloud):
+    with pytest.raises(InputError, match="precision"):
+        describe(cloud, [1], model, precision="fp8")
+    with pytest.raises(InputError, match="device"):
+        describe(cloud, [1], model, device="tpu")
+    if not torch.cuda.is_available():
+        with pytest.raises(InputError) as e:
+            describe(cloud, [1], model, device="cuda")
+        assert e.value.code == "device_unavailable"
+    with pytest.raises(InputError) as e:
+        describe(cloud, [len(cloud)], model)
+    assert e.value.code == "keypoint_out_of_range"
+    with pytest.raises(InputError):
+        describe(cloud, [1], model, dist_factor=0)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
+def test_cuda_matches_cpu(model, cloud):
+    kp = [5, 500, 1500]
+    cpu = describe(cloud, kp, model)
+    model.model.cuda()
+    try:
+        gpu = describe(cloud, kp, model, device="cuda")
+    finally:
+        model.model.cpu()
+    assert ((cpu * gpu).sum(1) > 0.999).all()

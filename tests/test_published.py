@@ -1,0 +1,108 @@
+"""The published weights on real 3DMatch data (needs ../shared)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial import cKDTree
+
+from conftest import FRAGMENTS, GOLDEN, WEIGHTS, need
+from mvdesc.cloud import PointCloud, read_cloud, read_keypoints, with_normals
+from mvdesc.inference import describe
+from mvdesc.registration import RansacOptions, mutual_matches, register, residuals, rotation_error_deg, translation_error
+from mvdesc.threedmatch import read_gt_log
+
+TAU1 = 0.10  # metres: a match is correct when |p - T q| < tau1
+
+
+@pytest.fixture(scope="module")
+def fragments():
+    need(FRAGMENTS / "cloud_bin_0.ply", FRAGMENTS / "cloud_bin_1.ply", FRAGMENTS / "gt.log")
+    clouds = [with_normals(read_cloud(FRAGMENTS / f"cloud_bin_{i}.ply")) for i in (0, 1)]
+    keypoints = [read_keypoints(FRAGMENTS / f"cloud_bin_{i}.keypoints.txt") for i in (0, 1)]
+    return clouds, keypoints, read_gt_log(FRAGMENTS / "gt.log")[(0, 1)]
+
+
+@pytest.fixture(scope="module")
+def golden():
+    need(GOLDEN)
+    return dict(np.load(GOLDEN))
+
+
+def golden_cloud(golden) -> PointCloud:
+    """cloud_bin_0 with the golden file's normals at its keypoints (others are unused)."""
+    need(FRAGMENTS / "cloud_bin_0.ply")
+    pc = read_cloud(FRAGMENTS / "cloud_bin_0.ply")
+    normals = np.tile(np.array([[0.0, 0.0, 1.0]], dtype=np.float32), (len(pc), 1))
+    normals[golden["keypoints"]] = golden["normals"]
+    return PointCloud(pc.points, normals, "given")
+
+
+def test_views_match_golden(published_model, golden):
+    pc = golden_cloud(golden)
+    kp = torch.from_numpy(golden["keypoints"])
+    pts = torch.from_numpy(pc.points)
+    with torch.no_grad():
+        views = published_model.model.render(
+            pts, torch.full((len(pts),), 0.025), pts[kp], torch.from_numpy(pc.normals)[kp]
+        ).numpy()
+    ref = golden["views"]
+    assert views.shape == ref.shape == (8, 8, 64, 64)
+    differ = ~np.isclose(views, ref, rtol=0, atol=1e-5)
+    # ../shared/README.md: a faithful renderer agrees except for a few boundary pixels (<1%)
+    assert differ.mean() < 0.001, f"{differ.sum()} of {differ.size} pixels differ"
+    assert (ref > 0).mean() > 0.5
+
+
+def test_descriptors_match_golden(published_model, golden):
+    d = describe(golden_cloud(golden), golden["keypoints"], published_model)
+    cos = (d * golden["descriptors"]).sum(1)
+    assert cos.min() > 0.999, cos
+
+
+def test_estimated_normals_match_golden(golden, fragments):
+    clouds, _, _ = fragments
+    cos = (clouds[0].normals[golden["keypoints"]] * golden["normals"]).sum(1)
+    assert cos.min() > 0.999, cos
+
+
+def test_reduced_real_pair_matches_and_registers(published_model, fragments):
+    """CI version: 64 keypoints of fragment 0 and their counterparts in fragment 1 (nearest
+    point to T^-1 p within 1 cm). Measured: 32 mutual matches, 21 correct (IR 0.66),
+    registration 0.4 deg / 1.1 cm. Thresholds leave room for float noise, not for a bug."""
+    clouds, keypoints, truth = fragments
+    inv = np.linalg.inv(truth)
+    p0 = clouds[0].points[keypoints[0]]
+    dist, nn = cKDTree(clouds[1].points).query(p0 @ inv[:3, :3].T + inv[:3, 3])
+    ok = dist < 0.01
+    kp0, kp1 = keypoints[0][ok][:64], nn[ok][:64]
+    d0 = describe(clouds[0], kp0, published_model)
+    d1 = describe(clouds[1], kp1, published_model)
+    corr = mutual_matches(d1, d0)  # source = fragment 1, target = fragment 0
+    res = residuals(clouds[1].points[kp1], clouds[0].points[kp0], corr, truth)
+    correct = int((res < TAU1).sum())
+    assert len(corr) >= 24 and correct >= 15 and correct / len(corr) >= 0.45, (len(corr), correct)
+    reg = register(clouds[1].points[kp1], clouds[0].points[kp0], d1, d0, RansacOptions(seed=0))
+    assert rotation_error_deg(reg.transformation, truth) < 5.0
+    assert translation_error(reg.transformation, truth) < 0.10
+
+
+@pytest.mark.slow
+def test_full_acceptance_500_keypoints(published_model, fragments, tmp_path):
+    """Issue acceptance: first 500 keypoints of each fragment, fp32, whole-cloud rendering,
+    estimated normals. Measured: 143 mutual matches, 38 correct, inlier ratio 0.266."""
+    clouds, keypoints, truth = fragments
+    kp0, kp1 = keypoints[0][:500], keypoints[1][:500]
+    d0 = describe(clouds[0], kp0, published_model)
+    d1 = describe(clouds[1], kp1, published_model)
+    corr = mutual_matches(d1, d0)
+    res = residuals(clouds[1].points[kp1], clouds[0].points[kp0], corr, truth)
+    ratio = float((res < TAU1).mean())
+    print(json.dumps({"mutual": len(corr), "correct": int((res < TAU1).sum()), "inlier_ratio": ratio}))
+    assert ratio >= 0.24
+    reg = register(clouds[1].points[kp1], clouds[0].points[kp0], d1, d0, RansacOptions(seed=0))
+    assert rotation_error_deg(reg.transformation, truth) < 5.0
+    assert translation_error(reg.transformation, truth) < 0.10

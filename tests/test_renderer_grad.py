@@ -1,0 +1,136 @@
+"""Hard forward, soft backward: the renderer's gradient is the soft image's gradient."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from mvdesc.config import RenderConfig
+from mvdesc.losses import viewpoint_range_loss
+from mvdesc.render import MultiViewRenderer
+
+PARAMS = ("rho", "phi", "theta", "up")
+# Central differences with h = 1e-6 in float64 agree with the analytic gradient to ~1e-8
+# (relative to the largest component); we require 1e-5.
+FD_STEP = 1e-6
+FD_RTOL = 1e-5
+
+
+def bumpy_patch(n: int, seed: int = 0) -> torch.Tensor:
+    """Points on a smooth bumpy patch around the origin (normal +z), metres, float64."""
+    g = np.random.default_rng(seed)
+    xy = g.uniform(-0.12, 0.12, (n, 2))
+    z = 0.03 * np.sin(10 * xy[:, 0]) * np.cos(8 * xy[:, 1])
+    return torch.tensor(np.c_[xy, z], dtype=torch.float64)
+
+
+def fd_renderer() -> MultiViewRenderer:
+    r = MultiViewRenderer(RenderConfig(num_views=3)).double()
+    with torch.no_grad():
+        r.rho.copy_(torch.tensor([0.6, 0.7, 0.8]))
+        r.phi.copy_(torch.tensor([0.3, 0.6, 0.9]))
+        r.theta.copy_(torch.tensor([0.5, 2.5, 4.5]))
+        r.up.copy_(torch.tensor([0.1, -1.0, 0.2]))
+    return r
+
+
+def test_gradients_match_finite_differences_of_soft_image():
+    r = fd_renderer()
+    pts = bumpy_patch(400)
+    radii = torch.full((len(pts),), 0.05, dtype=torch.float64)
+    c = torch.zeros(1, 3, dtype=torch.float64)
+    n = torch.tensor([[0.0, 0.0, 1.0]], dtype=torch.float64)
+    w = torch.randn(1, 3, 64, 64, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+
+    hard = r(pts, radii, c, n)
+    assert 0.05 < (hard > 0).double().mean() < 0.95
+    (hard * w).sum().backward()
+    analytic = {k: getattr(r, k).grad.clone() for k in PARAMS}
+
+    def soft_loss() -> float:
+        with torch.no_grad():
+            return float((r.render_soft(pts, radii, c, n) * w).sum())
+
+    for k in PARAMS:
+        p = getattr(r, k)
+        fd = torch.zeros_like(p)
+        for i in range(p.numel()):
+            with torch.no_grad():
+                p[i] += FD_STEP
+                plus = soft_loss()
+                p[i] -= 2 * FD_STEP
+                minus = soft_loss()
+                p[i] += FD_STEP
+            fd[i] = (plus - minus) / (2 * FD_STEP)
+        assert fd.abs().max() > 1.0, k  # a real signal, not a flat function
+        err = (analytic[k] - fd).abs().max() / fd.abs().max()
+        assert err < FD_RTOL, f"{k}: analytic {analytic[k].tolist()} vs fd {fd.tolist()} (rel {err:.2e})"
+
+
+def test_chunked_backward_equals_plain_autograd():
+    """The bounded-memory backward (point chunks) equals autograd through the soft image."""
+    r = fd_renderer()
+    pts = bumpy_patch(300, seed=1)
+    radii = torch.full((len(pts),), 0.04, dtype=torch.float64)
+    c = torch.zeros(2, 3, dtype=torch.float64)
+    n = torch.nn.functional.normalize(torch.tensor([[0.0, 0.0, 1.0], [0.2, 0.1, 1.0]], dtype=torch.float64), dim=1)
+    w = torch.randn(2, 3, 64, 64, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
+    (r.render_soft(pts, radii, c, n) * w).sum().backward()
+    plain = {k: getattr(r, k).grad.clone() for k in PARAMS}
+    r.zero_grad()
+    r.soft_max_candidates = 20_000  # forces many point chunks and candidate sub-chunks
+    (r(pts, radii, c, n) * w).sum().backward()
+    for k in PARAMS:
+        torch.testing.assert_close(getattr(r, k).grad, plain[k], rtol=1e-9, atol=1e-9)
+
+
+def test_optimisation_moves_viewpoints_toward_target():
+    """A few Adam steps on the hard image's MSE to a target view bring the view back."""
+    g = np.random.default_rng(0)
+    xy = g.uniform(-0.3, 0.3, (1000, 2))
+    z = 0.3 * xy[:, 0] + 0.12 * np.exp(-((xy[:, 0] - 0.1) ** 2 + (xy[:, 1] + 0.05) ** 2) / 0.005)
+    pts = torch.tensor(np.c_[xy, z], dtype=torch.float32)
+    radii = torch.full((len(pts),), 0.04)
+    c, n = torch.zeros(1, 3), torch.tensor([[0.0, 0.0, 1.0]])
+    goal = torch.tensor([0.6, 0.6, 2.0])
+    start = goal + torch.tensor([-0.1, 0.2, 0.3])
+    target_r, r = MultiViewRenderer(RenderConfig(num_views=1)), MultiViewRenderer(RenderConfig(num_views=1))
+    with torch.no_grad():
+        for i, k in enumerate(("rho", "phi", "theta")):
+            getattr(target_r, k).fill_(goal[i])
+            getattr(r, k).fill_(start[i])
+        r.up.copy_(target_r.up)
+        target = target_r(pts, radii, c, n)
+    params = [r.rho, r.phi, r.theta]
+    opt = torch.optim.Adam(params, lr=0.02)
+    losses = []
+    for _ in range(25):
+        opt.zero_grad()
+        loss = ((r(pts, radii, c, n) - target) ** 2).mean() + viewpoint_range_loss(r)
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    now = torch.cat([p.detach() for p in params])
+    assert (now - goal).norm() < 0.3 * (start - goal).norm(), now
+    assert losses[-1] < 0.25 * losses[0], losses
+
+
+def test_range_loss_zero_inside_positive_outside():
+    r = MultiViewRenderer(RenderConfig())
+    assert float(viewpoint_range_loss(r)) == 0.0
+    with torch.no_grad():
+        r.rho[0] = 1.5  # 0.5 above the range; mean over 8 views
+        r.phi[1] = -0.8
+    loss = viewpoint_range_loss(r)
+    assert loss.item() == pytest.approx(0.5 / 8 + 0.8 / 8, rel=1e-5)
+    loss.backward()
+    assert r.rho.grad[0] > 0 and r.phi.grad[1] < 0 and r.theta.grad.abs().sum() == 0
+
+
+def test_fixed_viewpoint_rules_have_no_parameters():
+    for rule in ("random", "orbit"):
+        r = MultiViewRenderer(RenderConfig(viewpoints=rule))
+        assert list(r.parameters()) == []
+    r = MultiViewRenderer(RenderConfig(viewpoints="clustered", num_views=9))
+    assert list(r.parameters()) == [] and r.rho.shape == (9,)
