@@ -118,7 +118,7 @@ def test_optimisation_moves_viewpoints_toward_target():
 
 def test_range_loss_zero_inside_positive_outside():
     r = MultiViewRenderer(RenderConfig())
-    assert float(viewpoint_range_loss(r)) == 0.0
+    assert viewpoint_range_loss(r).item() == 0.0
     with torch.no_grad():
         r.rho[0] = 1.5  # 0.5 above the range; mean over 8 views
         r.phi[1] = -0.8
