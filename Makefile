@@ -7,7 +7,7 @@ CHECKPOINT ?= $(SHARED)/weights/mvdesc-3dmatch
 PAIR       := $(SHARED)/data/3dmatch/fragments/7-scenes-redkitchen
 OUT        ?= out
 
-.PHONY: setup test test-slow demo bench clean
+.PHONY: setup test test-slow demo bench serve clean
 
 setup: $(VENV)/.installed
 
@@ -31,6 +31,10 @@ demo: setup
 bench: setup
 	$(BIN)/python benchmarks/redkitchen_pair.py --checkpoint $(CHECKPOINT) --shared $(SHARED)
 	$(BIN)/python benchmarks/speed.py --checkpoint $(CHECKPOINT) --shared $(SHARED)
+	$(BIN)/python benchmarks/load_test.py --checkpoint $(CHECKPOINT) --shared $(SHARED)
+
+serve: setup
+	$(BIN)/mvdesc serve --checkpoint $(CHECKPOINT)
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache

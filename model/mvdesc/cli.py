@@ -206,6 +206,29 @@ def info(checkpoint: Optional[Path] = typer.Option(None, "--checkpoint")) -> Non
     }, indent=2))
 
 
+@app.command()
+def serve(
+    host: Optional[str] = typer.Option(None, "--host", help="Bind address (default $MVDESC_HOST or 127.0.0.1)."),
+    port: Optional[int] = typer.Option(None, "--port", help="Port (default $MVDESC_PORT or 8000)."),
+    checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", help=f"Checkpoint (default ${CHECKPOINT_ENV})."),
+    workers: Optional[int] = typer.Option(None, "--workers", min=1, help="Inference threads (default $MVDESC_WORKERS or 1)."),
+    log_level: str = typer.Option("info", "--log-level"),
+) -> None:
+    """Run the HTTP service (needs the 'service' extra: pip install 'mvdesc[service]')."""
+    try:
+        import uvicorn
+
+        from mvdesc_service import Settings, create_app
+    except ImportError as exc:
+        _fail(f"the service needs its extra dependencies (pip install 'mvdesc[service]'): {exc}")
+    overrides = {k: v for k, v in {"host": host, "port": port, "workers": workers,
+                                   "checkpoint": str(checkpoint) if checkpoint else None}.items() if v is not None}
+    settings = Settings(**overrides)
+    if not settings.checkpoint:
+        _fail(f"no checkpoint: pass --checkpoint PATH or set {CHECKPOINT_ENV}")
+    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level=log_level)
+
+
 def main() -> None:  # pragma: no cover - console entry point
     app()
 

@@ -20,6 +20,10 @@ PRECISIONS = ("fp32", "bf16")
 DEVICES = ("cpu", "cuda")
 
 
+class DeadlineExceeded(TimeoutError):
+    """``describe`` passed its ``deadline`` (checked between batches)."""
+
+
 @dataclass
 class DescribeStats:
     """Wall-clock seconds spent in each stage of :func:`describe`."""
@@ -66,6 +70,7 @@ def describe(
     backend: str = "auto",
     progress: bool | None = None,
     stats: DescribeStats | None = None,
+    deadline: float | None = None,
 ) -> np.ndarray:
     """Descriptors of ``keypoints`` in ``cloud``, one row per keypoint, in keypoint order.
 
@@ -75,7 +80,9 @@ def describe(
     or None for the model's default (0.025 m for 3DMatch). ``dist_factor``: viewpoint
     distance multiplier (None: the model's, 1 for indoor data; 3 for outdoor scans).
     ``precision``: ``fp32`` or ``bf16`` (autocast for the CNN; rendering stays fp32).
-    Rendering is exact over the whole cloud. Returns (K, D) float32 unit vectors.
+    Rendering is exact over the whole cloud. ``deadline`` (a ``time.monotonic()`` value)
+    stops the work between batches with :class:`DeadlineExceeded`.
+    Returns (K, D) float32 unit vectors.
     """
     net = model.model if isinstance(model, LoadedModel) else model
     dev = resolve_device(device)
@@ -112,6 +119,8 @@ def describe(
     try:
         with torch.inference_mode():
             for a in starts:
+                if deadline is not None and time.monotonic() > deadline:
+                    raise DeadlineExceeded(f"describe stopped after {a} of {len(kp)} keypoints: time limit reached")
                 idx = kp_t[a:a + batch_size]
                 t1 = time.perf_counter()
                 images = net.render(points, radii_t, points[idx], normals[idx], dist_factor=df, backend=backend)

@@ -53,16 +53,20 @@ def register_clouds(
     precision: str = "fp32",
     progress: bool | None = None,
     stats: DescribeStats | None = None,
+    deadline: float | None = None,
+    sensor_origin=(0.0, 0.0, 0.0),
 ) -> tuple[Registration, PreparedCloud, PreparedCloud]:
     """Register ``source`` onto ``target``; the result maps source into target's frame.
 
     Keypoints not given are sampled (``num_keypoints``, default 1000 or all points if fewer),
-    seeded by the RANSAC seed. Returns the registration and both prepared clouds.
+    seeded by the RANSAC seed (source) and the seed + 1 (target).
+    Returns the registration and both prepared clouds.
     """
     opts = ransac or RansacOptions()
-    src = prepare(source, source_keypoints, num_keypoints, seed=opts.seed)
-    tgt = prepare(target, target_keypoints, num_keypoints, seed=opts.seed + 1)
-    kwargs = dict(radius=radius, dist_factor=dist_factor, device=device, precision=precision, progress=progress, stats=stats)
+    src = prepare(source, source_keypoints, num_keypoints, seed=opts.seed, sensor_origin=sensor_origin)
+    tgt = prepare(target, target_keypoints, num_keypoints, seed=opts.seed + 1, sensor_origin=sensor_origin)
+    kwargs = dict(radius=radius, dist_factor=dist_factor, device=device, precision=precision, progress=progress, stats=stats,
+                  deadline=deadline)
     d_src = describe(src.cloud, src.keypoints, model, **kwargs)
     d_tgt = describe(tgt.cloud, tgt.keypoints, model, **kwargs)
     result = register(

@@ -7,6 +7,7 @@ All transforms are rigid (no scaling). Distances in metres.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -128,6 +129,11 @@ def _pcd(points: np.ndarray, normals: np.ndarray | None = None):
     return pcd
 
 
+# Open3D's random generator is process-wide: seeding and running RANSAC must not interleave
+# between threads, or a concurrent request could change another's hypotheses.
+_OPEN3D_RNG_LOCK = threading.Lock()
+
+
 def ransac(src_kp: np.ndarray, tgt_kp: np.ndarray, corr: np.ndarray, opts: RansacOptions) -> np.ndarray:
     """Open3D correspondence RANSAC, hypotheses scored on the keypoints only. -> (4, 4)."""
     import open3d as o3d
@@ -135,20 +141,19 @@ def ransac(src_kp: np.ndarray, tgt_kp: np.ndarray, corr: np.ndarray, opts: Ransa
     reg = o3d.pipelines.registration
     if len(corr) < opts.ransac_n:
         return np.eye(4)
-    o3d.utility.random.seed(int(opts.seed))
     checkers = [reg.CorrespondenceCheckerBasedOnDistance(opts.distance)]
     if opts.edge_length_check > 0:
         checkers.insert(0, reg.CorrespondenceCheckerBasedOnEdgeLength(opts.edge_length_check))
-    result = reg.registration_ransac_based_on_correspondence(
-        _pcd(src_kp),
-        _pcd(tgt_kp),
-        o3d.utility.Vector2iVector(np.ascontiguousarray(corr, dtype=np.int32)),
-        opts.distance,
-        reg.TransformationEstimationPointToPoint(False),
-        opts.ransac_n,
-        checkers,
-        reg.RANSACConvergenceCriteria(opts.max_iterations, opts.confidence),
-    )
+    source, target = _pcd(src_kp), _pcd(tgt_kp)
+    pairs = o3d.utility.Vector2iVector(np.ascontiguousarray(corr, dtype=np.int32))
+    with _OPEN3D_RNG_LOCK:
+        o3d.utility.random.seed(int(opts.seed))
+        result = reg.registration_ransac_based_on_correspondence(
+            source, target, pairs, opts.distance,
+            reg.TransformationEstimationPointToPoint(False),  # rigid: never with_scaling
+            opts.ransac_n, checkers,
+            reg.RANSACConvergenceCriteria(opts.max_iterations, opts.confidence),
+        )
     return np.asarray(result.transformation, dtype=np.float64).copy()
 
 

@@ -1,0 +1,76 @@
+"""Loopback load test of the HTTP service: throughput (keypoints/s) and latency percentiles.
+
+Starts ``mvdesc serve`` on 127.0.0.1 (random port), then C concurrent SDK clients each send R
+describe requests for K keypoints of one cloud (default: the shared 3DMatch fragment
+cloud_bin_0, 258k points). Prints a table and writes JSON.
+
+usage: python benchmarks/load_test.py --checkpoint ../shared/weights/mvdesc-3dmatch \
+           [--cloud PLY] [--clients 1,4] [--requests 4] [--keypoints 16] [--workers 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from common import print_table, write_json  # noqa: E402
+
+from mvdesc_client import Client  # noqa: E402
+from mvdesc_service.testing import running_server  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--checkpoint", required=True)
+    ap.add_argument("--shared", default="../shared")
+    ap.add_argument("--cloud", default=None, help="PLY to describe (default: shared cloud_bin_0.ply)")
+    ap.add_argument("--clients", default="1,4", help="comma-separated concurrency levels")
+    ap.add_argument("--requests", type=int, default=4, help="requests per client")
+    ap.add_argument("--keypoints", type=int, default=16)
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--out", default="benchmarks/results/load_test.json")
+    args = ap.parse_args()
+
+    cloud = Path(args.cloud or Path(args.shared) / "data/3dmatch/fragments/7-scenes-redkitchen/cloud_bin_0.ply")
+    data = cloud.read_bytes()
+    rows = []
+    with running_server(args.checkpoint, workers=args.workers, queue_size=64) as url:
+        with Client(url) as c:  # warm-up (numba kernel, first-touch allocations)
+            c.describe(data, num_keypoints=2, seed=0)
+        for level in (int(x) for x in args.clients.split(",")):
+            latencies: list[float] = []
+
+            def one_client(i: int) -> None:
+                with Client(url, timeout=3600) as c:
+                    for r in range(args.requests):
+                        t = time.perf_counter()
+                        res = c.describe(data, num_keypoints=args.keypoints, seed=1000 * i + r)
+                        latencies.append(time.perf_counter() - t)
+                        assert res.descriptors.shape == (args.keypoints, res.dim)
+
+            t0 = time.perf_counter()
+            with ThreadPoolExecutor(level) as ex:
+                list(ex.map(one_client, range(level)))
+            wall = time.perf_counter() - t0
+            total = level * args.requests
+            lat = np.array(latencies)
+            rows.append({
+                "clients": level, "requests": total, "keypoints_per_request": args.keypoints,
+                "server_workers": args.workers,
+                "throughput_kp_per_s": round(total * args.keypoints / wall, 2),
+                "requests_per_s": round(total / wall, 3),
+                "p50_s": round(float(np.percentile(lat, 50)), 2), "p95_s": round(float(np.percentile(lat, 95)), 2),
+            })
+    print(f"cloud {cloud} ({len(data)} bytes)")
+    print_table(rows, list(rows[0]))
+    write_json(args.out, {"benchmark": "load_test", "args": vars(args), "rows": rows})
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,190 @@
+"""``create_app(settings)``: the FastAPI application.
+
+The lifespan loads the checkpoint once; every request reads the shared model and never mutates
+it. Inference runs in a bounded worker pool (see :mod:`mvdesc_service.pool`).
+"""
+
+from __future__ import annotations
+
+import hmac
+import logging
+import time
+from contextlib import asynccontextmanager
+from dataclasses import dataclass
+
+from fastapi import Depends, FastAPI, Request
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from mvdesc import __version__
+from mvdesc.checkpoint import LoadedModel, load_model
+
+from . import errors
+from .errors import ApiError, error_response
+from .metrics import Metrics
+from .pool import InferencePool
+from .settings import Settings
+
+log = logging.getLogger("mvdesc_service")
+
+
+@dataclass
+class ServiceState:
+    """Shared by all requests; set up and torn down by the lifespan (which may run again)."""
+
+    settings: Settings
+    metrics: Metrics
+    pool: InferencePool | None = None
+    model: LoadedModel | None = None
+
+
+class BodyTooLarge(StarletteHTTPException):
+    def __init__(self, limit: int):
+        super().__init__(413, f"the request body is larger than this server's limit of {limit} bytes")
+
+
+class RequestGuard:
+    """Pure ASGI middleware: request-body size limit, multipart check on uploads, metrics."""
+
+    UPLOAD_PATHS = ("/v1/describe", "/v1/register")
+
+    def __init__(self, app, state: ServiceState):
+        self.app = app
+        self.state = state
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        limit = self.state.settings.max_upload_bytes
+        headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope.get("headers", [])}
+        start = time.perf_counter()
+        status_holder = {"status": 500}
+
+        async def send_wrapper(message):
+            if message["type"] == "http.response.start":
+                status_holder["status"] = message["status"]
+            await send(message)
+
+        early = None  # (code, message) of a request refused before the app sees it
+        if scope["method"] == "POST" and scope["path"] in self.UPLOAD_PATHS:
+            ctype = headers.get("content-type", "")
+            if not ctype.lower().startswith("multipart/form-data"):
+                early = ("unsupported_media_type", f"uploads must be multipart/form-data, got {ctype or 'no content type'!r}")
+        length = headers.get("content-length")
+        if early is None and length is not None:
+            if not length.isdigit():
+                early = ("invalid_request", "bad Content-Length header")
+            elif int(length) > limit:
+                early = ("payload_too_large",
+                         f"the request body ({length} bytes) is larger than this server's limit of {limit} bytes")
+        if early is not None:
+            scope.setdefault("state", {})["error_code"] = early[0]
+            await error_response(*early)(scope, receive, send_wrapper)
+        else:
+            seen = 0
+
+            async def receive_limited():
+                nonlocal seen
+                message = await receive()
+                if message["type"] == "http.request":
+                    seen += len(message.get("body", b""))
+                    if seen > limit:
+                        raise BodyTooLarge(limit)
+                return message
+
+            await self.app(scope, receive_limited, send_wrapper)
+        self._observe(scope, status_holder["status"], time.perf_counter() - start)
+
+    def _observe(self, scope, status: int, seconds: float) -> None:
+        route = scope.get("route")
+        path = getattr(route, "path", None)
+        if path is None:  # refused before routing (e.g. 415 on an upload path)
+            path = scope["path"] if scope["path"] in self.UPLOAD_PATHS else "unmatched"
+        m = self.state.metrics
+        m.requests.labels(path, scope["method"], str(status)).inc()
+        m.latency.labels(path).observe(seconds)
+        code = scope.get("state", {}).get("error_code")
+        if status >= 400 and code:
+            m.errors.labels(code).inc()
+
+
+def get_state(request: Request) -> ServiceState:
+    return request.app.state.service
+
+
+def get_model(request: Request) -> LoadedModel:
+    """The loaded model (override in tests with ``app.dependency_overrides[get_model]``)."""
+    state = get_state(request)
+    if state.model is None:
+        raise ApiError("not_ready", "the model is not loaded yet")
+    return state.model
+
+
+def require_api_key(request: Request) -> None:
+    """When API keys are configured, /v1/* needs one; compared in constant time."""
+    keys = get_state(request).settings.api_keys
+    if not keys:
+        return
+    given = request.headers.get("x-api-key", "")
+    auth = request.headers.get("authorization", "")
+    if not given and auth.lower().startswith("bearer "):
+        given = auth[7:].strip()
+    ok = False
+    for key in keys:  # no early exit: the time does not depend on which key matched
+        ok |= hmac.compare_digest(given.encode(), key.encode())
+    if not ok:
+        raise ApiError("unauthorized", "missing or wrong API key (send 'Authorization: Bearer <key>' or 'X-API-Key')",
+                       headers={"WWW-Authenticate": "Bearer"})
+
+
+def create_app(settings: Settings | None = None, model: LoadedModel | None = None) -> FastAPI:
+    """Build the app. ``model`` skips loading ``settings.checkpoint`` (tests, embedding)."""
+    settings = settings or Settings()
+    state = ServiceState(settings=settings, metrics=Metrics())
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        if settings.torch_threads:
+            import torch
+
+            torch.set_num_threads(settings.torch_threads)
+        if model is not None:
+            state.model = model
+        else:
+            if not settings.checkpoint:
+                raise RuntimeError("MVDESC_CHECKPOINT is not set: give a checkpoint file or the published weights folder")
+            t0 = time.perf_counter()
+            state.model = load_model(settings.checkpoint, device=settings.device)
+            log.info("loaded %s from %s in %.1f s", state.model.model_id, settings.checkpoint, time.perf_counter() - t0)
+        state.pool = InferencePool(settings.workers, settings.queue_size, settings.request_timeout_s)
+        state.metrics.ready.set(1)
+        try:
+            yield
+        finally:
+            state.metrics.ready.set(0)
+            pool, state.pool = state.pool, None
+            pool.shutdown()
+
+    from .routers import describe, health, model_info, register
+
+    app = FastAPI(
+        title="mvdesc",
+        version=__version__,
+        summary="Learned multi-view descriptors and registration for 3D point clouds (metres).",
+        lifespan=lifespan,
+        responses={code: {"model": errors_model()} for code in (400, 401, 413, 415, 422, 503)},
+    )
+    app.state.service = state
+    errors.install(app)
+    app.add_middleware(RequestGuard, state=state)
+    app.include_router(health.router)
+    protected = [Depends(require_api_key)]
+    app.include_router(model_info.router, dependencies=protected)
+    app.include_router(describe.router, dependencies=protected)
+    app.include_router(register.router, dependencies=protected)
+    return app
+
+
+def errors_model():
+    from .schemas import ErrorResponse
+
+    return ErrorResponse

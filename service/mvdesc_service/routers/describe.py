@@ -1,0 +1,82 @@
+"""``POST /v1/describe``: a PLY upload + keypoints -> descriptors."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Depends, File, Form, Request, UploadFile
+
+from mvdesc.checkpoint import LoadedModel
+from mvdesc.cloud import sample_keypoints, with_normals
+from mvdesc.inference import DescribeStats, describe
+
+from ..app import ServiceState, get_model, get_state
+from ..errors import ApiError
+from ..schemas import DescribeResponse
+from ..uploads import parse_keypoints, parse_origin, parse_radius, read_ply_upload
+from .common import NPY, Timer, cloud_warnings, ms, npy_response, read_upload, run_job, wants_npy
+from .model_info import model_ref
+
+router = APIRouter(prefix="/v1", tags=["descriptors"])
+
+
+@router.post(
+    "/describe",
+    operation_id="describe",
+    response_model=DescribeResponse,
+    summary="Descriptors for keypoints of one cloud",
+    description=(
+        "Multipart upload: `cloud` (PLY, binary or ascii, metres) and either `keypoints` (JSON array of "
+        "distinct 0-based point indices) or `num_keypoints` (the server samples them with `seed`: "
+        "`numpy.random.default_rng(seed).choice(N, K, replace=False)`, sorted, and returns them). "
+        "With `Accept: application/x-npy` the body is a float32 K x dim .npy array instead of JSON."
+    ),
+    responses={200: {"content": {NPY: {}}, "description": "descriptors (JSON, or .npy with Accept: application/x-npy)"}},
+)
+async def describe_endpoint(
+    request: Request,
+    cloud: UploadFile = File(..., description="PLY point cloud (metres)"),
+    keypoints: str | None = Form(None, description="JSON array of point indices, e.g. [0, 17, 256]"),
+    num_keypoints: int | None = Form(None, ge=1, description="sample this many keypoints instead"),
+    seed: int = Form(0, ge=0, lt=2**31, description="sampling seed for num_keypoints"),
+    radius: str | None = Form(None, description="point radius in metres, or 'per-point' (default: the model's)"),
+    dist_factor: float | None = Form(None, gt=0, description="viewpoint distance multiplier (3 for outdoor scans)"),
+    sensor_origin: str | None = Form(None, description="JSON [x, y, z]: normals are oriented toward it (default origin)"),
+    state: ServiceState = Depends(get_state),
+    lm: LoadedModel = Depends(get_model),
+):
+    s = state.settings
+    if (keypoints is None) == (num_keypoints is None):
+        raise ApiError("bad_parameter", "give exactly one of keypoints or num_keypoints")
+    if num_keypoints is not None and num_keypoints > s.max_keypoints:
+        raise ApiError("too_many_keypoints", f"num_keypoints={num_keypoints}; this server accepts at most {s.max_keypoints}")
+    r = parse_radius(radius)
+    origin = parse_origin(sensor_origin)
+    data = await read_upload(cloud, "cloud")
+
+    def work(deadline):
+        timer = Timer()
+        pc, warnings = read_ply_upload(data, s.max_points)
+        timer.mark("parse")
+        kp = parse_keypoints("keypoints", keypoints, len(pc), s.max_keypoints)
+        if kp is None:
+            kp = sample_keypoints(len(pc), num_keypoints, seed)
+        pc = with_normals(pc, sensor_origin=origin)
+        timer.mark("normals")
+        stats = DescribeStats()
+        desc = describe(pc, kp, lm, radius=r, dist_factor=dist_factor, device=s.device, precision=s.precision,
+                        progress=False, stats=stats, deadline=deadline)
+        timing = timer.result(render=ms(stats.render_s), network=ms(stats.network_s))
+        return desc, kp, warnings + cloud_warnings(pc.points, "cloud"), timing
+
+    desc, kp, warnings, timing = await run_job(state, work)
+    state.metrics.keypoints.inc(len(kp))
+    sampled = keypoints is None
+    if wants_npy(request):
+        headers = {"X-MVDesc-Model": lm.model_id, "X-MVDesc-Count": str(len(kp)), "X-MVDesc-Dim": str(desc.shape[1]),
+                   "X-MVDesc-Timing-Ms": str(timing["total"])}
+        if sampled:
+            headers["X-MVDesc-Sample-Seed"] = str(seed)
+        return npy_response(desc, headers)
+    return DescribeResponse(
+        descriptors=desc.tolist(), keypoints=kp.tolist(), dim=int(desc.shape[1]), model=model_ref(lm),
+        seed=seed if sampled else None, warnings=warnings, timing_ms=timing,
+    )

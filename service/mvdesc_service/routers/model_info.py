@@ -1,0 +1,28 @@
+"""``GET /v1/model``: what the server is running."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Depends
+
+from mvdesc.checkpoint import LoadedModel
+
+from ..app import ServiceState, get_model, get_state
+from ..schemas import ModelInfo, ModelRef
+
+router = APIRouter(prefix="/v1", tags=["model"])
+
+
+def model_ref(lm: LoadedModel) -> ModelRef:
+    return ModelRef(id=lm.model_id, sha256=lm.sha256)
+
+
+@router.get("/model", operation_id="model_info", response_model=ModelInfo,
+            summary="Model config, learned viewpoints and checkpoint metadata")
+async def model_info(state: ServiceState = Depends(get_state), lm: LoadedModel = Depends(get_model)) -> ModelInfo:
+    r = lm.model.renderer
+    rho, phi, theta = (t.detach().cpu().tolist() for t in r.clamped_viewpoints())
+    return ModelInfo(
+        model=model_ref(lm), config=lm.model.cfg.to_dict(),
+        viewpoints={"rho": rho, "phi": phi, "theta": theta, "up": r.up.detach().cpu().tolist()},
+        meta=lm.meta, device=state.settings.device, precision=state.settings.precision,
+    )

@@ -1,0 +1,132 @@
+"""The SDK on its own: error mapping, retries with backoff, PLY encoding, no torch."""
+
+from __future__ import annotations
+
+import asyncio
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import httpx
+import numpy as np
+import open3d as o3d
+import pytest
+
+from mvdesc_client import (
+    AsyncClient,
+    Client,
+    ConnectionFailed,
+    InvalidInput,
+    Overloaded,
+    PayloadTooLarge,
+    Unauthorized,
+    array_to_ply,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+OK_DESCRIBE = {"descriptors": [[1.0, 0.0]], "keypoints": [4], "dim": 2, "model": {"id": "mvdesc-x", "sha256": "x"},
+               "seed": None, "warnings": [], "timing_ms": {"total": 1.0}}
+
+
+def err(status, code, headers=None):
+    return httpx.Response(status, json={"error": {"code": code, "message": "m"}}, headers=headers)
+
+
+def test_error_codes_map_to_typed_exceptions():
+    cases = [(422, "keypoint_out_of_range", InvalidInput), (415, "cloud_not_ply", InvalidInput),
+             (401, "unauthorized", Unauthorized), (413, "too_many_points", PayloadTooLarge)]
+    for status, code, cls in cases:
+        c = Client("http://x", transport=httpx.MockTransport(lambda r, s=status, k=code: err(s, k)), retries=0)
+        with pytest.raises(cls) as e:
+            c.describe(np.zeros((3, 3)), keypoints=[0])
+        assert e.value.code == code and e.value.status == status
+
+
+def test_retries_on_503_with_retry_after_then_succeeds(monkeypatch):
+    calls = []
+    sleeps = []
+    monkeypatch.setattr("mvdesc_client.client.time.sleep", sleeps.append)
+
+    def handler(request):
+        calls.append(request)
+        if len(calls) < 3:
+            return err(503, "overloaded", {"Retry-After": "2"})
+        return httpx.Response(200, json=OK_DESCRIBE)
+
+    c = Client("http://x", transport=httpx.MockTransport(handler), retries=3)
+    res = c.describe(np.zeros((5, 3)), keypoints=[4])
+    assert len(calls) == 3 and sleeps == [2.0, 2.0]
+    assert res.descriptors.dtype == np.float32 and res.keypoints.tolist() == [4]
+    form = calls[-1].content
+    assert b'name="keypoints"' in form and b"[4]" in form and b"end_header" in form
+
+
+def test_gives_up_after_retries_and_backs_off_on_connection_errors(monkeypatch):
+    sleeps = []
+    monkeypatch.setattr("mvdesc_client.client.time.sleep", sleeps.append)
+
+    def refuse(request):
+        raise httpx.ConnectError("refused")
+
+    c = Client("http://x", transport=httpx.MockTransport(refuse), retries=2, backoff=0.1)
+    with pytest.raises(ConnectionFailed):
+        c.health()
+    assert sleeps == [0.1, 0.2]
+    c = Client("http://x", transport=httpx.MockTransport(lambda r: err(503, "overloaded")), retries=1, backoff=0.1)
+    with pytest.raises(Overloaded):
+        c.health()
+    c = Client("http://x", transport=httpx.MockTransport(lambda r: err(422, "bad_parameter")), retries=5)
+    sleeps.clear()
+    with pytest.raises(InvalidInput):
+        c.describe(np.zeros((3, 3)), keypoints=[0])
+    assert sleeps == []  # 4xx answers are not retried
+
+
+def test_async_client_retries(monkeypatch):
+    calls = []
+
+    async def no_sleep(_):
+        return None
+
+    monkeypatch.setattr("mvdesc_client.client.asyncio.sleep", no_sleep)
+
+    def handler(request):
+        calls.append(request)
+        return err(503, "overloaded") if len(calls) == 1 else httpx.Response(200, json=OK_DESCRIBE)
+
+    async def go():
+        async with AsyncClient("http://x", transport=httpx.MockTransport(handler), api_key="k") as c:
+            return await c.describe(b"ply\n...", keypoints=[4])
+
+    res = asyncio.run(go())
+    assert len(calls) == 2 and calls[0].headers["authorization"] == "Bearer k"
+    assert res.model == "mvdesc-x"
+
+
+def test_array_to_ply_reads_back_with_open3d(tmp_path):
+    pts = np.random.default_rng(0).normal(size=(50, 3)).astype(np.float32)
+    nrm = np.tile([[0.0, 0.0, 1.0]], (50, 1))
+    (tmp_path / "a.ply").write_bytes(array_to_ply(pts, nrm))
+    pcd = o3d.io.read_point_cloud(str(tmp_path / "a.ply"))
+    np.testing.assert_allclose(np.asarray(pcd.points), pts, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(pcd.normals), nrm)
+    with pytest.raises(ValueError):
+        array_to_ply(np.zeros((3, 2)))
+    with pytest.raises(ValueError):
+        Client("http://x").describe(pts)  # neither keypoints nor num_keypoints
+
+
+def test_client_imports_without_torch_and_builds_alone(tmp_path):
+    code = ("import sys; sys.modules['torch'] = None; import mvdesc_client; "
+            "assert 'mvdesc' not in sys.modules; print('ok')")
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True).stdout.strip() == "ok"
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(tmp_path),
+                    str(ROOT / "client")], check=True, capture_output=True)
+    wheel = next(tmp_path.glob("mvdesc_client-*.whl"))
+    with zipfile.ZipFile(wheel) as z:
+        names = z.namelist()
+        meta = z.read(next(n for n in names if n.endswith("METADATA"))).decode()
+    assert "mvdesc_client/client.py" in names and not any(n.startswith("mvdesc/") for n in names)
+    requires = [ln for ln in meta.splitlines() if ln.startswith("Requires-Dist")]
+    assert requires and not any("torch" in r for r in requires), requires

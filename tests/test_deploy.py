@@ -1,0 +1,79 @@
+"""Deployment files: they parse, and their probes, ports and names match the app."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+import yaml
+
+from mvdesc.checkpoint import LoadedModel
+from mvdesc.config import ModelConfig
+from mvdesc.network import MVDescModel
+from mvdesc_service import Settings, create_app
+
+ROOT = Path(__file__).resolve().parents[1]
+K8S = ROOT / "deploy" / "k8s"
+
+
+@pytest.fixture(scope="module")
+def app_paths():
+    app = create_app(Settings(), model=LoadedModel(MVDescModel(ModelConfig()), "0" * 64))
+    return set(app.openapi()["paths"])
+
+
+def load_all(path: Path) -> list[dict]:
+    return [d for d in yaml.safe_load_all(path.read_text()) if d]
+
+
+def test_k8s_manifests(app_paths):
+    docs = {d["kind"]: d for f in sorted(K8S.glob("*.yaml")) for d in load_all(f)}
+    assert {"Deployment", "Service", "HorizontalPodAutoscaler"} <= set(docs)
+    dep, svc, hpa = docs["Deployment"], docs["Service"], docs["HorizontalPodAutoscaler"]
+    container = dep["spec"]["template"]["spec"]["containers"][0]
+    port = {p["name"]: p["containerPort"] for p in container["ports"]}["http"]
+    assert port == Settings().port == 8000
+    for probe in ("readinessProbe", "livenessProbe", "startupProbe"):
+        get = container[probe]["httpGet"]
+        assert get["path"] in app_paths and get["port"] in ("http", port), probe
+    assert container["readinessProbe"]["httpGet"]["path"] == "/readyz"
+    assert container["livenessProbe"]["httpGet"]["path"] == "/healthz"
+    assert container["resources"]["requests"]["cpu"] and container["resources"]["limits"]["memory"]
+    env = {e["name"] for e in container["env"]}
+    assert all(name.startswith("MVDESC_") for name in env)
+    settings_fields = {f"MVDESC_{k.upper()}" for k in Settings.model_fields}
+    assert env <= settings_fields, env - settings_fields
+    labels = dep["spec"]["template"]["metadata"]["labels"]
+    assert dep["spec"]["selector"]["matchLabels"].items() <= labels.items()
+    assert svc["spec"]["selector"].items() <= labels.items()
+    assert svc["spec"]["ports"][0]["targetPort"] in ("http", port)
+    ref = hpa["spec"]["scaleTargetRef"]
+    assert ref["kind"] == "Deployment" and ref["name"] == dep["metadata"]["name"]
+    assert dep["spec"]["template"]["spec"]["securityContext"]["runAsNonRoot"] is True
+    assert dep["spec"]["template"]["metadata"]["annotations"]["prometheus.io/path"] in app_paths
+
+
+def test_compose(app_paths):
+    compose = yaml.safe_load((ROOT / "deploy" / "docker-compose.yml").read_text())
+    svc = compose["services"]["mvdesc"]
+    assert svc["ports"] == ["8000:8000"]
+    assert (ROOT / "deploy" / svc["build"]["context"] / svc["build"]["dockerfile"]).is_file()
+    probe = " ".join(svc["healthcheck"]["test"])
+    assert re.search(r"http://127\.0\.0\.1:8000(/\w+)", probe).group(1) in app_paths
+    assert set(svc["environment"]) <= {f"MVDESC_{k.upper()}" for k in Settings.model_fields}
+
+
+@pytest.mark.parametrize("name", ["Dockerfile", "Dockerfile.cuda"])
+def test_dockerfiles(name, app_paths):
+    text = (ROOT / name).read_text()
+    assert re.search(r"^USER 10001$", text, re.M)  # non-root
+    assert re.search(r"^EXPOSE 8000$", text, re.M)
+    health = re.search(r"^HEALTHCHECK .*?(http://127\.0\.0\.1:8000(/\w+))", text, re.M | re.S)
+    assert health and health.group(2) in app_paths
+    assert "MVDESC_CHECKPOINT=/models/mvdesc.safetensors" in text
+    assert 'CMD ["mvdesc", "serve"]' in text
+    for src in re.findall(r"^COPY (?!--from)(\S+)", text, re.M):
+        assert (ROOT / src.rstrip("/")).exists(), src  # every copied path is in the repository
+    if name == "Dockerfile":
+        assert "download.pytorch.org/whl/cpu" in text  # the CPU build of torch

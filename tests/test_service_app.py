@@ -1,0 +1,207 @@
+"""Service unit tests through FastAPI's TestClient (a small random model: fast)."""
+
+from __future__ import annotations
+
+import io
+import json
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from mvdesc.checkpoint import load_checkpoint
+from mvdesc.cloud import estimate_normals
+from mvdesc.inference import describe
+from mvdesc_service import Settings, create_app
+from mvdesc_service.app import get_model
+from mvdesc_service.errors import STATUS, ApiError
+from plyfiles import ascii_ply, binary_ply, header, malformed_corpus
+
+
+@pytest.fixture(scope="module")
+def model(tiny_checkpoint):
+    return load_checkpoint(tiny_checkpoint)
+
+
+@pytest.fixture(scope="module")
+def points(scene):
+    return scene[::4].astype(np.float32)
+
+
+def make_client(model, **settings):
+    app = create_app(Settings(**settings), model=model)
+    return TestClient(app, raise_server_exceptions=False)
+
+
+@pytest.fixture(scope="module")
+def client(model):
+    with make_client(model, max_upload_mb=8, max_points=200_000, max_keypoints=64) as c:
+        yield c
+
+
+def post_describe(client, data: bytes, **form):
+    return client.post("/v1/describe", files={"cloud": ("c.ply", data)}, data={k: str(v) for k, v in form.items()})
+
+
+def test_health_ready_model_and_openapi(client):
+    assert client.get("/healthz").json() == {"status": "ok"}
+    assert client.get("/readyz").json() == {"status": "ready"}
+    info = client.get("/v1/model").json()
+    assert info["model"]["id"].startswith("mvdesc-") and len(info["viewpoints"]["rho"]) == 8
+    spec = client.get("/openapi.json").json()
+    ops = {op["operationId"] for path in spec["paths"].values() for op in path.values()}
+    assert ops == {"healthz", "readyz", "metrics", "model_info", "describe", "register"}
+
+
+def test_describe_matches_library(client, model, points):
+    kp = [0, 17, 256, 1000]
+    r = post_describe(client, binary_ply(points), keypoints=json.dumps(kp))
+    assert r.status_code == 200, r.text
+    body = r.json()
+    assert body["keypoints"] == kp and body["dim"] == 32 and body["seed"] is None
+    assert set(body["timing_ms"]) >= {"parse", "normals", "render", "network", "total"}
+    expect = describe(points, kp, model)  # same points, normals estimated the same way
+    np.testing.assert_allclose(np.array(body["descriptors"], dtype=np.float32), expect, atol=1e-5)
+    # ascii upload, file normals and the npy answer
+    r = post_describe(client, ascii_ply(points), keypoints=json.dumps(kp))  # 6 decimals: micrometre rounding
+    assert ((np.array(r.json()["descriptors"]) * expect).sum(1) > 0.99).all()
+    normals = estimate_normals(points)
+    r = client.post("/v1/describe", files={"cloud": ("c.ply", binary_ply(points, normals))},
+                    data={"keypoints": json.dumps(kp)}, headers={"Accept": "application/x-npy"})
+    assert r.headers["content-type"] == "application/x-npy" and r.headers["x-mvdesc-count"] == "4"
+    np.testing.assert_allclose(np.load(io.BytesIO(r.content)), expect, atol=1e-5)
+
+
+def test_describe_samples_keypoints_with_seed(client, points):
+    a = post_describe(client, binary_ply(points), num_keypoints=5, seed=3).json()
+    b = post_describe(client, binary_ply(points), num_keypoints=5, seed=3).json()
+    c = post_describe(client, binary_ply(points), num_keypoints=5, seed=4).json()
+    assert a["keypoints"] == b["keypoints"] != c["keypoints"] and a["seed"] == 3
+    expect = np.sort(np.random.default_rng(3).choice(len(points), 5, replace=False))
+    assert a["keypoints"] == expect.tolist()  # the documented sampling rule
+    assert a["descriptors"] == b["descriptors"]
+
+
+def test_register_returns_point_index_pairs(client, points):
+    r = client.post("/v1/register", files={"source": ("s.ply", binary_ply(points)), "target": ("t.ply", binary_ply(points))},
+                    data={"num_keypoints": "40", "seed": "5"})
+    assert r.status_code == 200, r.text
+    body = r.json()
+    t = np.array(body["transformation"])
+    assert t.shape == (4, 4) and body["seed"] == 5
+    assert body["num_correspondences"] == len(body["correspondences"])
+    src = set(body["source_keypoints"])
+    tgt = set(body["target_keypoints"])
+    assert all(s in src and t_ in tgt for s, t_ in body["correspondences"])
+    assert all(0 <= i < body["num_correspondences"] for i in body["inliers"])
+    assert body["ransac"]["max_iterations"] == 50_000
+
+
+@pytest.mark.parametrize("case", list(malformed_corpus(np.zeros((100, 3), np.float32))))
+def test_malformed_corpus_gets_documented_4xx(client, points, case):
+    data, status, code = malformed_corpus(points)[case]
+    r = post_describe(client, data, keypoints="[0]")
+    assert r.status_code == status, (case, r.text)
+    assert r.json() == {"error": {"code": code, "message": r.json()["error"]["message"]}}
+    assert STATUS[code] == status
+
+
+@pytest.mark.parametrize("form,status,code", [
+    ({"keypoints": "[0, 99999]"}, 422, "keypoint_out_of_range"),
+    ({"keypoints": "[-1]"}, 422, "keypoint_out_of_range"),
+    ({"keypoints": "[3, 3]"}, 422, "keypoint_duplicate"),
+    ({"keypoints": "[1.5]"}, 422, "keypoints_invalid"),
+    ({"keypoints": "[true]"}, 422, "keypoints_invalid"),
+    ({"keypoints": "{\"a\": 1}"}, 422, "keypoints_invalid"),
+    ({"keypoints": "[]"}, 422, "keypoints_invalid"),
+    ({"keypoints": "[0, 1"}, 400, "invalid_json"),
+    ({"keypoints": json.dumps(list(range(65)))}, 413, "too_many_keypoints"),
+    ({"num_keypoints": "65"}, 413, "too_many_keypoints"),
+    ({"num_keypoints": "0"}, 422, "invalid_request"),
+    ({}, 422, "bad_parameter"),
+    ({"keypoints": "[0]", "num_keypoints": "3"}, 422, "bad_parameter"),
+    ({"keypoints": "[0]", "radius": "-1"}, 422, "bad_parameter"),
+    ({"keypoints": "[0]", "radius": "big"}, 422, "bad_parameter"),
+    ({"keypoints": "[0]", "dist_factor": "-3"}, 422, "invalid_request"),
+    ({"keypoints": "[0]", "dist_factor": "inf"}, 422, None),
+    ({"keypoints": "[0]", "sensor_origin": "[0, 0]"}, 422, "bad_parameter"),
+    ({"keypoints": "[0]", "sensor_origin": "[0, 0, NaN]"}, 422, "bad_parameter"),
+    ({"keypoints": "[0]", "seed": "-1"}, 422, "invalid_request"),
+])
+def test_bad_fields(client, points, form, status, code):
+    r = client.post("/v1/describe", files={"cloud": ("c.ply", binary_ply(points))}, data=form)
+    assert r.status_code == status, r.text
+    if code:
+        assert r.json()["error"]["code"] == code
+
+
+def test_request_level_errors(client, model, points):
+    r = client.post("/v1/describe", json={"cloud": "x"})
+    assert r.status_code == 415 and r.json()["error"]["code"] == "unsupported_media_type"
+    r = client.post("/v1/describe", data={"keypoints": "[0]"}, files={"other": ("x", b"1")})
+    assert r.status_code == 422 and r.json()["error"]["code"] == "invalid_request"
+    assert client.get("/nope").json()["error"]["code"] == "not_found"
+    r = client.put("/v1/describe")
+    assert r.status_code == 405 and r.json()["error"]["code"] == "method_not_allowed"
+    r = client.post("/v1/register", files={"source": ("s.ply", binary_ply(points)), "target": ("t.ply", b"junk")},
+                    data={"num_keypoints": "4"})
+    assert r.status_code == 415 and r.json()["error"]["code"] == "cloud_not_ply"
+    r = client.post("/v1/register", files={"source": ("s.ply", binary_ply(points)), "target": ("t.ply", binary_ply(points))},
+                    data={"source_keypoints": "[0, 1, 2]", "target_keypoints": "[5, 5]"})
+    assert r.status_code == 422 and r.json()["error"]["code"] == "keypoint_duplicate"
+    assert "target_keypoints" in r.json()["error"]["message"]
+
+
+def test_upload_size_limit(model, points):
+    with make_client(model, max_upload_mb=0.01) as c:
+        r = post_describe(c, binary_ply(points), keypoints="[0]")
+        assert r.status_code == 413 and r.json()["error"]["code"] == "payload_too_large"
+
+        def chunks():  # no Content-Length: the limit is enforced while reading
+            yield b"--b\r\nContent-Disposition: form-data; name=\"cloud\"; filename=\"c.ply\"\r\n\r\n"
+            for _ in range(20):
+                yield b"x" * 4096
+
+        r = c.post("/v1/describe", content=chunks(), headers={"content-type": "multipart/form-data; boundary=b"})
+        assert r.status_code == 413 and r.json()["error"]["code"] == "payload_too_large"
+
+
+def test_api_keys(model, points):
+    with make_client(model, api_keys="k1, k2") as c:
+        assert c.get("/healthz").status_code == 200 and c.get("/readyz").status_code == 200
+        r = c.get("/v1/model")
+        assert r.status_code == 401 and r.json()["error"]["code"] == "unauthorized"
+        assert c.get("/v1/model", headers={"Authorization": "Bearer nope"}).status_code == 401
+        assert c.get("/v1/model", headers={"Authorization": "Bearer k2"}).status_code == 200
+        assert c.get("/v1/model", headers={"X-API-Key": "k1"}).status_code == 200
+        r = c.post("/v1/describe", files={"cloud": ("c.ply", binary_ply(points))}, data={"keypoints": "[0]"})
+        assert r.status_code == 401
+
+
+def test_metrics_count_requests_keypoints_and_errors(client, points):
+    post_describe(client, binary_ply(points), keypoints="[0, 1]")
+    post_describe(client, b"junk", keypoints="[0]")
+    text = client.get("/metrics").text
+    assert 'mvdesc_requests_total{method="POST",route="/v1/describe",status="200"}' in text
+    assert 'mvdesc_errors_total{code="cloud_not_ply"}' in text
+    assert "mvdesc_keypoints_described_total" in text and "mvdesc_request_duration_seconds_bucket" in text
+    assert "mvdesc_model_loaded 1.0" in text
+
+
+def test_not_ready_without_model(model):
+    def no_model():
+        raise ApiError("not_ready", "the model is not loaded yet")
+
+    app = create_app(Settings(), model=model)
+    app.dependency_overrides[get_model] = no_model
+    with TestClient(app) as c:
+        r = c.get("/v1/model")
+        assert r.status_code == 503 and r.json()["error"]["code"] == "not_ready"
+
+
+def test_warnings_for_unused_properties_and_millimetres(client, points):
+    data = header(len(points), props=("x", "y", "z", "intensity")) + np.hstack(
+        [points * 1000, np.ones((len(points), 1))]).astype("<f4").tobytes()
+    body = post_describe(client, data, keypoints="[0]").json()
+    assert any("intensity" in w for w in body["warnings"])
+    assert any("millimetres" in w for w in body["warnings"])
