@@ -20,7 +20,6 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from common import print_table, write_json  # noqa: E402
-
 from mvdesc_client import Client  # noqa: E402
 from mvdesc_service.testing import running_server  # noqa: E402
 

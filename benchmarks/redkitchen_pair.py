@@ -14,11 +14,8 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).parent))
 from common import print_table, write_json  # noqa: E402
-
 from mvdesc.baselines import fpfh  # noqa: E402
 from mvdesc.checkpoint import load_model  # noqa: E402
 from mvdesc.cloud import read_cloud, read_keypoints, with_normals  # noqa: E402

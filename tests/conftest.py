@@ -64,6 +64,26 @@ def synthetic_scene(seed: int = 0, spacing: float = 0.01) -> np.ndarray:
     return pts.astype(np.float32)
 
 
+def redkitchen_counterparts(count: int, max_dist: float = 0.01):
+    """The first ``count`` keypoints of redkitchen fragment 0 that have a point of fragment 1
+    within ``max_dist`` of their true position, and those points: (kp0, kp1, T) with gt.log's
+    ``p_0 = T p_1``."""
+    from scipy.spatial import cKDTree
+
+    from mvdesc.cloud import read_cloud, read_keypoints
+    from mvdesc.threedmatch import read_gt_log
+
+    need(FRAGMENTS / "cloud_bin_0.ply", FRAGMENTS / "cloud_bin_1.ply", FRAGMENTS / "gt.log")
+    truth = read_gt_log(FRAGMENTS / "gt.log")[(0, 1)]
+    p0 = read_cloud(FRAGMENTS / "cloud_bin_0.ply").points
+    p1 = read_cloud(FRAGMENTS / "cloud_bin_1.ply").points
+    kp0 = read_keypoints(FRAGMENTS / "cloud_bin_0.keypoints.txt")
+    inv = np.linalg.inv(truth)
+    dist, nn = cKDTree(p1).query(p0[kp0] @ inv[:3, :3].T + inv[:3, 3])
+    ok = dist < max_dist
+    return kp0[ok][:count], nn[ok][:count], truth
+
+
 @pytest.fixture(scope="session")
 def scene() -> np.ndarray:
     return synthetic_scene()

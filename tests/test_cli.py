@@ -10,10 +10,9 @@ import sys
 import numpy as np
 import open3d as o3d
 import pytest
-from scipy.spatial import cKDTree
 from typer.testing import CliRunner
 
-from conftest import FRAGMENTS, WEIGHTS, need
+from conftest import FRAGMENTS, WEIGHTS, need, redkitchen_counterparts
 from mvdesc.cli import app
 from mvdesc.registration import rotation_error_deg, translation_error
 from mvdesc.threedmatch import read_gt_log
@@ -90,17 +89,9 @@ def test_register_json_contract(tmp_path, scene_ply, tiny_checkpoint):
 
 def real_pair_keypoints(tmp_path, count=64):
     """Keypoint files for the redkitchen pair: fragment-0 keypoints and their counterparts."""
-    from mvdesc.cloud import read_cloud, read_keypoints
-
-    truth = read_gt_log(FRAGMENTS / "gt.log")[(0, 1)]
-    p0 = read_cloud(FRAGMENTS / "cloud_bin_0.ply").points
-    p1 = read_cloud(FRAGMENTS / "cloud_bin_1.ply").points
-    kp0 = read_keypoints(FRAGMENTS / "cloud_bin_0.keypoints.txt")
-    inv = np.linalg.inv(truth)
-    dist, nn = cKDTree(p1).query(p0[kp0] @ inv[:3, :3].T + inv[:3, 3])
-    ok = dist < 0.01
-    np.savetxt(tmp_path / "k0.txt", kp0[ok][:count], fmt="%d")
-    np.save(tmp_path / "k1.npy", nn[ok][:count])
+    kp0, kp1, truth = redkitchen_counterparts(count)
+    np.savetxt(tmp_path / "k0.txt", kp0, fmt="%d")
+    np.save(tmp_path / "k1.npy", kp1)
     return truth
 
 

@@ -7,9 +7,8 @@ import json
 import numpy as np
 import pytest
 import torch
-from scipy.spatial import cKDTree
 
-from conftest import FRAGMENTS, GOLDEN, WEIGHTS, need
+from conftest import FRAGMENTS, GOLDEN, need, redkitchen_counterparts
 from mvdesc.cloud import PointCloud, read_cloud, read_keypoints, with_normals
 from mvdesc.inference import describe
 from mvdesc.registration import RansacOptions, mutual_matches, register, residuals, rotation_error_deg, translation_error
@@ -73,12 +72,8 @@ def test_reduced_real_pair_matches_and_registers(published_model, fragments):
     """CI version: 64 keypoints of fragment 0 and their counterparts in fragment 1 (nearest
     point to T^-1 p within 1 cm). Measured: 32 mutual matches, 21 correct (IR 0.66),
     registration 0.4 deg / 1.1 cm. Thresholds leave room for float noise, not for a bug."""
-    clouds, keypoints, truth = fragments
-    inv = np.linalg.inv(truth)
-    p0 = clouds[0].points[keypoints[0]]
-    dist, nn = cKDTree(clouds[1].points).query(p0 @ inv[:3, :3].T + inv[:3, 3])
-    ok = dist < 0.01
-    kp0, kp1 = keypoints[0][ok][:64], nn[ok][:64]
+    clouds, _, truth = fragments
+    kp0, kp1, _ = redkitchen_counterparts(64)
     d0 = describe(clouds[0], kp0, published_model)
     d1 = describe(clouds[1], kp1, published_model)
     corr = mutual_matches(d1, d0)  # source = fragment 1, target = fragment 0

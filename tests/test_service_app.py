@@ -205,3 +205,10 @@ def test_warnings_for_unused_properties_and_millimetres(client, points):
     body = post_describe(client, data, keypoints="[0]").json()
     assert any("intensity" in w for w in body["warnings"])
     assert any("millimetres" in w for w in body["warnings"])
+
+
+def test_per_request_time_limit_gives_504(model, points):
+    with make_client(model, request_timeout_s=0.001) as c:
+        r = post_describe(c, binary_ply(points), num_keypoints=40)
+        assert r.status_code == 504 and r.json()["error"]["code"] == "timeout"
+        assert c.get("/healthz").status_code == 200

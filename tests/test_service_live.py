@@ -9,17 +9,16 @@ from concurrent.futures import ThreadPoolExecutor
 import httpx
 import numpy as np
 import pytest
-from scipy.spatial import cKDTree
 
-from conftest import FRAGMENTS, WEIGHTS, need
+from conftest import FRAGMENTS, WEIGHTS, need, redkitchen_counterparts
 from mvdesc.checkpoint import load_checkpoint, load_model
 from mvdesc.cloud import read_cloud, read_keypoints, with_normals
 from mvdesc.inference import describe
 from mvdesc.registration import rotation_error_deg, translation_error
 from mvdesc.threedmatch import read_gt_log
 from mvdesc_client import AsyncClient, Client, InvalidInput, Overloaded
-from plyfiles import binary_ply, malformed_corpus
 from mvdesc_service.testing import running_server
+from plyfiles import binary_ply, malformed_corpus
 
 
 @pytest.fixture(scope="module")
@@ -124,19 +123,8 @@ def published_server():
         yield url
 
 
-def corresponding_keypoints(count: int):
-    truth = read_gt_log(FRAGMENTS / "gt.log")[(0, 1)]
-    p0 = read_cloud(FRAGMENTS / "cloud_bin_0.ply").points
-    p1 = read_cloud(FRAGMENTS / "cloud_bin_1.ply").points
-    kp0 = read_keypoints(FRAGMENTS / "cloud_bin_0.keypoints.txt")
-    inv = np.linalg.inv(truth)
-    dist, nn = cKDTree(p1).query(p0[kp0] @ inv[:3, :3].T + inv[:3, 3])
-    ok = dist < 0.01
-    return kp0[ok][:count], nn[ok][:count], truth
-
-
 def test_published_describe_and_register_over_http(published_server):
-    kp0, kp1, truth = corresponding_keypoints(64)
+    kp0, kp1, truth = redkitchen_counterparts(64)
     with Client(published_server) as c:
         res = c.describe(FRAGMENTS / "cloud_bin_0.ply", keypoints=kp0[:4])
         lib = describe(with_normals(read_cloud(FRAGMENTS / "cloud_bin_0.ply")), kp0[:4], load_model(WEIGHTS))
@@ -150,8 +138,12 @@ def test_published_describe_and_register_over_http(published_server):
 
 @pytest.mark.slow
 def test_published_register_500_file_keypoints_over_http(published_server):
-    """Benchmark-style: the first 500 keypoints of each fragment's keypoint file."""
-    kps = [read_keypoints(FRAGMENTS / f"cloud_bin_{i}.keypoints.txt")[:500] for i in (0, 1)]
+    """Benchmark-style: the first 500 keypoints of each fragment's keypoint file (the service
+    refuses duplicate indices, and the file repeats a few: each is sent once)."""
+    kps = []
+    for i in (0, 1):
+        kp = read_keypoints(FRAGMENTS / f"cloud_bin_{i}.keypoints.txt")[:500]
+        kps.append(kp[np.sort(np.unique(kp, return_index=True)[1])])
     truth = read_gt_log(FRAGMENTS / "gt.log")[(0, 1)]
     with Client(published_server) as c:
         reg = c.register(FRAGMENTS / "cloud_bin_1.ply", FRAGMENTS / "cloud_bin_0.ply",

@@ -206,6 +206,76 @@ def info(checkpoint: Optional[Path] = typer.Option(None, "--checkpoint")) -> Non
     }, indent=2))
 
 
+class Benchmark(str, Enum):
+    threedmatch = "3DMatch"
+    threedlomatch = "3DLoMatch"
+    eth = "ETH"
+    custom = "custom"
+
+
+class Baseline(str, Enum):
+    fpfh = "fpfh"
+    lmvcnn = "lmvcnn"
+
+
+@app.command("eval")
+def evaluate_cmd(
+    root: Path = typer.Argument(..., help="Folder of scenes (or one scene) with cloud_bin_<k>.ply and gt.log."),
+    checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", help="Model to evaluate (default $MVDESC_CHECKPOINT)."),
+    benchmark: Benchmark = typer.Option(Benchmark.custom, "--benchmark", help="Sets radius / distance factor (ETH: 0.1 m, x3)."),
+    keypoints: Optional[int] = typer.Option(None, "--keypoints", min=1, help="First N of each keypoint file, or N sampled (default 5000)."),
+    rotated: bool = typer.Option(False, "--rotated", help="Rotated variant: every fragment gets its own random rotation."),
+    sparse: Optional[float] = typer.Option(None, "--sparse", help="Sparse variant: keep this share (0.5 or 0.25) of the non-keypoints."),
+    baseline: list[Baseline] = typer.Option([], "--baseline", help="Also evaluate fpfh and/or lmvcnn on the same keypoints."),
+    out: Path = typer.Option(Path("out/eval"), "--out", help="Results, tables, plots and the descriptor cache."),
+    ransac_iterations: int = typer.Option(50_000, "--ransac-iterations", min=1, help="Paper: 55000 (tau2=0.05) / 860 (0.2)."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Seed of RANSAC, keypoint sampling and the variants."),
+    gt_root: Optional[Path] = typer.Option(None, "--gt-root", help="Where gt.log/gt.info live when not beside the fragments."),
+    scenes: Optional[str] = typer.Option(None, "--scenes", help="Comma-separated scene names (default: all)."),
+    precision: Precision = typer.Option(Precision.fp32, "--precision"),
+    device: Device = typer.Option(Device.cpu, "--device"),
+    no_plots: bool = typer.Option(False, "--no-plots"),
+) -> None:
+    """Evaluate descriptors on the 3DMatch protocol: FMR, inlier ratio, registration recall, timing."""
+    from .evaluation import PROFILES, EvalConfig, FPFHDescriber, MVDescDescriber, Variant, evaluate, lmvcnn_describer
+    from .evaluation.plots import make_plots
+    from .evaluation.report import markdown
+
+    if rotated and sparse is not None:
+        _fail("choose one variant: --rotated or --sparse")
+    if sparse is not None and not 0 < sparse < 1:
+        _fail("--sparse takes a share in (0, 1), e.g. 0.5 or 0.25")
+    variant = Variant("rotated", seed=seed) if rotated else Variant("sparse", keep=sparse, seed=seed) if sparse else Variant()
+    profile = PROFILES[benchmark.value]
+    describers = []
+    lm = None
+    if checkpoint is not None or os.environ.get(CHECKPOINT_ENV) or Baseline.lmvcnn in baseline:
+        lm = _load(checkpoint, device.value)
+        describers.append(MVDescDescriber(lm, radius=profile.radius, dist_factor=profile.dist_factor,
+                                          precision=precision.value, device=device.value))
+    if Baseline.lmvcnn in baseline:
+        describers.append(lmvcnn_describer(lm, radius=profile.radius, dist_factor=profile.dist_factor,
+                                           precision=precision.value, device=device.value))
+    if Baseline.fpfh in baseline:
+        describers.append(FPFHDescriber(voxel=profile.fpfh_voxel, radius=profile.fpfh_radius))
+    if not describers:
+        _fail("nothing to evaluate: give --checkpoint and/or --baseline fpfh")
+    cfg = EvalConfig(benchmark=benchmark.value, keypoints=keypoints, variant=variant, ransac_iterations=ransac_iterations,
+                     ransac_seed=seed, keypoint_seed=seed, gt_root=str(gt_root) if gt_root else None,
+                     scenes=scenes.split(",") if scenes else None)
+    try:
+        results = evaluate(root, describers, cfg, out)
+    except FileNotFoundError as exc:
+        _fail(str(exc))
+    table = markdown(results)
+    (out / "results.md").write_text(table)
+    if not no_plots:
+        for p in make_plots(results, root, describers, cfg, out):
+            typer.echo(f"wrote {p}", err=True)
+    typer.echo(table)
+    typer.echo(f"wrote {out / 'results.json'} and {out / 'results.md'}", err=True)
+
+
 @app.command()
 def serve(
     host: Optional[str] = typer.Option(None, "--host", help="Bind address (default $MVDESC_HOST or 127.0.0.1)."),

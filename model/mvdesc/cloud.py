@@ -6,7 +6,6 @@ the normal's side). Keypoints are 0-based indices into the cloud's points.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Union

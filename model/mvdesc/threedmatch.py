@@ -2,7 +2,7 @@
 
 ``gt.log``: blocks of a header ``i j n`` and a 4x4 matrix T with ``p_i = T p_j`` (T moves
 fragment j into fragment i's frame). ``gt.info``: the same headers, each with a 6x6
-information matrix.
+information matrix. ``gt_overlap.log``: lines ``i,j,overlap``.
 """
 
 from __future__ import annotations
@@ -40,10 +40,29 @@ def read_gt_info(path: str | Path) -> dict[tuple[int, int], np.ndarray]:
     return _read_blocks(path, 6)
 
 
+def _write_blocks(path: str | Path, blocks: dict[tuple[int, int], np.ndarray], num_fragments: int) -> None:
+    with open(path, "w") as f:
+        for (i, j), mat in sorted(blocks.items()):
+            f.write(f"{i}\t{j}\t{num_fragments}\n")
+            for row in np.asarray(mat, dtype=np.float64):
+                f.write("\t".join(f"{v:.10e}" for v in row) + "\n")
+
+
 def write_gt_log(path: str | Path, transforms: dict[tuple[int, int], np.ndarray], num_fragments: int) -> None:
     """Write ``{(i, j): T}`` in the ``gt.log`` layout."""
-    with open(path, "w") as f:
-        for (i, j), t in sorted(transforms.items()):
-            f.write(f"{i}\t{j}\t{num_fragments}\n")
-            for row in np.asarray(t, dtype=np.float64):
-                f.write("\t".join(f"{v:.10e}" for v in row) + "\n")
+    _write_blocks(path, transforms, num_fragments)
+
+
+def write_gt_info(path: str | Path, infos: dict[tuple[int, int], np.ndarray], num_fragments: int) -> None:
+    """Write ``{(i, j): 6x6}`` in the ``gt.info`` layout."""
+    _write_blocks(path, infos, num_fragments)
+
+
+def read_gt_overlap(path: str | Path) -> dict[tuple[int, int], float]:
+    """``{(i, j): overlap}`` from ``gt_overlap.log`` (``i,j,overlap`` per line)."""
+    out = {}
+    for line in Path(path).read_text().splitlines():
+        parts = line.replace(",", " ").split()
+        if len(parts) >= 3:
+            out[(int(parts[0]), int(parts[1]))] = float(parts[2])
+    return out

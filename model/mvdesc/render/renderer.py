@@ -14,7 +14,6 @@ from .rasterize import rasterize
 from .soft import SoftSettings, soft_rasterize, soft_vjp
 from .viewpoints import initial_viewpoints
 
-
 FORWARD_ELEMENTS = 4_000_000  # images x points projected per step of the forward pass
 
 

@@ -7,8 +7,8 @@ from dataclasses import asdict
 from fastapi import APIRouter, Depends, File, Form, UploadFile
 
 from mvdesc.checkpoint import LoadedModel
-from mvdesc.pipeline import register_clouds
 from mvdesc.inference import DescribeStats
+from mvdesc.pipeline import register_clouds
 from mvdesc.registration import IcpOptions, RansacOptions
 
 from ..app import ServiceState, get_model, get_state

@@ -1,0 +1,9 @@
+"""Evaluation on the 3DMatch protocol (and ETH / custom data in the same layout)."""
+
+from .layout import PROFILES, Profile, Scene, find_scenes
+from .methods import FPFHDescriber, MVDescDescriber, lmvcnn_describer
+from .runner import EvalConfig, evaluate
+from .variants import Variant
+
+__all__ = ["EvalConfig", "FPFHDescriber", "MVDescDescriber", "PROFILES", "Profile", "Scene", "Variant", "evaluate",
+           "find_scenes", "lmvcnn_describer"]

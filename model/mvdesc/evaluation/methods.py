@@ -1,0 +1,87 @@
+"""Descriptors under evaluation, behind one small interface (``Describer``).
+
+* :class:`MVDescDescriber` -- a checkpoint through :func:`mvdesc.inference.describe`.
+* :func:`lmvcnn_describer` -- the LMVCNN rule through the core's configuration: 3 k-medoid
+  hemisphere directions x 3 distances (9 views) and max pooling, with the CNN and embedding
+  weights of the given checkpoint (an untrained rule swap, not a retrained LMVCNN).
+* :class:`FPFHDescriber` -- Open3D FPFH on the same keypoints.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from typing import Protocol
+
+import numpy as np
+
+from ..baselines import fpfh
+from ..checkpoint import LoadedModel, state_sha256
+from ..cloud import PointCloud
+from ..inference import DescribeStats, describe
+from ..network import MVDescModel
+
+
+class Describer(Protocol):
+    name: str  # shown in tables
+    key: str  # names the descriptor cache: changes whenever the output would
+
+    def describe(self, cloud: PointCloud, keypoints: np.ndarray, stats: DescribeStats) -> np.ndarray: ...
+
+
+@dataclass
+class MVDescDescriber:
+    model: LoadedModel
+    radius: float | str | None = None
+    dist_factor: float | None = None
+    precision: str = "fp32"
+    device: str = "cpu"
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        self.name = self.name or f"mvdesc ({self.model.model_id})"
+
+    @property
+    def key(self) -> str:
+        return f"{self.model.model_id}-{self.precision}-r{self.radius}-d{self.dist_factor}"
+
+    def describe(self, cloud, keypoints, stats):
+        return describe(cloud, keypoints, self.model, radius=self.radius, dist_factor=self.dist_factor,
+                        precision=self.precision, device=self.device, progress=len(keypoints) >= 1000, stats=stats)
+
+
+def lmvcnn_describer(source: LoadedModel, **kwargs) -> MVDescDescriber:
+    """LMVCNN's viewpoint rule and max pooling with ``source``'s CNN and embedding weights."""
+    cfg = source.model.cfg
+    cfg = replace(cfg, render=replace(cfg.render, viewpoints="clustered", num_views=9),
+                  net=replace(cfg.net, fusion="max"))
+    model = MVDescModel(cfg)
+    state = source.model.state_dict()
+    missing, unexpected = model.load_state_dict(
+        {k: v for k, v in state.items() if k.startswith(("cnn.", "embed."))}, strict=False)
+    if unexpected or any(not k.startswith("renderer.") for k in missing):
+        raise ValueError(f"cannot build the LMVCNN rule from this checkpoint (missing {missing}, unexpected {unexpected})")
+    model.eval()
+    sd = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    loaded = LoadedModel(model, state_sha256(sd), {"source": f"LMVCNN rule with {source.model_id}'s CNN/embedding"})
+    return MVDescDescriber(loaded, name=f"LMVCNN rule ({source.model_id} CNN)", **kwargs)
+
+
+@dataclass
+class FPFHDescriber:
+    voxel: float = 0.025
+    radius: float = 0.125
+    max_nn: int = 100
+    name: str = "FPFH (Open3D)"
+
+    @property
+    def key(self) -> str:
+        return f"fpfh-v{self.voxel:g}-r{self.radius:g}-n{self.max_nn}"
+
+    def describe(self, cloud, keypoints, stats):
+        t = time.perf_counter()
+        out = fpfh(cloud, keypoints, voxel=self.voxel, radius=self.radius, max_nn=self.max_nn)
+        stats.network_s += time.perf_counter() - t
+        stats.keypoints = len(keypoints)
+        return out
+

@@ -1,0 +1,187 @@
+"""The evaluation loop: descriptors per fragment (cached, resumable), then metrics per pair,
+per scene and on average, for every method on the same keypoints.
+
+Registration uses the one registration path (:func:`mvdesc.registration.register`: mutual
+matches + Open3D RANSAC on the keypoints) with source = fragment j, target = fragment i.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..cloud import read_cloud, with_normals
+from ..inference import DescribeStats
+from ..registration import RansacOptions, mutual_matches, register
+from . import metrics as M
+from .layout import Scene, find_scenes, resolve_keypoints
+from .methods import Describer
+from .variants import Variant
+
+
+@dataclass
+class EvalConfig:
+    benchmark: str = "custom"
+    keypoints: int | None = None  # first N of a keypoint file, or N sampled (default 5000)
+    variant: Variant = field(default_factory=Variant)
+    ransac_iterations: int = 50_000
+    ransac_seed: int = 0
+    keypoint_seed: int = 0
+    tau1: float = M.TAU1
+    gt_root: str | None = None
+    scenes: list[str] | None = None
+
+
+@dataclass
+class FragmentResult:
+    keypoints: np.ndarray  # indices into the original fragment
+    coords: np.ndarray  # (K, 3) keypoint coordinates in the variant frame
+    descriptors: np.ndarray
+    rotation: np.ndarray  # variant rotation (4x4)
+    timing: dict
+
+
+def log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _fragment(describer: Describer, scene: Scene, k: int, cfg: EvalConfig, out: Path) -> FragmentResult:
+    """Descriptors of one fragment, from the cache when it holds this exact computation."""
+    cache = out / "cache" / describer.key / cfg.variant.key / scene.name / f"cloud_bin_{k}.npz"
+    path = scene.fragments[k]
+    if cache.is_file():
+        z = np.load(cache, allow_pickle=False)
+        meta = json.loads(str(z["meta"]))
+        if (meta.get("fragment") == str(path) and meta.get("keypoints_requested") == cfg.keypoints
+                and meta.get("keypoint_seed") == cfg.keypoint_seed):
+            return FragmentResult(z["keypoints"], z["coords"], z["descriptors"], z["rotation"], meta["timing"])
+    t0 = time.perf_counter()
+    cloud = read_cloud(path)
+    kp, kp_source = resolve_keypoints(path, len(cloud), cfg.keypoints, cfg.keypoint_seed,
+                                      out / "keypoints" / scene.name / f"cloud_bin_{k}.keypts.npy")
+    vcloud, vkp, rot = cfg.variant.apply(scene.name, k, cloud, kp)
+    vcloud = with_normals(vcloud)
+    stats = DescribeStats()
+    stats.prepare_s = time.perf_counter() - t0  # reading, variant, normals
+    desc = describer.describe(vcloud, vkp, stats)
+    timing = {"prepare_s": stats.prepare_s, "render_s": stats.render_s, "network_s": stats.network_s,
+              "keypoints": int(len(kp))}
+    res = FragmentResult(kp, vcloud.points[vkp].astype(np.float64), desc.astype(np.float32), rot, timing)
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    meta = {"fragment": str(path), "keypoints_requested": cfg.keypoints, "keypoint_seed": cfg.keypoint_seed,
+            "keypoint_source": kp_source,
+            "describer": describer.name, "variant": cfg.variant.key, "timing": timing}
+    tmp = cache.with_suffix(".tmp.npz")
+    np.savez(tmp, keypoints=res.keypoints, coords=res.coords, descriptors=res.descriptors, rotation=rot,
+             meta=np.array(json.dumps(meta)))
+    tmp.replace(cache)  # atomic: an interrupted run never leaves a half-written cache entry
+    return res
+
+
+def _pair(scene: Scene, i: int, j: int, fi: FragmentResult, fj: FragmentResult, cfg: EvalConfig) -> dict:
+    truth = scene.gt[(i, j)]
+    # the same transform between the variant frames: T' = R_i T R_j^-1
+    truth_v = fi.rotation @ truth @ np.linalg.inv(fj.rotation)
+    matches = mutual_matches(fj.descriptors, fi.descriptors)  # source = j, target = i
+    inl = M.match_inliers(fj.coords, fi.coords, matches, truth_v, cfg.tau1)
+    opts = RansacOptions(max_iterations=cfg.ransac_iterations, seed=cfg.ransac_seed)
+    reg = register(fj.coords, fi.coords, fj.descriptors, fi.descriptors, opts)
+    estimate = np.linalg.inv(fi.rotation) @ reg.transformation @ fj.rotation  # back to the original frames
+    ok, rule, value = M.registration_success(estimate, truth, scene.info.get((i, j)))
+    return {
+        "scene": scene.name, "i": i, "j": j, "matches": int(len(matches)), "correct": int(inl.sum()),
+        "inlier_ratio": M.inlier_ratio(inl), "registration_pair": M.is_registration_pair(i, j),
+        "success": bool(ok), "success_rule": rule, "error_value": value,
+        "rotation_error_deg": M.rotation_error_deg(estimate, truth),
+        "translation_error_m": M.translation_error(estimate, truth), "estimate": estimate.tolist(),
+    }
+
+
+def _summary(pairs: list[dict]) -> dict:
+    ratios = [p["inlier_ratio"] for p in pairs]
+    reg_pairs = [p for p in pairs if p["registration_pair"] and p["success_rule"] == "gt.info"]
+    return {
+        "pairs": len(pairs),
+        "fmr_0.05": M.feature_match_recall(ratios, 0.05),
+        "fmr_0.2": M.feature_match_recall(ratios, 0.2),
+        "inlier_ratio": float(np.mean(ratios)) if ratios else float("nan"),
+        "correct": float(np.mean([p["correct"] for p in pairs])) if pairs else float("nan"),
+        "matches": float(np.mean([p["matches"] for p in pairs])) if pairs else float("nan"),
+        "registration_recall": float(np.mean([p["success"] for p in reg_pairs])) if reg_pairs else None,
+        "registration_pairs": len(reg_pairs),
+        "success_all_pairs": float(np.mean([p["success"] for p in pairs])) if pairs else float("nan"),
+        "success_rules": sorted({p["success_rule"] for p in pairs}),
+        "curve": M.recall_curve(ratios),
+    }
+
+
+def _mean_over_scenes(per_scene: dict[str, dict]) -> dict:
+    keys = ("fmr_0.05", "fmr_0.2", "inlier_ratio", "correct", "matches", "success_all_pairs")
+    out = {k: float(np.nanmean([s[k] for s in per_scene.values()])) for k in keys}
+    rr = [s["registration_recall"] for s in per_scene.values() if s["registration_recall"] is not None]
+    out["registration_recall"] = float(np.mean(rr)) if rr else None
+    out["registration_pairs"] = int(sum(s["registration_pairs"] for s in per_scene.values()))
+    out["pairs"] = int(sum(s["pairs"] for s in per_scene.values()))
+    out["curve"] = [float(v) for v in np.nanmean([s["curve"] for s in per_scene.values()], axis=0)]
+    return out
+
+
+def evaluate(root: str | Path, describers: list[Describer], cfg: EvalConfig, out: str | Path) -> dict:
+    """Run every describer on every evaluable pair under ``root``; returns the results dict
+    (also written to ``out/results.json``)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    scenes = find_scenes(root, cfg.gt_root, cfg.scenes)
+    plan, skipped = {}, {}
+    for sc in scenes:
+        ok, miss = sc.pairs()
+        plan[sc.name] = ok
+        if miss:
+            skipped[sc.name] = [list(p) for p in miss]
+        log(f"{sc.name}: {len(sc.fragments)} fragments, {len(ok)} of {len(sc.gt)} gt pairs evaluable"
+            + (f", {len(miss)} skipped (missing fragments)" if miss else "") + f"; ground truth from {sc.gt_source}")
+    if not any(plan.values()):
+        raise FileNotFoundError("no gt.log pair has both fragments present")
+    results = {"benchmark": cfg.benchmark, "root": str(root), "config": _config_dict(cfg), "methods": {},
+               "skipped_pairs": skipped}
+    for d in describers:
+        pair_rows, per_scene, timing = [], {}, {"prepare_s": 0.0, "render_s": 0.0, "network_s": 0.0, "keypoints": 0}
+        for sc in scenes:
+            needed = sorted({k for p in plan[sc.name] for k in p})
+            frags = {}
+            for k in needed:
+                frags[k] = _fragment(d, sc, k, cfg, out)
+                for key in timing:
+                    timing[key] += frags[k].timing[key]
+            rows = [_pair(sc, i, j, frags[i], frags[j], cfg) for i, j in plan[sc.name]]
+            if rows:
+                per_scene[sc.name] = _summary(rows)
+                pair_rows += rows
+                log(f"  {d.name} / {sc.name}: FMR@0.05 {per_scene[sc.name]['fmr_0.05']:.3f}, "
+                    f"IR {per_scene[sc.name]['inlier_ratio']:.3f}")
+        n = max(timing["keypoints"], 1)
+        results["methods"][d.name] = {
+            "key": d.key, "scenes": per_scene, "average": _mean_over_scenes(per_scene), "pairs": pair_rows,
+            "ms_per_keypoint": {"prepare": 1000 * timing["prepare_s"] / n, "render": 1000 * timing["render_s"] / n,
+                                "network": 1000 * timing["network_s"] / n,
+                                "total": 1000 * sum(timing[k] for k in ("prepare_s", "render_s", "network_s")) / n},
+            "keypoints_described": timing["keypoints"],
+        }
+    (out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
+    return results
+
+
+def _config_dict(cfg: EvalConfig) -> dict:
+    d = asdict(cfg)
+    d["variant"] = cfg.variant.key
+    d["tau2"] = list(M.TAU2)
+    d["fmr_rule"] = "inlier ratio > tau2 (strict), mutual nearest neighbours"
+    d["registration"] = ("RANSAC on mutual matches of the keypoints (distance 0.05 m, ransac_n 3, confidence 0.999); "
+                         "recall over non-consecutive pairs with gt.info: eps <= 0.04; without gt.info: "
+                         "rotation < 15 deg and translation < 0.3 m")
+    return d

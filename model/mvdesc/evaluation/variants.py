@@ -1,0 +1,68 @@
+"""Benchmark variants: plain, rotated (every fragment gets its own random rotation about the
+origin, seeded) and sparse (keep the keypoints, keep a share of the other points, seeded).
+
+``apply`` returns the changed cloud, the keypoints' indices in it and the 4x4 rotation used,
+so results can be mapped back: a transform estimated between variant clouds ``T'`` corresponds
+to ``R_i^-1 T' R_j`` between the original fragments.
+"""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..cloud import PointCloud
+
+
+@dataclass(frozen=True)
+class Variant:
+    kind: str = "plain"  # plain | rotated | sparse
+    keep: float = 1.0  # sparse: share of the non-keypoint points kept
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("plain", "rotated", "sparse"):
+            raise ValueError(f"unknown variant {self.kind!r}")
+        if self.kind == "sparse" and not 0 < self.keep < 1:
+            raise ValueError("sparse variants keep a share in (0, 1) of the points")
+
+    @property
+    def key(self) -> str:
+        if self.kind == "plain":
+            return "plain"
+        if self.kind == "rotated":
+            return f"rotated-s{self.seed}"
+        return f"sparse{self.keep:g}-s{self.seed}"
+
+    def _rng(self, scene: str, fragment: int) -> np.random.Generator:
+        return np.random.default_rng([self.seed, zlib.crc32(scene.encode()), fragment])
+
+    def rotation(self, scene: str, fragment: int) -> np.ndarray:
+        """4x4 rotation of this fragment (identity unless rotated): Euler xyz uniform in [0, 2 pi)."""
+        t = np.eye(4)
+        if self.kind == "rotated":
+            t[:3, :3] = Rotation.from_euler("xyz", self._rng(scene, fragment).uniform(0, 2 * np.pi, 3)).as_matrix()
+        return t
+
+    def apply(self, scene: str, fragment: int, cloud: PointCloud, keypoints: np.ndarray) -> tuple[PointCloud, np.ndarray, np.ndarray]:
+        rot = self.rotation(scene, fragment)
+        if self.kind == "rotated":
+            r = rot[:3, :3]
+            pts = (cloud.points.astype(np.float64) @ r.T).astype(np.float32)
+            nrm = None if cloud.normals is None else (cloud.normals.astype(np.float64) @ r.T).astype(np.float32)
+            return PointCloud(pts, nrm, cloud.normals_source), keypoints, rot
+        if self.kind == "sparse":
+            n = len(cloud)
+            is_kp = np.zeros(n, dtype=bool)
+            is_kp[keypoints] = True
+            others = np.nonzero(~is_kp)[0]
+            kept = self._rng(scene, fragment).choice(others, size=int(round(self.keep * len(others))), replace=False)
+            keep = np.sort(np.concatenate([np.unique(keypoints), kept]))
+            new_index = np.full(n, -1, dtype=np.int64)
+            new_index[keep] = np.arange(len(keep))
+            nrm = None if cloud.normals is None else cloud.normals[keep]
+            return PointCloud(cloud.points[keep], nrm, cloud.normals_source), new_index[keypoints], rot
+        return cloud, keypoints, rot

@@ -1,0 +1,249 @@
+"""Evaluation: metric code on synthetic pairs with known answers, variants, caching, CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import open3d as o3d
+import pytest
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+from typer.testing import CliRunner
+
+from conftest import synthetic_scene
+from mvdesc.cli import app
+from mvdesc.evaluation import EvalConfig, Variant, evaluate, find_scenes, lmvcnn_describer
+from mvdesc.evaluation import metrics as M
+from mvdesc.evaluation.layout import resolve_keypoints
+from mvdesc.threedmatch import read_gt_info, read_gt_log, write_gt_info, write_gt_log
+
+
+class ToyDescriber:
+    """Rotation- and translation-invariant: sorted distances to the 12 nearest neighbours."""
+
+    name = "toy"
+    key = "toy-v1"
+
+    def __init__(self):
+        self.calls = 0
+
+    def describe(self, cloud, keypoints, stats):
+        self.calls += 1
+        d, _ = cKDTree(cloud.points).query(cloud.points[keypoints], k=13)
+        stats.keypoints = len(keypoints)
+        return d[:, 1:].astype(np.float32) * 10
+
+
+def rigid(seed, scale=0.3):
+    t = np.eye(4)
+    t[:3, :3] = Rotation.random(random_state=seed).as_matrix()
+    t[:3, 3] = np.random.default_rng(seed).uniform(-scale, scale, 3)
+    return t
+
+
+def write_ply(path, pts):
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts.astype(np.float64)))
+    assert o3d.io.write_point_cloud(str(path), pcd)
+
+
+def make_benchmark(root, n_fragments=3, with_info=True, seed=0):
+    """A scene whose fragment k is the same points moved by M_k (so p_i = M_i M_j^-1 p_j)."""
+    scene = root / "toy-scene"
+    scene.mkdir(parents=True)
+    g = np.random.default_rng(seed)
+    pts = synthetic_scene(seed=seed, spacing=0.02) + g.normal(scale=0.002, size=(1, 3)).astype(np.float32)
+    moves = [np.eye(4)] + [rigid(seed + k) for k in range(1, n_fragments)]
+    for k, m in enumerate(moves):
+        write_ply(scene / f"cloud_bin_{k}.ply", pts @ m[:3, :3].T + m[:3, 3])
+    kp = np.sort(g.choice(len(pts), 150, replace=False))
+    for k in range(n_fragments):
+        np.savetxt(scene / f"cloud_bin_{k}.keypoints.txt", kp, fmt="%d")
+    gt, info = {}, {}
+    for i in range(n_fragments):
+        for j in range(i + 1, n_fragments):
+            gt[(i, j)] = moves[i] @ np.linalg.inv(moves[j])
+            a = g.normal(size=(6, 6))
+            info[(i, j)] = a @ a.T + 6 * np.eye(6)
+    write_gt_log(scene / "gt.log", gt, n_fragments)
+    if with_info:
+        write_gt_info(scene / "gt.info", info, n_fragments)
+    return scene, gt, info
+
+
+def test_metric_functions_known_answers():
+    assert M.feature_match_recall([0.05, 0.06, 0.2], 0.05) == pytest.approx(2 / 3)  # strict >
+    assert M.feature_match_recall([0.05, 0.06, 0.2], 0.05, strict=False) == 1.0
+    curve = M.recall_curve([0.0, 0.1, 0.3])
+    assert len(curve) == 21 and curve[0] == pytest.approx(2 / 3) and curve[-1] == pytest.approx(1 / 3)
+    info = np.diag([5000.0, 5000, 5000, 1, 1, 1])
+    t = rigid(3)
+    assert M.transformation_error(t, t, info) == pytest.approx(0.0, abs=1e-12)
+    shifted = t.copy()
+    shifted[:3, 3] += t[:3, :3] @ np.array([0.1, 0.0, 0.0])  # dT = pure translation (0.1, 0, 0)
+    assert M.transformation_error(shifted, t, info) == pytest.approx(0.01)
+    assert M.registration_success(shifted, t, info)[:2] == (True, "gt.info")
+    shifted[:3, 3] += t[:3, :3] @ np.array([0.15, 0.0, 0.0])  # now 0.25 m off
+    assert M.registration_success(shifted, t, info)[0] is False  # eps = 0.0625 > 0.04
+    assert M.registration_success(shifted, t, None)[:2] == (True, "rre_rte")  # 0.25 m < 0.3 m, no rotation error
+    shifted[:3, 3] += t[:3, :3] @ np.array([0.1, 0.0, 0.0])
+    assert M.registration_success(shifted, t, None)[0] is False  # 0.35 m
+    q = M.rotation_to_quaternion(Rotation.from_euler("z", 350, degrees=True).as_matrix())
+    assert q[0] >= 0 and np.isclose(np.linalg.norm(q), 1)
+    assert M.is_registration_pair(0, 2) and not M.is_registration_pair(0, 1)
+
+
+def test_gt_files_round_trip(tmp_path):
+    gt = {(0, 1): rigid(1), (2, 7): rigid(2)}
+    info = {(0, 1): np.arange(36.0).reshape(6, 6), (2, 7): np.eye(6)}
+    write_gt_log(tmp_path / "gt.log", gt, 8)
+    write_gt_info(tmp_path / "gt.info", info, 8)
+    back, iback = read_gt_log(tmp_path / "gt.log"), read_gt_info(tmp_path / "gt.info")
+    assert set(back) == set(gt) and set(iback) == set(info)
+    for k in gt:
+        np.testing.assert_allclose(back[k], gt[k], rtol=1e-9)
+        np.testing.assert_allclose(iback[k], info[k], rtol=1e-9)
+
+
+def test_exact_copies_give_inlier_ratio_one_and_recover_the_transform(tmp_path):
+    _, gt, _ = make_benchmark(tmp_path / "data")
+    res = evaluate(tmp_path / "data", [ToyDescriber()], EvalConfig(), tmp_path / "out")
+    m = res["methods"]["toy"]
+    assert len(m["pairs"]) == 3
+    for p in m["pairs"]:
+        assert p["inlier_ratio"] == 1.0 and p["matches"] > 100, p
+        assert p["success"] and p["rotation_error_deg"] < 0.1 and p["translation_error_m"] < 1e-3
+        assert p["success_rule"] == "gt.info"
+    avg = m["average"]
+    assert avg["fmr_0.05"] == avg["fmr_0.2"] == 1.0 and avg["registration_recall"] == 1.0
+    assert avg["registration_pairs"] == 1  # only (0, 2) is non-consecutive
+    assert (tmp_path / "out" / "results.json").is_file()
+
+
+def test_rotated_variant_keeps_metrics_for_a_rotation_invariant_descriptor(tmp_path):
+    make_benchmark(tmp_path / "data")
+    plain = evaluate(tmp_path / "data", [ToyDescriber()], EvalConfig(), tmp_path / "out")
+    rot = evaluate(tmp_path / "data", [ToyDescriber()], EvalConfig(variant=Variant("rotated", seed=4)), tmp_path / "out")
+    for a, b in zip(plain["methods"]["toy"]["pairs"], rot["methods"]["toy"]["pairs"]):
+        assert (a["i"], a["j"]) == (b["i"], b["j"])
+        assert a["matches"] == b["matches"] and a["inlier_ratio"] == b["inlier_ratio"]
+        assert b["success"] and b["rotation_error_deg"] < 0.1
+    v = Variant("rotated", seed=4)
+    r0, r1 = v.rotation("toy-scene", 0), v.rotation("toy-scene", 1)
+    assert not np.allclose(r0, r1) and np.allclose(r0[:3, :3] @ r0[:3, :3].T, np.eye(3))
+
+
+def test_sparse_variant_keeps_keypoints(tmp_path):
+    from mvdesc.cloud import PointCloud
+
+    pts = np.random.default_rng(0).normal(size=(1000, 3)).astype(np.float32)
+    kp = np.array([5, 17, 900])
+    cloud, new_kp, rot = Variant("sparse", keep=0.25, seed=1).apply("s", 0, PointCloud(pts), kp)
+    assert len(cloud) == 3 + round(0.25 * 997)
+    np.testing.assert_array_equal(cloud.points[new_kp], pts[kp])
+    assert np.array_equal(rot, np.eye(4))
+    make_benchmark(tmp_path / "data")
+    res = evaluate(tmp_path / "data", [ToyDescriber()], EvalConfig(variant=Variant("sparse", keep=0.5)), tmp_path / "out")
+    assert res["config"]["variant"] == "sparse0.5-s0" and len(res["methods"]["toy"]["pairs"]) == 3
+
+
+def test_missing_fragments_are_skipped_and_reported(tmp_path):
+    scene, _, _ = make_benchmark(tmp_path / "data", n_fragments=4)
+    (scene / "cloud_bin_3.ply").unlink()
+    res = evaluate(tmp_path / "data", [ToyDescriber()], EvalConfig(), tmp_path / "out")
+    assert sorted(map(tuple, res["skipped_pairs"]["toy-scene"])) == [(0, 3), (1, 3), (2, 3)]
+    assert len(res["methods"]["toy"]["pairs"]) == 3
+
+
+def test_descriptor_cache_makes_runs_resumable(tmp_path):
+    make_benchmark(tmp_path / "data")
+    toy = ToyDescriber()
+    first = evaluate(tmp_path / "data", [toy], EvalConfig(), tmp_path / "out")
+    assert toy.calls == 3
+    again = evaluate(tmp_path / "data", [toy], EvalConfig(), tmp_path / "out")
+    assert toy.calls == 3  # every fragment came from the cache
+    assert first["methods"]["toy"]["average"] == again["methods"]["toy"]["average"]
+    evaluate(tmp_path / "data", [toy], EvalConfig(keypoints=50), tmp_path / "out")
+    assert toy.calls == 6  # a different request is recomputed
+
+
+def test_keypoints_from_file_or_sampled_and_saved(tmp_path):
+    frag = tmp_path / "cloud_bin_4.ply"
+    write_ply(frag, np.random.default_rng(0).normal(size=(300, 3)))
+    kp, src = resolve_keypoints(frag, 300, 20, seed=1, save_to=tmp_path / "kp" / "cloud_bin_4.keypts.npy")
+    assert len(kp) == 20 and "sampled" in src and (tmp_path / "kp" / "cloud_bin_4.keypts.npy").is_file()
+    again, src2 = resolve_keypoints(frag, 300, 20, seed=1, save_to=tmp_path / "kp" / "cloud_bin_4.keypts.npy")
+    np.testing.assert_array_equal(kp, again)
+    np.save(tmp_path / "cloud_bin_4.keypts.npy", np.array([3, 1, 2]))
+    kp, src = resolve_keypoints(frag, 300, None, seed=1, save_to=tmp_path / "unused.npy")
+    assert kp.tolist() == [3, 1, 2] and src.endswith("cloud_bin_4.keypts.npy")
+
+
+def test_scene_discovery_needs_ground_truth(tmp_path):
+    scene, _, _ = make_benchmark(tmp_path / "data", with_info=False)
+    (scene / "gt.log").rename(tmp_path / "gt.log")
+    with pytest.raises(FileNotFoundError, match="gt.log"):
+        find_scenes(tmp_path / "data")
+    (tmp_path / "gts" / "toy-scene").mkdir(parents=True)
+    (tmp_path / "gt.log").rename(tmp_path / "gts" / "toy-scene" / "gt.log")
+    scenes = find_scenes(tmp_path / "data", gt_root=tmp_path / "gts")
+    assert scenes[0].info == {} and len(scenes[0].gt) == 3
+    assert find_scenes(scene, gt_root=tmp_path / "gts")[0].name == "toy-scene"  # a scene folder as root
+
+
+def test_lmvcnn_rule_uses_nine_clustered_views_and_max_pooling(tiny_checkpoint):
+    import torch
+
+    from mvdesc.checkpoint import load_checkpoint
+
+    src = load_checkpoint(tiny_checkpoint)
+    d = lmvcnn_describer(src)
+    cfg = d.model.model.cfg
+    assert cfg.render.viewpoints == "clustered" and cfg.render.num_views == 9 and cfg.net.fusion == "max"
+    assert torch.equal(d.model.model.cnn.layer3.conv.weight, src.model.cnn.layer3.conv.weight)
+    assert d.key != src.model_id
+
+
+def test_eval_cli_writes_results_tables_and_plots(tmp_path, tiny_checkpoint):
+    make_benchmark(tmp_path / "data")
+    out = tmp_path / "out"
+    res = CliRunner().invoke(app, ["eval", str(tmp_path / "data"), "--checkpoint", str(tiny_checkpoint),
+                                   "--keypoints", "12", "--baseline", "fpfh", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    results = json.loads((out / "results.json").read_text())
+    assert set(results["methods"]) == {next(iter(results["methods"])), "FPFH (Open3D)"}
+    table = (out / "results.md").read_text()
+    assert "Feature-match recall, tau2 = 0.05" in table and "| **average** |" in table
+    pngs = sorted(p.name for p in out.glob("*.png"))
+    assert "recall_curve.png" in pngs and any(p.startswith("views_") for p in pngs)
+    assert any(p.startswith("registered_") for p in pngs)
+    for m in results["methods"].values():
+        assert m["keypoints_described"] == 36 and m["ms_per_keypoint"]["total"] > 0
+    res = CliRunner().invoke(app, ["eval", str(tmp_path / "data"), "--rotated", "--sparse", "0.5", "--baseline", "fpfh"])
+    assert res.exit_code == 2 and "one variant" in res.output
+
+
+def test_official_ground_truth_files_parse():
+    from conftest import SHARED, need
+    from mvdesc.threedmatch import read_gt_overlap
+
+    bench = SHARED / "data" / "3dmatch" / "benchmarks"
+    need(bench / "3DMatch", bench / "3DLoMatch")
+    counts = {}
+    for name in ("3DMatch", "3DLoMatch"):
+        total = 0
+        scenes = sorted(p for p in (bench / name).iterdir() if p.is_dir())
+        assert len(scenes) == 8
+        for scene in scenes:
+            gt = read_gt_log(scene / "gt.log")
+            info = read_gt_info(scene / "gt.info")
+            assert set(gt) == set(info)
+            for t in gt.values():
+                # rotations as printed in the files: orthonormal to about 1e-4
+                np.testing.assert_allclose(t[:3, :3] @ t[:3, :3].T, np.eye(3), atol=1e-3)
+            overlap = read_gt_overlap(scene / "gt_overlap.log")
+            assert overlap and all(0 <= v <= 1 for v in overlap.values())
+            total += len(gt)
+        counts[name] = total
+    assert counts["3DMatch"] == 1623  # the benchmark's pair count
+    assert counts["3DLoMatch"] > 1000
