@@ -10,7 +10,7 @@ import torch
 from mvdesc.config import RenderConfig
 from mvdesc.render import MultiViewRenderer, project_points
 from mvdesc.render.cameras import ProjectedPoints, ndc_to_depth
-from mvdesc.render.rasterize import rasterize, rasterize_numba, rasterize_reference, rasterize_torch
+from mvdesc.render.rasterize import rasterize, rasterize_numba, rasterize_reference, rasterize_torch, render_numba
 
 ZN, ZF, S = 0.1, 6.0, 64
 
@@ -110,3 +110,24 @@ def test_renderer_output_is_finite_depth(scene):
     assert torch.isfinite(img).all() and (img >= 0).all()
     hit = img[img > 0]
     assert hit.numel() > 0 and hit.min() >= ZN and hit.max() <= ZF
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_fused_numba_renderer_equals_reference(seed, dtype, scene):
+    """The fused projection + z-buffer kernel produces the bits of project_points followed by
+    the slow reference rasteriser, on a real scene from random keypoints and viewpoints."""
+    g = torch.Generator().manual_seed(seed)
+    renderer = MultiViewRenderer(RenderConfig(init_seed=seed)).to(dtype)
+    pts = torch.from_numpy(scene[seed::9]).to(dtype)
+    idx = torch.randint(0, len(pts), (2,), generator=g)
+    normals = torch.nn.functional.normalize(torch.randn(2, 3, generator=g, dtype=dtype) * 0.3
+                                            + torch.tensor([0.0, 0.0, -1.0], dtype=dtype), dim=1)
+    radii = torch.exp(torch.empty(len(pts), dtype=dtype).uniform_(math.log(0.004), math.log(0.03), generator=g))
+    radii[::50] = 0.0  # radius-0 points (per-point radii with no neighbours) draw nothing
+    mvp = renderer.camera_matrices(pts[idx], normals).reshape(-1, 4, 4).detach()
+    tan = math.tan(math.radians(30))
+    ref = rasterize_reference(project_points(pts, radii, mvp, ZN, ZF, tan), S, ZN, ZF)
+    fused = render_numba(pts, radii, mvp, S, ZN, ZF, tan)
+    assert (ref > 0).float().mean() > 0.05
+    assert fused.dtype == dtype and torch.equal(fused, ref)

@@ -114,6 +114,8 @@ def describe(
         from tqdm.auto import tqdm
 
         starts = tqdm(starts, total=len(starts), unit="batch", desc=f"describe {len(kp)} keypoints")
+    if next(net.parameters()).device != dev:
+        net.to(dev)  # a model loaded elsewhere follows the requested device
     was_training = net.training
     net.eval()
     try:

@@ -119,9 +119,15 @@ class ProjectedPoints:
         return tuple(self.x.shape)  # type: ignore[return-value]
 
 
+def _const(value: float, like: torch.Tensor) -> torch.Tensor:
+    return torch.tensor(value, dtype=like.dtype, device=like.device)
+
+
 def ndc_to_depth(z: torch.Tensor, znear: float, zfar: float) -> torch.Tensor:
-    """Linear camera depth (metres) from the [0, 1] NDC z."""
-    return 2.0 * znear * zfar / (zfar + znear - (2.0 * z - 1.0) * (zfar - znear))
+    """Linear camera depth (metres) from the [0, 1] NDC z:
+    ``2 n f / ((f + n) - (2 z - 1)(f - n))``, every constant rounded to ``z``'s dtype first."""
+    one = _const(1.0, z)
+    return _const(2.0 * znear * zfar, z) / (_const(zfar + znear, z) - (_const(2.0, z) * z - one) * _const(zfar - znear, z))
 
 
 def project_points(
@@ -136,25 +142,34 @@ def project_points(
 
     ``points``: (N, 3) metres; ``radii``: (N,) world disc radii in metres (radius ratio
     applied); ``mvp``: (M, 4, 4). Differentiable in ``mvp`` and ``points``.
+
+    The arithmetic is written out element by element, in the input dtype and in a fixed order
+    (``clip_r = ((m_r0 x + m_r1 y) + m_r2 z) + m_r3``, constants rounded to the dtype first), so
+    that the compiled CPU renderer, which does the same operations, produces the same bits.
     """
     xyz = points.to(mvp.dtype)
-    rot = mvp[:, :, :3]  # (M, 4, 3)
-    clip = torch.matmul(rot, xyz.T) + mvp[:, :, 3:4]  # (M, 4, N)
-    cx, cy, cz, cw = clip.unbind(1)
-    w_ok = cw.abs() >= W_EPS
-    safe_w = torch.where(w_ok, cw, torch.ones_like(cw))
-    x = (cx / safe_w + 1.0) * 0.5
-    y = (cy / safe_w + 1.0) * 0.5
-    z = (cz / safe_w + 1.0) * 0.5
+    px, py, pz = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+
+    def clip_row(r: int) -> torch.Tensor:
+        m = mvp[:, r, :, None]  # (M, 4, 1)
+        return ((m[:, 0] * px + m[:, 1] * py) + m[:, 2] * pz) + m[:, 3]
+
+    cx, cy, cz, cw = (clip_row(r) for r in range(4))
+    zero, one, half = _const(0.0, cw), _const(1.0, cw), _const(0.5, cw)
+    w_ok = cw.abs() >= _const(W_EPS, cw)
+    safe_w = torch.where(w_ok, cw, one)
+    x = (cx / safe_w + one) * half
+    y = (cy / safe_w + one) * half
+    z = (cz / safe_w + one) * half
     rad = radii.to(mvp.dtype)
     valid = (
         w_ok
-        & (x >= 0) & (x <= 1)
-        & (y >= 0) & (y <= 1)
-        & (z >= 0) & (z <= 1)
-        & (rad >= RADIUS_EPS)[None, :]
+        & (x >= zero) & (x <= one)
+        & (y >= zero) & (y <= one)
+        & (z >= zero) & (z <= one)
+        & (rad >= _const(RADIUS_EPS, rad))[None, :]
     )
     # Invalid entries get a harmless depth so that no inf/NaN reaches autograd.
-    depth = ndc_to_depth(torch.where(valid, z, torch.full_like(z, 0.5)), znear, zfar)
-    radius = rad[None, :] / (tan_half_fov * depth)
+    depth = ndc_to_depth(torch.where(valid, z, half), znear, zfar)
+    radius = rad[None, :] / (_const(tan_half_fov, depth) * depth)
     return ProjectedPoints(x=x, y=y, z=z, depth=depth, radius=radius, valid=valid)

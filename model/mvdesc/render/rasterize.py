@@ -16,6 +16,11 @@ Three implementations produce the same pixels:
   obviously correct; the tests hold the others to it.
 * :func:`rasterize_torch` -- vectorised candidate windows + ``scatter_reduce``; any device.
 * :func:`rasterize_numba` -- compiled CPU kernel, parallel over images.
+
+:func:`render_numba` fuses the projection (the same operations as
+:func:`~mvdesc.render.cameras.project_points`, in the same order and dtype) with the numba
+z-buffer, so the (M, N) arrays of the whole cloud are never built; the tests hold it to
+``rasterize_reference(project_points(...))`` pixel for pixel.
 """
 
 from __future__ import annotations
@@ -187,6 +192,81 @@ if numba is not None:
                             zb[py, px] = zn
 
 
+if numba is not None:
+
+    @numba.njit(parallel=True, cache=True, nogil=True)
+    def _render_kernel(pts, radii, mvp, consts, centres, zbuf):  # pragma: no cover - compiled
+        zero, one, half, two, eps_w, eps_r, c1, c2, c3, tanh = (
+            consts[0], consts[1], consts[2], consts[3], consts[4], consts[5], consts[6], consts[7], consts[8], consts[9])
+        m_count = mvp.shape[0]
+        n_count = pts.shape[0]
+        s = centres.shape[0]
+        for m in numba.prange(m_count):
+            zb = zbuf[m]
+            a = mvp[m]
+            for n in range(n_count):
+                rw = radii[n]
+                if not rw >= eps_r:
+                    continue
+                px_ = pts[n, 0]
+                py_ = pts[n, 1]
+                pz_ = pts[n, 2]
+                cw = ((a[3, 0] * px_ + a[3, 1] * py_) + a[3, 2] * pz_) + a[3, 3]
+                if not abs(cw) >= eps_w:
+                    continue
+                cx = ((a[0, 0] * px_ + a[0, 1] * py_) + a[0, 2] * pz_) + a[0, 3]
+                xn = (cx / cw + one) * half
+                if not (xn >= zero and xn <= one):
+                    continue
+                cy = ((a[1, 0] * px_ + a[1, 1] * py_) + a[1, 2] * pz_) + a[1, 3]
+                yn = (cy / cw + one) * half
+                if not (yn >= zero and yn <= one):
+                    continue
+                cz = ((a[2, 0] * px_ + a[2, 1] * py_) + a[2, 2] * pz_) + a[2, 3]
+                zn = (cz / cw + one) * half
+                if not (zn >= zero and zn <= one):
+                    continue
+                depth = c1 / (c2 - (two * zn - one) * c3)
+                rn = rw / (tanh * depth)
+                rr = rn * rn
+                px0 = max(int(math.floor((xn - rn) * s)), 0)
+                px1 = min(int(math.ceil((xn + rn) * s)), s - 1)
+                py0 = max(int(math.floor((yn - rn) * s)), 0)
+                py1 = min(int(math.ceil((yn + rn) * s)), s - 1)
+                for px in range(px0, px1 + 1):
+                    dx = xn - centres[px]
+                    dx2 = dx * dx
+                    if dx2 > rr:
+                        continue
+                    for py in range(py0, py1 + 1):
+                        dy = yn - centres[py]
+                        if dx2 + dy * dy <= rr and zn < zb[py, px]:
+                            zb[py, px] = zn
+
+
+def render_numba(
+    points: torch.Tensor, radii: torch.Tensor, mvp: torch.Tensor, image_size: int, znear: float, zfar: float,
+    tan_half_fov: float,
+) -> torch.Tensor:
+    """Project and rasterise in one compiled CPU pass. ``points`` (N, 3), ``radii`` (N,) world
+    disc radii, ``mvp`` (M, 4, 4) -> depth images (M, S, S) in ``mvp``'s dtype."""
+    from .cameras import RADIUS_EPS, W_EPS
+
+    if numba is None:  # pragma: no cover
+        raise RuntimeError(f"numba is not importable here ({_NUMBA_ERROR}); use backend='torch'")
+    dtype = mvp.dtype
+    np_dtype = np.float32 if dtype == torch.float32 else np.float64
+    pts = points.detach().to(dtype).cpu().contiguous().numpy()
+    rad = radii.detach().to(dtype).cpu().contiguous().numpy()
+    mats = mvp.detach().cpu().contiguous().numpy()
+    consts = np.array([0.0, 1.0, 0.5, 2.0, W_EPS, RADIUS_EPS, 2.0 * znear * zfar, zfar + znear, zfar - znear,
+                       tan_half_fov], dtype=np.float64).astype(np_dtype)
+    centres = pixel_centres(image_size, dtype).numpy()
+    zbuf = np.ones((mats.shape[0], image_size, image_size), dtype=np_dtype)
+    _render_kernel(pts, rad, mats, consts, centres, zbuf)
+    return _zbuf_to_image(torch.from_numpy(zbuf), znear, zfar).to(mvp.device)
+
+
 def numba_available() -> bool:
     return numba is not None
 
@@ -205,19 +285,24 @@ def rasterize_numba(proj: ProjectedPoints, image_size: int, znear: float, zfar: 
     return _zbuf_to_image(torch.from_numpy(zbuf), znear, zfar).to(proj.x.device)
 
 
+def resolve_backend(backend: str, device: torch.device) -> str:
+    """``auto`` -> numba for CPU tensors (when importable), the torch kernel elsewhere."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend != "auto":
+        return backend
+    if device.type == "cpu" and numba is not None:
+        return "numba"
+    if device.type == "cpu":
+        warnings.warn(f"numba unavailable ({_NUMBA_ERROR}); using the slower torch rasteriser", stacklevel=3)
+    return "torch"
+
+
 def rasterize(
     proj: ProjectedPoints, image_size: int, znear: float, zfar: float, backend: str = "auto"
 ) -> torch.Tensor:
-    """Dispatch: ``auto`` uses numba for CPU tensors and the torch kernel elsewhere."""
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    if backend == "auto":
-        if proj.x.device.type == "cpu" and numba is not None:
-            backend = "numba"
-        else:
-            if proj.x.device.type == "cpu":
-                warnings.warn(f"numba unavailable ({_NUMBA_ERROR}); using the slower torch rasteriser", stacklevel=2)
-            backend = "torch"
+    """Dispatch to one of the rasterisers (see :func:`resolve_backend`)."""
+    backend = resolve_backend(backend, proj.x.device)
     if backend == "numba":
         return rasterize_numba(proj, image_size, znear, zfar)
     if backend == "torch":

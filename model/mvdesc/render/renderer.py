@@ -10,7 +10,7 @@ from torch import nn
 
 from ..config import RenderConfig
 from .cameras import camera_matrices, perspective_matrix, project_points, spherical_to_local
-from .rasterize import rasterize
+from .rasterize import rasterize, render_numba, resolve_backend
 from .soft import SoftSettings, soft_rasterize, soft_vjp
 from .viewpoints import initial_viewpoints
 
@@ -33,14 +33,18 @@ class HardSoftRasterize(torch.autograd.Function):
     @staticmethod
     def forward(ctx, mvp, points, radii, args: _RasterArgs):  # type: ignore[override]
         cfg = args.soft
-        # Project a few images at a time: (M, N) temporaries of the whole cloud stay small.
-        step = max(1, FORWARD_ELEMENTS // max(points.shape[0], 1))
-        parts = []
-        for a in range(0, mvp.shape[0], step):
-            proj = project_points(points, radii, mvp[a:a + step], cfg.znear, cfg.zfar, cfg.tan_half_fov)
-            parts.append(rasterize(proj, cfg.image_size, cfg.znear, cfg.zfar, backend=args.backend))
         s = cfg.image_size
-        image = torch.cat(parts, 0) if parts else mvp.new_zeros((0, s, s))
+        backend = resolve_backend(args.backend, mvp.device)
+        if backend == "numba":
+            image = render_numba(points, radii, mvp, s, cfg.znear, cfg.zfar, cfg.tan_half_fov)
+        else:
+            # Project a few images at a time: (M, N) temporaries of the whole cloud stay small.
+            step = max(1, FORWARD_ELEMENTS // max(points.shape[0], 1))
+            parts = []
+            for a in range(0, mvp.shape[0], step):
+                proj = project_points(points, radii, mvp[a:a + step], cfg.znear, cfg.zfar, cfg.tan_half_fov)
+                parts.append(rasterize(proj, s, cfg.znear, cfg.zfar, backend=backend))
+            image = torch.cat(parts, 0) if parts else mvp.new_zeros((0, s, s))
         ctx.save_for_backward(mvp, points, radii)
         ctx.args = args
         return image
