@@ -26,16 +26,15 @@ z-buffer, so the (M, N) arrays of the whole cloud are never built; the tests hol
 from __future__ import annotations
 
 import math
+import os
 import warnings
 
 import numpy as np
 import torch
 
-from .cameras import ProjectedPoints, ndc_to_depth
+from .cameras import RADIUS_EPS, W_EPS, ProjectedPoints, ndc_to_depth
 
 try:  # numba is a dependency; keep a clear fallback if its import breaks on a platform
-    import os
-
     import numba
 
     if "NUMBA_THREADING_LAYER" not in os.environ:
@@ -250,8 +249,6 @@ def render_numba(
 ) -> torch.Tensor:
     """Project and rasterise in one compiled CPU pass. ``points`` (N, 3), ``radii`` (N,) world
     disc radii, ``mvp`` (M, 4, 4) -> depth images (M, S, S) in ``mvp``'s dtype."""
-    from .cameras import RADIUS_EPS, W_EPS
-
     if numba is None:  # pragma: no cover
         raise RuntimeError(f"numba is not importable here ({_NUMBA_ERROR}); use backend='torch'")
     dtype = mvp.dtype
