@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import asyncio
 import io
+import itertools
 import json
 import time
 from typing import Any, Sequence
@@ -66,16 +67,17 @@ def _register_request(source, target, source_keypoints, target_keypoints, num_ke
     return files, form
 
 
-def _raise_for(resp: httpx.Response) -> None:
+def _error_for(resp: httpx.Response) -> MVDescError | None:
+    """The typed error of a 4xx/5xx answer, None for success."""
     if resp.status_code < 400:
-        return
+        return None
     try:
         err = resp.json()["error"]
         code, message = str(err["code"]), str(err["message"])
     except Exception:
         code, message = "http_error", resp.text[:500] or resp.reason_phrase
     retry = resp.headers.get("retry-after")
-    raise from_response(resp.status_code, code, message, float(retry) if retry and retry.isdigit() else None)
+    return from_response(resp.status_code, code, message, float(retry) if retry and retry.isdigit() else None)
 
 
 def _describe_result(resp: httpx.Response, keypoints) -> DescribeResult:
@@ -97,14 +99,17 @@ class _Base:
             self.headers["Authorization"] = f"Bearer {api_key}"
         self.timeout = timeout
 
-    def _delay(self, attempt: int, error: MVDescError) -> float:
-        if error.retry_after:
-            return float(error.retry_after)
-        return self.backoff * (2 ** attempt)
+    def _retry_delay(self, attempt: int, error: MVDescError) -> float | None:
+        """Seconds to wait before retry ``attempt + 1``, or None to give up: 503 answers (their
+        Retry-After, else exponential backoff) and connection errors are retried."""
+        if attempt >= self.retries or not (error.status == 503 or isinstance(error, ConnectionFailed)):
+            return None
+        return float(error.retry_after) if error.retry_after else self.backoff * (2 ** attempt)
 
-    @staticmethod
-    def _retryable(error: MVDescError) -> bool:
-        return error.status == 503 or isinstance(error, ConnectionFailed)
+    def _transport_error(self, exc: httpx.TransportError) -> MVDescError:
+        if isinstance(exc, httpx.TimeoutException):
+            return Timeout(f"no answer within {self.timeout} s ({exc})", code="client_timeout")
+        return ConnectionFailed(f"{self.base_url}: {exc}", code="connection_failed")
 
 
 class Client(_Base):
@@ -128,22 +133,18 @@ class Client(_Base):
         self.close()
 
     def _request(self, method: str, path: str, **kwargs) -> httpx.Response:
-        attempt = 0
-        while True:
+        for attempt in itertools.count():
             try:
-                try:
-                    resp = self._http.request(method, path, **kwargs)
-                except httpx.TimeoutException as exc:
-                    raise Timeout(f"no answer within {self.timeout} s ({exc})", code="client_timeout") from None
-                except httpx.TransportError as exc:
-                    raise ConnectionFailed(f"{self.base_url}: {exc}", code="connection_failed") from None
-                _raise_for(resp)
+                resp = self._http.request(method, path, **kwargs)
+                error = _error_for(resp)
+            except httpx.TransportError as exc:
+                error = self._transport_error(exc)
+            if error is None:
                 return resp
-            except MVDescError as err:
-                if attempt >= self.retries or not self._retryable(err):
-                    raise
-                time.sleep(self._delay(attempt, err))
-                attempt += 1
+            delay = self._retry_delay(attempt, error)
+            if delay is None:
+                raise error
+            time.sleep(delay)
 
     def health(self) -> bool:
         return self._request("GET", "/healthz").json().get("status") == "ok"
@@ -198,22 +199,18 @@ class AsyncClient(_Base):
         await self.aclose()
 
     async def _request(self, method: str, path: str, **kwargs) -> httpx.Response:
-        attempt = 0
-        while True:
+        for attempt in itertools.count():
             try:
-                try:
-                    resp = await self._http.request(method, path, **kwargs)
-                except httpx.TimeoutException as exc:
-                    raise Timeout(f"no answer within {self.timeout} s ({exc})", code="client_timeout") from None
-                except httpx.TransportError as exc:
-                    raise ConnectionFailed(f"{self.base_url}: {exc}", code="connection_failed") from None
-                _raise_for(resp)
+                resp = await self._http.request(method, path, **kwargs)
+                error = _error_for(resp)
+            except httpx.TransportError as exc:
+                error = self._transport_error(exc)
+            if error is None:
                 return resp
-            except MVDescError as err:
-                if attempt >= self.retries or not self._retryable(err):
-                    raise
-                await asyncio.sleep(self._delay(attempt, err))
-                attempt += 1
+            delay = self._retry_delay(attempt, error)
+            if delay is None:
+                raise error
+            await asyncio.sleep(delay)
 
     async def health(self) -> bool:
         return (await self._request("GET", "/healthz")).json().get("status") == "ok"

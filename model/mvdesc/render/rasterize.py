@@ -162,33 +162,33 @@ def rasterize_torch(
 
 if numba is not None:
 
+    @numba.njit(inline="always", cache=True, nogil=True)
+    def _splat(zb, xn, yn, zn, rn, centres):  # pragma: no cover - compiled
+        """Z-test one disc (NDC centre, z and radius) into a bottom-up z-buffer ``zb[py, px]``."""
+        s = centres.shape[0]
+        rr = rn * rn
+        px0 = max(int(math.floor((xn - rn) * s)), 0)
+        px1 = min(int(math.ceil((xn + rn) * s)), s - 1)
+        py0 = max(int(math.floor((yn - rn) * s)), 0)
+        py1 = min(int(math.ceil((yn + rn) * s)), s - 1)
+        for px in range(px0, px1 + 1):
+            dx = xn - centres[px]
+            dx2 = dx * dx
+            if dx2 > rr:
+                continue
+            for py in range(py0, py1 + 1):
+                dy = yn - centres[py]
+                if dx2 + dy * dy <= rr and zn < zb[py, px]:
+                    zb[py, px] = zn
+
     @numba.njit(parallel=True, cache=True, nogil=True)
     def _zbuffer_kernel(x, y, z, r, valid, centres, zbuf):  # pragma: no cover - compiled
         m_count, n_count = x.shape
-        s = centres.shape[0]
         for m in numba.prange(m_count):
             zb = zbuf[m]
             for n in range(n_count):
-                if not valid[m, n]:
-                    continue
-                xn = x[m, n]
-                yn = y[m, n]
-                zn = z[m, n]
-                rn = r[m, n]
-                rr = rn * rn
-                px0 = max(int(math.floor((xn - rn) * s)), 0)
-                px1 = min(int(math.ceil((xn + rn) * s)), s - 1)
-                py0 = max(int(math.floor((yn - rn) * s)), 0)
-                py1 = min(int(math.ceil((yn + rn) * s)), s - 1)
-                for px in range(px0, px1 + 1):
-                    dx = xn - centres[px]
-                    dx2 = dx * dx
-                    if dx2 > rr:
-                        continue
-                    for py in range(py0, py1 + 1):
-                        dy = yn - centres[py]
-                        if dx2 + dy * dy <= rr and zn < zb[py, px]:
-                            zb[py, px] = zn
+                if valid[m, n]:
+                    _splat(zb, x[m, n], y[m, n], z[m, n], r[m, n], centres)
 
 
 if numba is not None:
@@ -199,7 +199,6 @@ if numba is not None:
             consts[0], consts[1], consts[2], consts[3], consts[4], consts[5], consts[6], consts[7], consts[8], consts[9])
         m_count = mvp.shape[0]
         n_count = pts.shape[0]
-        s = centres.shape[0]
         for m in numba.prange(m_count):
             zb = zbuf[m]
             a = mvp[m]
@@ -226,21 +225,7 @@ if numba is not None:
                 if not (zn >= zero and zn <= one):
                     continue
                 depth = c1 / (c2 - (two * zn - one) * c3)
-                rn = rw / (tanh * depth)
-                rr = rn * rn
-                px0 = max(int(math.floor((xn - rn) * s)), 0)
-                px1 = min(int(math.ceil((xn + rn) * s)), s - 1)
-                py0 = max(int(math.floor((yn - rn) * s)), 0)
-                py1 = min(int(math.ceil((yn + rn) * s)), s - 1)
-                for px in range(px0, px1 + 1):
-                    dx = xn - centres[px]
-                    dx2 = dx * dx
-                    if dx2 > rr:
-                        continue
-                    for py in range(py0, py1 + 1):
-                        dy = yn - centres[py]
-                        if dx2 + dy * dy <= rr and zn < zb[py, px]:
-                            zb[py, px] = zn
+                _splat(zb, xn, yn, zn, rw / (tanh * depth), centres)
 
 
 def render_numba(
