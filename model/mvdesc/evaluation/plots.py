@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..cloud import read_cloud, with_normals
+from ..cloud import point_radii, read_cloud, with_normals
 from .layout import find_scenes
 from .methods import MVDescDescriber
 from .report import plot_recall_curves, plot_registration, plot_views
@@ -35,9 +35,9 @@ def make_plots(results: dict, root: str | Path, describers: list, cfg: EvalConfi
         net = mv.model.model
         idx = int(vkp[0])
         pts = torch.from_numpy(vcloud.points)
-        radius = net.cfg.default_radius if not isinstance(mv.radius, float) else mv.radius
+        radii = torch.from_numpy(point_radii(vcloud.points, net.cfg.default_radius if mv.radius is None else mv.radius))
         with torch.inference_mode():
-            img = net.render(pts, torch.full((len(pts),), radius), pts[[idx]], torch.from_numpy(vcloud.normals[[idx]]),
+            img = net.render(pts, radii, pts[[idx]], torch.from_numpy(vcloud.normals[[idx]]),
                              dist_factor=mv.dist_factor)[0].numpy()
         path = out / f"views_{scene.name}_{k}_kp{int(z['keypoints'][0])}.png"
         plot_views(img, path, f"{mv.name}: {scene.name} cloud_bin_{k}, keypoint {int(z['keypoints'][0])} "
