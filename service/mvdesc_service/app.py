@@ -76,23 +76,25 @@ class RequestGuard:
             elif int(length) > limit:
                 early = ("payload_too_large",
                          f"the request body ({length} bytes) is larger than this server's limit of {limit} bytes")
-        if early is not None:
-            scope.setdefault("state", {})["error_code"] = early[0]
-            await error_response(*early)(scope, receive, send_wrapper)
-        else:
-            seen = 0
+        seen = 0
 
-            async def receive_limited():
-                nonlocal seen
-                message = await receive()
-                if message["type"] == "http.request":
-                    seen += len(message.get("body", b""))
-                    if seen > limit:
-                        raise BodyTooLarge(limit)
-                return message
+        async def receive_limited():
+            nonlocal seen
+            message = await receive()
+            if message["type"] == "http.request":
+                seen += len(message.get("body", b""))
+                if seen > limit:
+                    raise BodyTooLarge(limit)
+            return message
 
-            await self.app(scope, receive_limited, send_wrapper)
-        self._observe(scope, status_holder["status"], time.perf_counter() - start)
+        try:
+            if early is not None:
+                scope.setdefault("state", {})["error_code"] = early[0]
+                await error_response(*early)(scope, receive, send_wrapper)
+            else:
+                await self.app(scope, receive_limited, send_wrapper)
+        finally:
+            self._observe(scope, status_holder["status"], time.perf_counter() - start)
 
     def _observe(self, scope, status: int, seconds: float) -> None:
         route = scope.get("route")
