@@ -109,6 +109,7 @@ def test_malformed_corpus_gets_documented_4xx(client, points, case):
 @pytest.mark.parametrize("form,status,code", [
     ({"keypoints": "[0, 99999]"}, 422, "keypoint_out_of_range"),
     ({"keypoints": "[-1]"}, 422, "keypoint_out_of_range"),
+    ({"keypoints": "[1, 100000000000000000000000000000]"}, 422, "keypoint_out_of_range"),  # beyond int64
     ({"keypoints": "[3, 3]"}, 422, "keypoint_duplicate"),
     ({"keypoints": "[1.5]"}, 422, "keypoints_invalid"),
     ({"keypoints": "[true]"}, 422, "keypoints_invalid"),

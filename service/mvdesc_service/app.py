@@ -22,6 +22,7 @@ from . import errors
 from .errors import ApiError, error_response
 from .metrics import Metrics
 from .pool import InferencePool
+from .schemas import ErrorResponse
 from .settings import Settings
 
 log = logging.getLogger("mvdesc_service")
@@ -173,7 +174,7 @@ def create_app(settings: Settings | None = None, model: LoadedModel | None = Non
         version=__version__,
         summary="Learned multi-view descriptors and registration for 3D point clouds (metres).",
         lifespan=lifespan,
-        responses={code: {"model": errors_model()} for code in (400, 401, 413, 415, 422, 503)},
+        responses={code: {"model": ErrorResponse} for code in (400, 401, 413, 415, 422, 503)},
     )
     app.state.service = state
     errors.install(app)
@@ -185,8 +186,3 @@ def create_app(settings: Settings | None = None, model: LoadedModel | None = Non
     app.include_router(register.router, dependencies=protected)
     return app
 
-
-def errors_model():
-    from .schemas import ErrorResponse
-
-    return ErrorResponse

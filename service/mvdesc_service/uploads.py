@@ -192,6 +192,7 @@ def parse_keypoints(name: str, value: str | None, n_points: int, max_keypoints: 
         raise ApiError("keypoints_invalid", f"{name} is empty")
     if len(raw) > max_keypoints:
         raise ApiError("too_many_keypoints", f"{name} has {len(raw)} indices; this server accepts at most {max_keypoints}")
+    # checked on the Python ints, before numpy: a JSON integer beyond int64 must be a 422, not an OverflowError
     if any(v < 0 or v >= n_points for v in raw):
         bad = next(i for i, v in enumerate(raw) if v < 0 or v >= n_points)
         raise ApiError("keypoint_out_of_range", f"{name}[{bad}] = {raw[bad]} is outside [0, {n_points - 1}]")
