@@ -61,7 +61,10 @@ def test_describe_sampled_keypoints_are_saved(tmp_path, scene_ply, tiny_checkpoi
     assert np.load(out).shape == (4, 32) and len(set(kp.tolist())) == 4
 
 
-def test_describe_errors_are_clear(tmp_path, scene_ply, tiny_checkpoint):
+def test_describe_errors_are_clear(tmp_path, scene_ply, tiny_checkpoint, monkeypatch):
+    import mvdesc.checkpoint as C
+
+    monkeypatch.setattr(C, "DEFAULT_CHECKPOINT", tmp_path / "no-bundled-default.safetensors")
     (tmp_path / "oob.txt").write_text("0\n99999999\n")
     res = runner.invoke(app, ["describe", str(scene_ply), "--keypoints", str(tmp_path / "oob.txt"),
                               "--checkpoint", str(tiny_checkpoint)])

@@ -96,6 +96,33 @@ def test_config_file_and_overrides(tmp_path):
         load_config(tmp_path / "missing.toml")
 
 
+def test_info_nce_has_no_collapsed_minimum_and_warmup_switches_losses():
+    from mvdesc.losses import batch_hard_triplet_loss, descriptor_loss, info_nce_loss
+
+    g = torch.Generator().manual_seed(0)
+    a = torch.nn.functional.normalize(torch.randn(16, 32, generator=g), dim=1)
+    collapsed = a[:1].expand(16, 32)
+    # batch-hard: the collapsed embedding sits at loss = margin, below a random embedding's loss
+    assert float(batch_hard_triplet_loss(collapsed, collapsed)) == pytest.approx(1.0, abs=1e-3)
+    # info_nce: collapse gives log(n), and a perfect embedding (p = a) is far lower
+    assert float(info_nce_loss(collapsed, collapsed)) == pytest.approx(np.log(16), abs=1e-5)
+    assert float(info_nce_loss(a, a, 0.1)) < 0.1 * np.log(16)
+    # the value by hand: row-wise and column-wise cross-entropy of cos / t
+    p = torch.nn.functional.normalize(a + 0.3 * torch.randn(16, 32, generator=g), dim=1)
+    logits = (a @ p.T) / 0.2
+    by_hand = -0.5 * (logits.log_softmax(1).diagonal().mean() + logits.log_softmax(0).diagonal().mean())
+    assert float(info_nce_loss(a, p, 0.2)) == pytest.approx(float(by_hand), rel=1e-5)
+    assert float(descriptor_loss("info_nce", a, p, 1.0, 0.2)) == pytest.approx(float(by_hand), rel=1e-5)
+    with pytest.raises(ValueError):
+        descriptor_loss("arcface", a, p, 1.0, 0.2)
+    cfg = load_config(None, ["warmup_loss=info_nce", "warmup_steps=5"])
+    assert [L.loss_at(s, cfg) for s in (0, 4, 5, 100)] == ["info_nce"] * 2 + ["batch_hard"] * 2
+    assert L.loss_at(0, TrainConfig()) == "batch_hard"
+    for bad in (["loss=arcface"], ["temperature=0"], ["warmup_steps=-1"]):
+        with raises_code("bad_config"):
+            load_config(None, bad)
+
+
 # ---------------------------------------------------------------------------- data
 
 def test_ground_truth_aligns_fragments_and_pairs_are_within_tolerance(data_root, tmp_path):
@@ -180,15 +207,16 @@ def test_only_renderer_steps_differentiate_the_views(data_root, tmp_path):
     assert model.cnn.layer1.conv.weight.grad is not None
 
 
-def test_one_step_lowers_the_loss_on_a_fixed_batch(data_root, tmp_path):
+@pytest.mark.parametrize("loss_name", ["batch_hard", "info_nce"])
+def test_one_step_lowers_the_loss_on_a_fixed_batch(loss_name, data_root, tmp_path):
     cfg, model, batch = _setup(data_root, tmp_path)
     opts = L.make_optimizers(model, cfg)
-    before, _ = L.batch_loss(model, batch, cfg, "cpu")
+    before, _ = L.batch_loss(model, batch, cfg, "cpu", loss_name=loss_name)
     before.backward()
     for opt in opts.values():
         opt.step()
     with torch.no_grad():
-        after, _ = L.batch_loss(model, batch, cfg, "cpu")
+        after, _ = L.batch_loss(model, batch, cfg, "cpu", loss_name=loss_name)
     assert float(after) < float(before.detach()) - 1e-3
 
 

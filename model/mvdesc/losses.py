@@ -28,6 +28,33 @@ def batch_hard_triplet_loss(anchors: torch.Tensor, positives: torch.Tensor, marg
     return F.relu(margin + pos - neg).mean()
 
 
+def info_nce_loss(anchors: torch.Tensor, positives: torch.Tensor, temperature: float = 0.1) -> torch.Tensor:
+    """Symmetric InfoNCE on unit descriptors: cross-entropy of ``cos(a_i, p_j) / temperature``
+    with target ``j = i``, averaged over both directions (anchors -> positives and back).
+
+    Every negative of the batch contributes gradient, weighted by its softmax share, so the
+    loss has no flat collapsed optimum: all descriptors equal gives ``log(n)``, the maximum
+    of a random embedding, not a minimum. A warm-up loss for training from scratch, where
+    batch-hard mining can fall into the collapsed solution (pos = neg = 0, loss = margin)."""
+    if anchors.shape != positives.shape or anchors.shape[0] < 2:
+        raise ValueError("need matching (n, D) anchors and positives with n >= 2")
+    if temperature <= 0:
+        raise ValueError("temperature must be > 0")
+    logits = anchors @ positives.T / temperature
+    target = torch.arange(logits.shape[0], device=logits.device)
+    return 0.5 * (F.cross_entropy(logits, target) + F.cross_entropy(logits.T, target))
+
+
+def descriptor_loss(name: str, anchors: torch.Tensor, positives: torch.Tensor, margin: float,
+                    temperature: float) -> torch.Tensor:
+    """The metric loss a training config names: ``batch_hard`` (published) or ``info_nce``."""
+    if name == "batch_hard":
+        return batch_hard_triplet_loss(anchors, positives, margin)
+    if name == "info_nce":
+        return info_nce_loss(anchors, positives, temperature)
+    raise ValueError(f"unknown loss {name!r}; known: batch_hard, info_nce")
+
+
 def viewpoint_range_loss(renderer: MultiViewRenderer) -> torch.Tensor:
     """``L_OV = sum_{x in (theta, phi, rho)} mean_k relu(|x_k - (a+b)/2| - (b-a)/2)`` on the
     raw (unclamped) viewpoint parameters, ``[a, b]`` their allowed ranges."""

@@ -24,6 +24,7 @@ from ..cloud import InputError
 from ..config import ModelConfig
 
 PRECISIONS = ("fp32", "bf16")
+LOSSES = ("batch_hard", "info_nce")
 DEVICES = ("cpu", "cuda")
 
 
@@ -45,6 +46,10 @@ class TrainConfig:
     lr_decay: float = 0.1
     lr_decay_epochs: int = 4
     margin: float = 1.0
+    loss: str = "batch_hard"  # metric loss: batch_hard (published) or info_nce (every negative weighted, no collapse)
+    warmup_loss: str = ""  # loss of the first warmup_steps steps ("" : none), e.g. info_nce before batch_hard
+    warmup_steps: int = 0
+    temperature: float = 0.1  # info_nce temperature on cosine similarities
     range_weight: float = 1.0
     # data
     min_overlap: float = 0.3  # pairs kept for training/validation
@@ -90,6 +95,8 @@ class TrainConfig:
             (self.max_candidates >= self.point_pairs, "max_candidates must be >= point_pairs"),
             (0 <= self.val_fraction < 1, "val_fraction must be in [0, 1)"),
             (self.val_pairs >= 0 and self.val_keypoints >= 1, "val_pairs >= 0 and val_keypoints >= 1"),
+            (self.loss in LOSSES and self.warmup_loss in LOSSES + ("",), f"loss and warmup_loss must be one of {LOSSES}"),
+            (self.warmup_steps >= 0 and self.temperature > 0, "warmup_steps must be >= 0 and temperature > 0"),
             (self.device in DEVICES, f"device must be one of {DEVICES}"),
             (self.precision in PRECISIONS, f"precision must be one of {PRECISIONS}"),
             (self.log_every >= 1 and self.threads >= 0, "log_every >= 1, threads >= 0"),

@@ -35,7 +35,7 @@ import torch.nn.functional as F
 from ..checkpoint import load_model, save_checkpoint
 from ..cloud import InputError
 from ..config import ModelConfig
-from ..losses import batch_hard_triplet_loss, pairwise_distances, viewpoint_range_loss
+from ..losses import descriptor_loss, pairwise_distances, viewpoint_range_loss
 from ..network import MVDescModel
 from . import distributed as D
 from .config import TrainConfig
@@ -73,6 +73,11 @@ def pair_index(step: int, rank: int, world: int, steps_per_epoch: int, order: np
 def step_rng(seed: int, step: int, rank: int) -> np.random.Generator:
     """The generator of everything drawn at one step on one process."""
     return np.random.default_rng([seed, 2, step, rank])
+
+
+def loss_at(step: int, cfg: TrainConfig) -> str:
+    """The metric loss of 0-based ``step``: ``warmup_loss`` for the first ``warmup_steps``, then ``loss``."""
+    return cfg.warmup_loss if cfg.warmup_loss and step < cfg.warmup_steps else cfg.loss
 
 
 def renderer_due(step: int, every: int) -> bool:
@@ -142,8 +147,9 @@ def learned_viewpoints(model: MVDescModel) -> bool:
 
 
 def batch_loss(model: MVDescModel, batch: Batch, cfg: TrainConfig, device,
-               renderer_grad: bool = True) -> tuple[torch.Tensor, dict]:
-    """Loss of one batch and its parts: ``triplet + range_weight * range``. With
+               renderer_grad: bool = True, loss_name: str | None = None) -> tuple[torch.Tensor, dict]:
+    """Loss of one batch and its parts: ``metric + range_weight * range``, the metric loss
+    ``loss_name`` (default ``cfg.loss``; the published batch-hard triplet loss). With
     ``renderer_grad`` false (or fixed viewpoints) the views are rendered without a graph and
     the range loss is left out: the loss then reaches the network only."""
     renderer_grad = renderer_grad and learned_viewpoints(model)
@@ -152,7 +158,7 @@ def batch_loss(model: MVDescModel, batch: Batch, cfg: TrainConfig, device,
         img_j = render_views(model, batch.frag_j, batch.rows[:, 1], cfg, device)
     desc = embed(model, torch.cat((img_i, img_j), 0), cfg, device)  # instance norm: per view, so one call is exact
     d_i, d_j = desc[:len(img_i)], desc[len(img_i):]
-    triplet = batch_hard_triplet_loss(d_i, d_j, cfg.margin)
+    triplet = descriptor_loss(loss_name or cfg.loss, d_i, d_j, cfg.margin, cfg.temperature)
     rng_loss = viewpoint_range_loss(model.renderer) if renderer_grad else triplet.new_zeros(())
     loss = triplet + cfg.range_weight * rng_loss
     with torch.no_grad():
@@ -372,7 +378,8 @@ def train(data_root: str | Path, out: str | Path, cfg: TrainConfig, *, init: str
             with_renderer = "renderer" in opts and renderer_due(step, cfg.renderer_every)
             for opt in opts.values():
                 opt.zero_grad(set_to_none=True)
-            loss, stats = batch_loss(model, batch, cfg, ctx.device, renderer_grad=with_renderer)
+            loss, stats = batch_loss(model, batch, cfg, ctx.device, renderer_grad=with_renderer,
+                                     loss_name=loss_at(step, cfg))
             loss.backward()
             want_stop = stop.requested or bool(should_stop and should_stop(step + 1))
             want_stop = D.average_gradients(net_params + (rend_params if with_renderer else []), ctx, want_stop)
@@ -387,6 +394,7 @@ def train(data_root: str | Path, out: str | Path, cfg: TrainConfig, *, init: str
             recent.append(stats["loss"])
             if step % cfg.log_every == 0 or step == total:
                 runlog.write({"kind": "train", "step": step, "epoch": epoch, **stats, "renderer_step": with_renderer,
+                              "loss_name": loss_at(step - 1, cfg),
                               "lr": opts["net"].param_groups[0]["lr"], "step_s": round(dt, 4),
                               "data_s": round(t1 - t0, 4), "pairs_per_s": round(cfg.point_pairs * ctx.world / dt, 3),
                               "elapsed_s": round(elapsed, 2), "pair": pair.name, "viewpoints": viewpoints(model)})

@@ -1,0 +1,66 @@
+"""Make a training run's checkpoint the package's bundled default (model/mvdesc/weights/default.safetensors).
+
+usage: python scripts/bundle_checkpoint.py RUN_DIR --data-recipe TEXT [--results RESULTS.json] [--checkpoint NAME]
+
+The tensors are written unchanged (same sha256). The metadata is the run's own (steps, time,
+hardware, config, validation) with machine-specific paths removed, plus:
+``trained_on`` (how the data was made, from --data-recipe: the `mvdesc synth` commands), the
+run's curves summary, and, with --results, the redkitchen benchmark's aggregate numbers
+(`benchmarks/redkitchen_benchmark.py` results.json) so `mvdesc info` shows what it measured.
+It refuses a run that was initialised from another checkpoint (ours must be trained from scratch).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from mvdesc.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, save_checkpoint
+
+
+def strip_paths(meta: dict) -> dict:
+    """The run's metadata without absolute paths of the machine it ran on."""
+    meta = json.loads(json.dumps(meta))
+    data = meta.get("data", {})
+    if "root" in data:
+        data["root"] = Path(data["root"]).name
+    meta.get("hardware", {}).pop("platform", None)
+    return meta
+
+
+def benchmark_summary(path: Path) -> dict:
+    """The benchmark's summary rows (one per run and method), scalars only."""
+    res = json.loads(path.read_text())
+    rows = [{k: v for k, v in row.items() if not isinstance(v, (list, dict))} for row in res["summary"]]
+    args = {k: v for k, v in res.get("args", {}).items() if k in ("keypoints", "seed", "ransac_iterations", "precision")}
+    return {"redkitchen_benchmark": {"rows": rows, "settings": args}}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("run", type=Path)
+    ap.add_argument("--data-recipe", required=True, help="How the training data was made (the mvdesc synth commands).")
+    ap.add_argument("--results", type=Path, default=None, help="redkitchen benchmark results.json of this checkpoint")
+    ap.add_argument("--checkpoint", default="last.safetensors")
+    ap.add_argument("--out", type=Path, default=DEFAULT_CHECKPOINT)
+    args = ap.parse_args()
+
+    lm = load_checkpoint(args.run / "checkpoints" / args.checkpoint)
+    meta = strip_paths(lm.meta)
+    if meta.get("source") != "mvdesc train" or meta.get("init"):
+        print("error: the bundled default must be trained from scratch by mvdesc train", file=sys.stderr)
+        return 2
+    meta["trained_on"] = args.data_recipe
+    meta["license"] = "same as the mvdesc code; trained only on procedurally generated scans"
+    if args.results:
+        meta["metrics"] = dict(meta.get("metrics", {}), **benchmark_summary(args.results))
+    digest = save_checkpoint(lm.model, args.out, meta)
+    assert digest == lm.sha256
+    print(f"{args.out}: {digest[:12]}, {meta['steps']} steps, {meta['train_time_s']:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,113 @@
+"""The bundled default checkpoint: ours (trained by `mvdesc train` on simulated scans), the
+default of the CLI and the library, usable from a folder with no ../shared next to it."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import WEIGHTS, synthetic_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def bundled() -> Path:
+    from mvdesc.checkpoint import DEFAULT_CHECKPOINT
+
+    if not DEFAULT_CHECKPOINT.is_file():
+        pytest.fail(f"the bundled default checkpoint {DEFAULT_CHECKPOINT.name} is missing from the package")
+    return DEFAULT_CHECKPOINT
+
+
+def test_bundled_checkpoint_is_ours_and_says_how_it_was_made():
+    from mvdesc.checkpoint import load_checkpoint
+    from mvdesc.config import ModelConfig
+
+    lm = load_checkpoint(bundled())
+    meta = lm.meta
+    assert meta["source"] == "mvdesc train"
+    assert meta["init"] == {}  # trained from scratch, not fine-tuned from anything
+    assert "mvdesc synth" in meta["trained_on"] and "redkitchen" not in json.dumps(meta["data"]).lower()
+    assert meta["steps"] > 0 and meta["train_time_s"] > 0 and meta["hardware"]["cpus"] >= 1
+    assert ModelConfig.from_dict(meta["config"]["model"]) == lm.model.cfg
+    # the published architecture (8 learned views, 4 rotations, soft-view pooling, 32-d) at 32x32 views
+    published_like = ModelConfig.from_dict(dict(lm.model.cfg.to_dict(), render=dict(
+        lm.model.cfg.to_dict()["render"], image_size=ModelConfig().render.image_size)))
+    assert published_like == ModelConfig() and lm.model.cfg.render.image_size == 32
+    assert "/work/" not in json.dumps(meta) and "/home/" not in json.dumps(meta)  # no machine paths
+    assert bundled().stat().st_size < 20e6
+
+
+def test_bundled_checkpoint_is_not_the_published_weights():
+    from mvdesc.checkpoint import import_published, load_checkpoint
+
+    if not WEIGHTS.exists():
+        pytest.skip(f"the published weights are not here ({WEIGHTS.name}): nothing to compare with")
+    ours = load_checkpoint(bundled()).model.state_dict()
+    published, _ = import_published(WEIGHTS)
+    for k, v in published.state_dict().items():
+        if v.numel() > 16 and v.shape == ours[k].shape:  # every learned tensor differs (not copied, not scaled)
+            cos = torch.nn.functional.cosine_similarity(v.flatten().double(), ours[k].flatten().double(), dim=0)
+            assert abs(float(cos)) < 0.5, k
+    assert ours["embed.0.weight"].shape != published.state_dict()["embed.0.weight"].shape  # 32x32 views: 4x4 kernel
+
+
+def _write_ply(path: Path, pts: np.ndarray) -> None:
+    import open3d as o3d
+
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts.astype(np.float64)))
+    assert o3d.io.write_point_cloud(str(path), pc)
+
+
+def _mvdesc(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if k not in ("MVDESC_CHECKPOINT", "MVDESC_SHARED")}
+    return subprocess.run([sys.executable, "-m", "mvdesc.cli", *args], cwd=cwd, env=env, capture_output=True,
+                          text=True, timeout=600)
+
+
+def test_describe_and_register_need_no_checkpoint_and_no_shared(tmp_path):
+    bundled()
+    work = tmp_path / "nowhere" / "project"  # no ../shared beside it
+    work.mkdir(parents=True)
+    pts = synthetic_scene(seed=3, spacing=0.015)
+    _write_ply(work / "a.ply", pts)
+    angle = np.radians(10.0)
+    rot = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
+    truth = np.eye(4)
+    truth[:3, :3], truth[:3, 3] = rot, [0.2, -0.1, 0.05]  # b = T a
+    _write_ply(work / "b.ply", pts @ rot.T + truth[:3, 3])
+
+    res = _mvdesc(["describe", "a.ply", "--num-keypoints", "100", "--out", "a.npy"], work)
+    assert res.returncode == 0, res.stderr[-2000:]
+    desc = np.load(work / "a.npy")
+    assert desc.shape == (100, 32) and np.allclose(np.linalg.norm(desc, axis=1), 1, atol=1e-4)
+
+    res = _mvdesc(["register", "a.ply", "b.ply", "--num-keypoints", "300", "--json", "r.json"], work)
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
+    out = json.loads((work / "r.json").read_text())
+    from mvdesc.registration import rotation_error_deg, translation_error
+
+    est = np.array(out["transformation"])
+    assert out["success"], out["reason"]
+    assert rotation_error_deg(est, truth) < 5 and translation_error(est, truth) < 0.1, est
+
+
+@pytest.mark.slow  # simulates a 2-fragment room and registers it at 1000 keypoints: a few minutes on 2 cores
+def test_make_demo_runs_without_shared(tmp_path):
+    if not (ROOT / ".venv" / ".installed").is_file():
+        pytest.skip("make demo runs in the project's .venv (make setup)")
+    out = tmp_path / "out"
+    proc = subprocess.run(["make", "-s", "demo", f"SHARED={tmp_path / 'no-shared'}", f"OUT={out}"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=1800)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert "not found: making a simulated pair" in proc.stdout
+    assert "within 5 deg / 10 cm" in proc.stdout and "NOT within" not in proc.stdout
+    result = json.loads((out / "synth_1_to_0.json").read_text())
+    assert result["success"] and result["num_correspondences"] > 0
