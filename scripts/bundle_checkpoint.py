@@ -4,8 +4,8 @@ usage: python scripts/bundle_checkpoint.py RUN_DIR --data-recipe TEXT [--results
 
 The tensors are written unchanged (same sha256). The metadata is the run's own (steps, time,
 hardware, config, validation) with machine-specific paths removed, plus:
-``trained_on`` (how the data was made, from --data-recipe: the `mvdesc synth` commands), the
-run's curves summary, and, with --results, the redkitchen benchmark's aggregate numbers
+``trained_on`` (how the data was made, from --data-recipe: the `mvdesc synth` commands), a
+``license`` line and, with --results, the redkitchen benchmark's summary rows
 (`benchmarks/redkitchen_benchmark.py` results.json) so `mvdesc info` shows what it measured.
 It refuses a run that was initialised from another checkpoint (ours must be trained from scratch).
 """

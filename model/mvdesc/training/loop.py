@@ -378,8 +378,8 @@ def train(data_root: str | Path, out: str | Path, cfg: TrainConfig, *, init: str
             with_renderer = "renderer" in opts and renderer_due(step, cfg.renderer_every)
             for opt in opts.values():
                 opt.zero_grad(set_to_none=True)
-            loss, stats = batch_loss(model, batch, cfg, ctx.device, renderer_grad=with_renderer,
-                                     loss_name=loss_at(step, cfg))
+            loss_name = loss_at(step, cfg)
+            loss, stats = batch_loss(model, batch, cfg, ctx.device, renderer_grad=with_renderer, loss_name=loss_name)
             loss.backward()
             want_stop = stop.requested or bool(should_stop and should_stop(step + 1))
             want_stop = D.average_gradients(net_params + (rend_params if with_renderer else []), ctx, want_stop)
@@ -394,7 +394,7 @@ def train(data_root: str | Path, out: str | Path, cfg: TrainConfig, *, init: str
             recent.append(stats["loss"])
             if step % cfg.log_every == 0 or step == total:
                 runlog.write({"kind": "train", "step": step, "epoch": epoch, **stats, "renderer_step": with_renderer,
-                              "loss_name": loss_at(step - 1, cfg),
+                              "loss_name": loss_name,
                               "lr": opts["net"].param_groups[0]["lr"], "step_s": round(dt, 4),
                               "data_s": round(t1 - t0, 4), "pairs_per_s": round(cfg.point_pairs * ctx.world / dt, 3),
                               "elapsed_s": round(elapsed, 2), "pair": pair.name, "viewpoints": viewpoints(model)})
