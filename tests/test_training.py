@@ -344,6 +344,9 @@ def test_cli_train_writes_checkpoint_curves_and_fine_tunes(data_root, tmp_path):
     assert (run / "curves.png").stat().st_size > 1000 and (run / "viewpoints.png").stat().st_size > 1000
     rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
     assert {r["kind"] for r in rows} == {"train", "val"}
+    for r in rows:  # the metric-loss part is logged under the loss's own name
+        if r["kind"] == "train":
+            assert r["loss_name"] == ckpt.meta["config"]["loss"] and r["metric"] <= r["loss"] + 1e-6
     assert runner.invoke(app, args).exit_code == 2  # the run exists: --resume or another --out
     res = runner.invoke(app, ["train", str(data_root), "--out", str(run), "--resume", "max_steps=2", "progress=false",
                               "model.net.fusion=max"])

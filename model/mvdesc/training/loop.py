@@ -2,7 +2,8 @@
 
 Per step and process: one fragment pair (``p_i = T p_j``), ``point_pairs`` matching points
 sampled in its overlap, both fragments rendered around them (hard z-buffer forward), both
-view stacks through the network, batch-hard triplet loss, backward, gradients averaged over
+view stacks through the network, the metric loss (``cfg.loss``: the published batch-hard
+triplet loss, or InfoNCE), backward, gradients averaged over
 the processes, the network's Adam step. Every ``renderer_every``-th iteration (the 10th, 20th,
 ... by default) is also a renderer step, as in the published training code: the rendering is
 differentiated (soft backward), the viewpoint range loss is added, and the renderer's own
@@ -158,14 +159,14 @@ def batch_loss(model: MVDescModel, batch: Batch, cfg: TrainConfig, device,
         img_j = render_views(model, batch.frag_j, batch.rows[:, 1], cfg, device)
     desc = embed(model, torch.cat((img_i, img_j), 0), cfg, device)  # instance norm: per view, so one call is exact
     d_i, d_j = desc[:len(img_i)], desc[len(img_i):]
-    triplet = descriptor_loss(loss_name or cfg.loss, d_i, d_j, cfg.margin, cfg.temperature)
-    rng_loss = viewpoint_range_loss(model.renderer) if renderer_grad else triplet.new_zeros(())
-    loss = triplet + cfg.range_weight * rng_loss
+    metric = descriptor_loss(loss_name or cfg.loss, d_i, d_j, cfg.margin, cfg.temperature)
+    rng_loss = viewpoint_range_loss(model.renderer) if renderer_grad else metric.new_zeros(())
+    loss = metric + cfg.range_weight * rng_loss
     with torch.no_grad():
         dist = pairwise_distances(d_i, d_j)
         pos = dist.diagonal()
         neg = dist.masked_fill(torch.eye(len(pos), dtype=torch.bool, device=dist.device), float("inf")).min(1).values
-    stats = {"loss": float(loss.detach()), "triplet": float(triplet.detach()), "range": float(rng_loss.detach()),
+    stats = {"loss": float(loss.detach()), "metric": float(metric.detach()), "range": float(rng_loss.detach()),
              "pos_dist": float(pos.mean()), "neg_dist": float(neg.mean()), "batch_acc": float((pos < neg).float().mean())}
     return loss, stats
 

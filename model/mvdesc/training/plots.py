@@ -41,7 +41,11 @@ def plot_curves(rows: list[dict], out: str | Path) -> Path:
         k = max(1, min(50, len(loss) // 10))
         smooth = np.convolve(loss, np.ones(k) / k, mode="valid")
         ax.plot(steps[k - 1:], smooth, lw=1.5, label=f"mean of {k}")
-        ax.plot(steps, [r["triplet"] for r in train], lw=0.6, alpha=0.5, label="triplet")
+        # the metric-loss part ("triplet" in runs logged before it was renamed)
+        metric = [r.get("metric", r.get("triplet")) for r in train]
+        if all(v is not None for v in metric):
+            names = sorted({r.get("loss_name", "batch_hard") for r in train})
+            ax.plot(steps, metric, lw=0.6, alpha=0.5, label="metric loss (" + ", ".join(names) + ")")
     ax.set_xlabel("step")
     ax.set_ylabel("loss")
     ax.set_title("training loss")
