@@ -78,6 +78,24 @@ def test_same_seed_same_answer_and_seed_reported():
     assert a.summary()["seed"] == 11 and a.summary()["ransac"]["max_iterations"] == 50_000
 
 
+def test_ransac_is_reproducible_call_after_call():
+    """Exact correspondences make every minimal sample a near-tie, where Open3D's multi-threaded
+    loop picks a winner by thread timing (2 distinct answers in 300 calls were measured with 2
+    threads). The default (one thread) gives one answer, and Open3D's thread limit is restored."""
+    import open3d as o3d
+
+    from mvdesc.registration import ransac
+
+    g = np.random.default_rng(0)
+    src = g.uniform(-1, 1, (150, 3))
+    tgt = apply(rigid(4), src)
+    corr = np.stack([np.arange(150), np.arange(150)], 1)
+    limit = o3d.utility.get_max_threads()
+    answers = {ransac(src, tgt, corr, RansacOptions()).tobytes() for _ in range(200)}
+    assert len(answers) == 1
+    assert o3d.utility.get_max_threads() == limit
+
+
 def test_too_few_matches_is_a_reported_failure():
     """Issue 10 item 2: fewer than 3 mutual matches used to give the identity with no flag."""
     src, tgt, dsrc, dtgt, _ = synthetic_problem(n=2, outliers=0.0)
@@ -183,6 +201,6 @@ def test_icp_verdict_rules():
 
 def test_bad_options_rejected():
     for kwargs in ({"distance": 0}, {"ransac_n": 2}, {"max_iterations": 0}, {"confidence": 1.5}, {"seed": -1},
-                   {"min_inliers": 0}):
+                   {"min_inliers": 0}, {"threads": -1}):
         with pytest.raises(InputError):
             RansacOptions(**kwargs)
