@@ -7,6 +7,8 @@ import torch.nn.functional as F
 
 from .render.renderer import MultiViewRenderer
 
+METRIC_LOSSES = ("batch_hard", "info_nce")  # the names descriptor_loss accepts
+
 
 def pairwise_distances(a: torch.Tensor, b: torch.Tensor, eps: float = 1e-6) -> torch.Tensor:
     """Euclidean distances (n, m) between rows of ``a`` (n, D) and ``b`` (m, D); the squared
@@ -52,7 +54,7 @@ def descriptor_loss(name: str, anchors: torch.Tensor, positives: torch.Tensor, m
         return batch_hard_triplet_loss(anchors, positives, margin)
     if name == "info_nce":
         return info_nce_loss(anchors, positives, temperature)
-    raise ValueError(f"unknown loss {name!r}; known: batch_hard, info_nce")
+    raise ValueError(f"unknown loss {name!r}; known: {', '.join(METRIC_LOSSES)}")
 
 
 def viewpoint_range_loss(renderer: MultiViewRenderer) -> torch.Tensor:

@@ -22,9 +22,9 @@ from typing import Any, get_args, get_origin, get_type_hints
 
 from ..cloud import InputError
 from ..config import ModelConfig
+from ..losses import METRIC_LOSSES
 
 PRECISIONS = ("fp32", "bf16")
-LOSSES = ("batch_hard", "info_nce")
 DEVICES = ("cpu", "cuda")
 
 
@@ -95,7 +95,8 @@ class TrainConfig:
             (self.max_candidates >= self.point_pairs, "max_candidates must be >= point_pairs"),
             (0 <= self.val_fraction < 1, "val_fraction must be in [0, 1)"),
             (self.val_pairs >= 0 and self.val_keypoints >= 1, "val_pairs >= 0 and val_keypoints >= 1"),
-            (self.loss in LOSSES and self.warmup_loss in LOSSES + ("",), f"loss and warmup_loss must be one of {LOSSES}"),
+            (self.loss in METRIC_LOSSES and self.warmup_loss in METRIC_LOSSES + ("",),
+             f"loss and warmup_loss must be one of {METRIC_LOSSES}"),
             (self.warmup_steps >= 0 and self.temperature > 0, "warmup_steps must be >= 0 and temperature > 0"),
             (self.device in DEVICES, f"device must be one of {DEVICES}"),
             (self.precision in PRECISIONS, f"precision must be one of {PRECISIONS}"),
