@@ -194,8 +194,11 @@ def evaluate(root: str | Path, describers: list[Describer], cfg: EvalConfig, out
                 log(f"  {d.name} / {sc.name}: FMR@0.05 {per_scene[sc.name]['fmr_0.05']:.3f}, "
                     f"IR {per_scene[sc.name]['inlier_ratio']:.3f}")
             for n in sizes:
-                sub = {k: _prefix(f, n) for k, f in frags.items()}
-                rows_n = [_pair(sc, i, j, sub[i], sub[j], cfg) for i, j in plan[sc.name]]
+                if all(len(f.keypoints) <= n for f in frags.values()):
+                    rows_n = rows  # the prefix is every keypoint: the pairs just evaluated (RANSAC is seeded)
+                else:
+                    sub = {k: _prefix(f, n) for k, f in frags.items()}
+                    rows_n = [_pair(sc, i, j, sub[i], sub[j], cfg) for i, j in plan[sc.name]]
                 if rows_n:
                     curve_scenes[n][sc.name] = _summary(rows_n)
                     curve_rows[n] += rows_n
