@@ -80,7 +80,7 @@ class FPFHDescriber:
 
     @property
     def key(self) -> str:
-        return f"fpfh-v{self.voxel:g}-r{self.radius:g}-n{self.max_nn}"
+        return f"fpfh-surface-v{self.voxel:g}-r{self.radius:g}-n{self.max_nn}"
 
     def describe(self, cloud, keypoints, stats):
         t = time.perf_counter()
