@@ -9,11 +9,26 @@ import time
 from pathlib import Path
 
 
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as fh:
+            return next((line.split(":", 1)[1].strip() for line in fh if line.startswith("model name")), platform.processor())
+    except OSError:
+        return platform.processor()
+
+
 def machine() -> dict:
+    """The machine a result was measured on: CPU model and the features that decide the network's
+    speed (a CPU without AMX/AVX-512 bf16 runs bf16 emulated), load average, versions."""
     import torch
+
+    from mvdesc.engines import cpu_features
 
     return {
         "platform": platform.platform(),
+        "cpu": _cpu_model(),
+        "cpu_features": cpu_features(),
+        "load_average": [round(v, 2) for v in os.getloadavg()] if hasattr(os, "getloadavg") else None,
         "cpus": os.cpu_count(),
         "torch_threads": torch.get_num_threads(),
         "torch": torch.__version__,

@@ -33,7 +33,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import print_table, write_json  # noqa: E402
+from common import machine, print_table, write_json  # noqa: E402
 from mvdesc import engines  # noqa: E402
 from mvdesc.baselines import fpfh  # noqa: E402
 from mvdesc.checkpoint import load_model  # noqa: E402
@@ -318,8 +318,9 @@ def main() -> None:
     import os
 
     load = os.getloadavg()
-    print(f"\n{torch.get_num_threads()} torch threads, {os.cpu_count()} CPUs, load average {load[0]:.1f}; "
-          f"harness took {time.perf_counter() - t_start:.0f} s")
+    feats = [k for k, v in machine()["cpu_features"].items() if v and k != "native_bf16"]
+    print(f"\n{torch.get_num_threads()} torch threads, {os.cpu_count()} CPUs ({machine()['cpu']}; {', '.join(feats) or 'no AVX-512'}), "
+          f"load average {load[0]:.1f}; harness took {time.perf_counter() - t_start:.0f} s")
     write_json(args.out, {"benchmark": "speed", "args": vars(args), "load_average": load, "rows": rows})
     if parts >= {"network", "describe"}:
         plot(rows, Path(args.out).with_suffix(".png"))

@@ -135,3 +135,29 @@ def test_engine_cache_per_model_and_refresh_on_new_weights(fresh_model):
     ref = engines.network_engine(net, "torch", "fp32")(images)
     assert (b(images) * ref).sum(1).min() > 0.9999
     assert not torch.allclose(before, b(images), atol=1e-3)
+
+
+def test_cpu_features_are_booleans_and_native_bf16_follows_them():
+    feats = engines.cpu_features()
+    assert set(feats) == {"amx_bf16", "amx_int8", "avx512_bf16", "avx512f", "avx512_vnni", "native_bf16"}
+    assert all(isinstance(v, bool) for v in feats.values())
+    assert feats["native_bf16"] == (feats["amx_bf16"] or feats["avx512_bf16"])
+
+
+@needs_openvino
+@pytest.mark.parametrize("native", [False, True])
+def test_openvino_bf16_warns_where_the_cpu_emulates_it(fresh_model, monkeypatch, native):
+    import warnings
+
+    monkeypatch.setattr(engines, "_openvino_native_bf16", lambda core: native)
+    net = fresh_model.model
+    if native:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", RuntimeWarning)
+            engines.network_engine(net, "openvino", "bf16")
+    else:
+        with pytest.warns(RuntimeWarning, match="no bf16 arithmetic in hardware"):
+            engines.network_engine(net, "openvino", "bf16")
+    with warnings.catch_warnings():  # fp32 never warns
+        warnings.simplefilter("error", RuntimeWarning)
+        engines.network_engine(net, "openvino", "fp32")

@@ -8,6 +8,10 @@ An engine maps depth images (B, V, S, S) float32 metres to (B, D) float32 unit d
   (``benchmarks/speed.py``), bf16 is 3-4x faster than torch fp32 and more faithful than
   torch's bf16 autocast (minimum cosine 0.995 to fp32 on 64 real keypoints).
 
+bf16 needs bf16 arithmetic in hardware (AMX or AVX-512 bf16, :func:`cpu_features`): on an
+AVX-512 CPU without it OpenVINO emulates bf16 and was measured about 3x slower than fp32 (95 vs
+32 ms per keypoint, 64 keypoints, 2 threads), so the engine warns when bf16 is asked for there.
+
 ``engine="auto"`` picks OpenVINO on CPU when the ``openvino`` package imports, torch otherwise
 and on CUDA; ``precision="auto"`` is fp32. OpenVINO bf16 (``precision="bf16"``) is about 3x faster
 again but misses issue 9's fidelity bar on the shared redkitchen pair by one correct match
@@ -45,6 +49,29 @@ def openvino_available() -> bool:
     except Exception:
         return False
     return True
+
+
+def cpu_features() -> dict[str, bool]:
+    """Which of the CPU features that decide the network's speed this machine has:
+    ``amx_bf16``, ``amx_int8``, ``avx512_bf16``, ``avx512f``, ``avx512_vnni`` (from
+    ``/proc/cpuinfo``; all False where it cannot be read) and ``native_bf16`` (either bf16 one)."""
+    names = ("amx_bf16", "amx_int8", "avx512_bf16", "avx512f", "avx512_vnni")
+    try:
+        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as fh:
+            flags = next((line.split(":", 1)[1].split() for line in fh if line.startswith("flags")), [])
+    except OSError:
+        flags = []
+    out = {n: n in flags for n in names}
+    out["native_bf16"] = out["amx_bf16"] or out["avx512_bf16"]
+    return out
+
+
+def _openvino_native_bf16(core) -> bool:
+    """Whether OpenVINO's CPU plugin reports bf16 arithmetic in hardware (AMX or AVX-512 bf16)."""
+    try:
+        return "BF16" in core.get_property("CPU", "OPTIMIZATION_CAPABILITIES")
+    except Exception:  # an OpenVINO without the property: trust /proc/cpuinfo
+        return cpu_features()["native_bf16"]
 
 
 def resolve_engine(engine: str, precision: str, device: torch.device) -> tuple[str, str]:
@@ -164,7 +191,12 @@ class OpenVINOEngine:
 
         self.precision = precision
         hint = "bf16" if precision == "bf16" else "f32"
-        self.compiled = ov.Core().compile_model(model, "CPU", {"INFERENCE_PRECISION_HINT": hint, "PERFORMANCE_HINT": "LATENCY"})
+        core = ov.Core()
+        if precision == "bf16" and not _openvino_native_bf16(core):
+            # measured on an AVX-512 CPU without bf16 units: OpenVINO bf16 about 3x SLOWER than fp32
+            warnings.warn("this CPU has no bf16 arithmetic in hardware (AMX or AVX-512 bf16): OpenVINO emulates "
+                          "bf16 and is slower than fp32 here; use precision fp32", RuntimeWarning, stacklevel=3)
+        self.compiled = core.compile_model(model, "CPU", {"INFERENCE_PRECISION_HINT": hint, "PERFORMANCE_HINT": "LATENCY"})
 
     def __call__(self, images: torch.Tensor) -> torch.Tensor:
         x = images.detach().to(torch.float32).cpu().contiguous().numpy()
