@@ -318,8 +318,9 @@ def main() -> None:
     import os
 
     load = os.getloadavg()
-    feats = [k for k, v in machine()["cpu_features"].items() if v and k != "native_bf16"]
-    print(f"\n{torch.get_num_threads()} torch threads, {os.cpu_count()} CPUs ({machine()['cpu']}; {', '.join(feats) or 'no AVX-512'}), "
+    here = machine()
+    feats = [k for k, v in here["cpu_features"].items() if v and k != "native_bf16"]
+    print(f"\n{torch.get_num_threads()} torch threads, {os.cpu_count()} CPUs ({here['cpu']}; {', '.join(feats) or 'no AVX-512'}), "
           f"load average {load[0]:.1f}; harness took {time.perf_counter() - t_start:.0f} s")
     write_json(args.out, {"benchmark": "speed", "args": vars(args), "load_average": load, "rows": rows})
     if parts >= {"network", "describe"}:

@@ -51,14 +51,12 @@ def _bin(value: float, lo: float, width: float) -> int:
 
 @nb.njit(cache=True)
 def _pair_hist(p, n, pts, nrm, nbr, out):
-    """Add the pair features of point ``p`` (3,), normal ``n`` (3,) against ``pts[nbr]`` to ``out``
-    (33,); returns the number of pairs counted (neighbours at distance 0 are skipped)."""
+    """Add the pair features of point ``p`` (3,), normal ``n`` (3,) against ``pts[nbr]`` (-1 = none;
+    never at distance 0, see :func:`_neighbours`) to ``out`` (33,); returns the number of pairs."""
     count = 0
     for k in range(nbr.shape[0]):
         if nbr[k] >= 0:
-            j = nbr[k]
-            if pts[j, 0] != p[0] or pts[j, 1] != p[1] or pts[j, 2] != p[2]:
-                count += 1
+            count += 1
     if count == 0:
         return 0
     incr = 100.0 / count
@@ -70,8 +68,6 @@ def _pair_hist(p, n, pts, nrm, nbr, out):
         d1 = pts[j, 1] - p[1]
         d2 = pts[j, 2] - p[2]
         dist = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        if dist == 0.0:
-            continue
         # Darboux frame on the point whose normal makes the smaller angle with the line
         a1 = (n[0] * d0 + n[1] * d1 + n[2] * d2) / dist
         a2 = (nrm[j, 0] * d0 + nrm[j, 1] * d1 + nrm[j, 2] * d2) / dist
@@ -129,7 +125,7 @@ def _fpfh(q_pts, q_nrm, pts, nrm, nbr, d2, spfh):
         sums = np.zeros(3)
         for k in range(nbr.shape[1]):
             j = nbr[i, k]
-            if j < 0 or d2[i, k] == 0.0:
+            if j < 0:
                 continue
             for b in range(3 * FPFH_BINS):
                 val = spfh[j, b] / d2[i, k]
@@ -143,12 +139,14 @@ def _fpfh(q_pts, q_nrm, pts, nrm, nbr, d2, spfh):
 
 def _neighbours(tree, queries: np.ndarray, radius: float, max_nn: int) -> tuple[np.ndarray, np.ndarray]:
     """(Q, K) indices into the tree's points (-1 = none) and squared distances of the at most
-    ``max_nn`` nearest points within ``radius`` of each query (Q, 3)."""
+    ``max_nn`` nearest points within ``radius`` of each query (Q, 3). A point at distance 0 (the
+    query itself, when it is a tree point) takes one of the ``max_nn`` places, as in Open3D's
+    hybrid search, but is returned as none: it is never a neighbour."""
     k = min(max_nn, tree.n)
     dist, idx = tree.query(queries, k=k, distance_upper_bound=radius)
     dist = np.asarray(dist, dtype=np.float64).reshape(len(queries), k)
     idx = np.asarray(idx, dtype=np.int64).reshape(len(queries), k)
-    missing = ~np.isfinite(dist) | (dist > radius)
+    missing = ~np.isfinite(dist) | (dist > radius) | (dist == 0.0)
     idx[missing] = -1
     return idx, np.where(missing, np.inf, dist * dist)
 
@@ -179,9 +177,7 @@ def fpfh_at(query_points: np.ndarray, query_normals: np.ndarray, surface_points:
     if len(s_pts) == 0 or len(q_pts) == 0:
         return np.zeros((len(q_pts), 3 * FPFH_BINS), dtype=np.float32)
     tree = cKDTree(s_pts)
-    # S's own SPFH: Open3D's hybrid search counts the point itself among max_nn, so do we
     s_nbr, _ = _neighbours(tree, s_pts, radius, max_nn)
-    s_nbr[s_nbr == np.arange(len(s_pts))[:, None]] = -1
     spfh = _spfh(s_pts, s_nrm, s_nbr)
     q_nbr, q_d2 = _neighbours(tree, q_pts, radius, max_nn)
     return _fpfh(q_pts, q_nrm, s_pts, s_nrm, q_nbr, q_d2, spfh).astype(np.float32)
