@@ -27,9 +27,11 @@ class ToyDescriber:
 
     def __init__(self):
         self.calls = 0
+        self.described = []  # keypoint count of every call
 
     def describe(self, cloud, keypoints, stats):
         self.calls += 1
+        self.described.append(len(keypoints))
         d, _ = cKDTree(cloud.points).query(cloud.points[keypoints], k=13)
         stats.keypoints = len(keypoints)
         return d[:, 1:].astype(np.float32) * 10
@@ -165,7 +167,36 @@ def test_descriptor_cache_makes_runs_resumable(tmp_path):
     assert toy.calls == 3  # every fragment came from the cache
     assert first["methods"]["toy"]["average"] == again["methods"]["toy"]["average"]
     evaluate(tmp_path / "data", [toy], EvalConfig(keypoints=50), tmp_path / "out")
-    assert toy.calls == 6  # a different request is recomputed
+    assert toy.calls == 3  # the first 50 keypoints are a prefix of the cached 150: sliced, not described
+    evaluate(tmp_path / "data", [toy], EvalConfig(variant=Variant("sparse", keep=0.5)), tmp_path / "out")
+    assert toy.calls == 6  # another variant is another computation
+
+
+def test_cache_grows_a_smaller_run_into_a_larger_one(tmp_path):
+    """A 50-keypoint run, then the 150-keypoint one: only the 100 new keypoints are described and
+    the grown entry equals describing all 150 at once (plain and rotated); a sparse variant's cloud
+    depends on the keypoint set, so it is described again in full."""
+    make_benchmark(tmp_path / "data")
+    for variant in (Variant(), Variant("rotated")):
+        toy, fresh = ToyDescriber(), ToyDescriber()
+        evaluate(tmp_path / "data", [toy], EvalConfig(keypoints=50, variant=variant), tmp_path / "grow")
+        grown = evaluate(tmp_path / "data", [toy], EvalConfig(variant=variant), tmp_path / "grow")
+        assert toy.described == [50] * 3 + [100] * 3
+        whole = evaluate(tmp_path / "data", [fresh], EvalConfig(variant=variant), tmp_path / f"whole-{variant.key}")
+        assert fresh.described == [150] * 3
+        for k in range(3):
+            a = np.load(tmp_path / "grow" / "cache" / "toy-v1" / variant.key / "toy-scene" / f"cloud_bin_{k}.npz")
+            b = np.load(tmp_path / f"whole-{variant.key}" / "cache" / "toy-v1" / variant.key / "toy-scene" / f"cloud_bin_{k}.npz")
+            for name in ("keypoints", "coords", "descriptors", "rotation"):
+                np.testing.assert_array_equal(a[name], b[name])
+            assert json.loads(str(a["meta"]))["extended_from"] == [50]
+        assert [p["correct"] for p in grown["methods"]["toy"]["pairs"]] == [p["correct"] for p in whole["methods"]["toy"]["pairs"]]
+        again = evaluate(tmp_path / "data", [toy], EvalConfig(keypoints=50, variant=variant), tmp_path / "grow")
+        assert toy.calls == 6 and again["methods"]["toy"]["keypoints_described"] == 150
+    sparse, toy = Variant("sparse", keep=0.5), ToyDescriber()
+    evaluate(tmp_path / "data", [toy], EvalConfig(keypoints=50, variant=sparse), tmp_path / "grow")
+    evaluate(tmp_path / "data", [toy], EvalConfig(variant=sparse), tmp_path / "grow")
+    assert toy.described == [50] * 3 + [150] * 3
 
 
 def test_sample_sizes_reuse_one_description_and_equal_separate_runs(tmp_path):

@@ -37,6 +37,12 @@ class Variant:
             return f"rotated-s{self.seed}"
         return f"sparse{self.keep:g}-s{self.seed}"
 
+    @property
+    def keypoint_independent(self) -> bool:
+        """Whether the changed cloud is the same whichever keypoints are asked for (plain,
+        rotated); a sparse variant keeps the keypoints themselves, so its cloud depends on them."""
+        return self.kind != "sparse"
+
     def _rng(self, scene: str, fragment: int) -> np.random.Generator:
         return np.random.default_rng([self.seed, zlib.crc32(scene.encode()), fragment])
 
