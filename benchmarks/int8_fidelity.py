@@ -28,20 +28,17 @@ from common import print_table, write_json  # noqa: E402
 from mvdesc import engines  # noqa: E402
 from mvdesc.checkpoint import load_model  # noqa: E402
 from mvdesc.cloud import PointCloud, keypoint_normals, read_cloud, read_keypoints, unique_keypoints  # noqa: E402
-from mvdesc.render.culling import build_index, render_culled  # noqa: E402
 
 
 def view_stacks(net, pc: PointCloud, kp: np.ndarray) -> torch.Tensor:
-    """(K, V, S, S) depth images of keypoints ``kp`` of ``pc``, as ``describe`` renders them."""
+    """(K, V, S, S) depth images of keypoints ``kp`` of ``pc``: the model's own renderer, culled,
+    at the model's default point radius."""
     r = net.renderer
     pts = torch.from_numpy(pc.points)
-    radii = torch.full((len(pts),), net.cfg.default_radius * r.cfg.radius_ratio)
-    nrm = torch.from_numpy(keypoint_normals(pc, kp))
+    radii = torch.full((len(pts),), net.cfg.default_radius)
     with torch.no_grad():
-        mvp = r.camera_matrices(pts[torch.from_numpy(kp)], nrm).reshape(-1, 4, 4)
-    s = net.cfg.render.image_size
-    images = render_culled(build_index(pts, radii), mvp, s, r.cfg.znear, r.cfg.zfar, r.tan_half_fov)
-    return images.view(len(kp), -1, s, s)
+        return r(pts, radii, pts[torch.from_numpy(kp)], torch.from_numpy(keypoint_normals(pc, kp)),
+                 index=r.cloud_index(pts, radii))
 
 
 def calibration_set(net, root: Path, scenes: int, per_fragment: int, seed: int) -> torch.Tensor:
