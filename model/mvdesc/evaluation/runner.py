@@ -103,10 +103,8 @@ def _fragment(describer: Describer, scene: Scene, k: int, cfg: EvalConfig, out: 
                 return _prefix(old, len(kp))
             done = old  # the cached keypoints are a prefix of the request: describe the rest
     todo = kp if done is None else kp[len(done.keypoints):]
+    # the entry's path names the variant (kind, seed), scene and fragment: its rotation is this one
     vcloud, vkp, rot = cfg.variant.apply(scene.name, k, cloud, todo)
-    if done is not None and not np.allclose(rot, done.rotation):
-        done, todo = None, kp  # a different rotation than the cached one: start over
-        vcloud, vkp, rot = cfg.variant.apply(scene.name, k, cloud, todo)
     vcloud = with_normals(vcloud)
     stats = DescribeStats()
     stats.prepare_s = time.perf_counter() - t0  # reading, variant, normals
@@ -132,7 +130,7 @@ def _prefix(fr: FragmentResult, n: int) -> FragmentResult:
     per-keypoint describing times are scaled to the ``n`` kept (reading and normals are not)."""
     if n >= len(fr.keypoints):
         return fr
-    share = n / max(len(fr.keypoints), 1)
+    share = n / len(fr.keypoints)
     timing = {"prepare_s": fr.timing["prepare_s"], "render_s": fr.timing["render_s"] * share,
               "network_s": fr.timing["network_s"] * share, "keypoints": int(n)}
     return FragmentResult(fr.keypoints[:n], fr.coords[:n], fr.descriptors[:n], fr.rotation, timing)
