@@ -26,7 +26,6 @@ usage:
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -178,6 +177,7 @@ def main() -> None:
     ap.add_argument("--variants", default="plain,rotated")
     ap.add_argument("--ransac-iterations", type=int, default=50_000)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--jobs", type=int, default=1, help="worker processes for matching and RANSAC (same results)")
     ap.add_argument("--device", default="cpu", help="describe on cpu or cuda")
     ap.add_argument("--fusion-device", default="cpu")
     ap.add_argument("--precision", default="fp32", choices=["fp32", "bf16"])
@@ -190,6 +190,8 @@ def main() -> None:
     for p in [rgbd, *gt_roots.values()]:
         if not p.exists():
             sys.exit(f"error: {p} is missing (needs ../shared; pass --shared)")
+    if args.jobs < 1:
+        sys.exit("error: --jobs must be at least 1")
     if not 1 <= args.keypoints <= KEYPOINTS_PER_FRAGMENT:
         sys.exit(f"error: --keypoints must be in 1..{KEYPOINTS_PER_FRAGMENT}")
     out = Path(args.out)
@@ -216,7 +218,8 @@ def main() -> None:
             cfg = EvalConfig(benchmark=bench, keypoints=args.keypoints, variant=variant,
                              ransac_iterations=args.ransac_iterations, ransac_seed=args.seed,
                              keypoint_seed=args.seed, gt_root=str(gt_root), scenes=[SCENE],
-                             sample_sizes=sizes or None, cache_dir=str(out), fragments=fragments)
+                             sample_sizes=sizes or None, cache_dir=str(out), fragments=fragments,
+                             jobs=args.jobs)
             t0 = time.perf_counter()
             runs[name] = evaluate(fused_root, list(describers.values()), cfg, out / f"{bench}-{variant_name}")
             wall[f"eval {name}"] = time.perf_counter() - t0

@@ -225,6 +225,26 @@ def test_sample_sizes_reuse_one_description_and_equal_separate_runs(tmp_path):
     assert m["average"]["rre_deg_successful"] is not None and m["average"]["rte_m_median"] is not None
 
 
+def test_worker_processes_give_the_same_results(tmp_path):
+    """jobs=2 evaluates the pairs (and the curve's prefixes) in spawned workers: the same rows in
+    the same order as one process; only RANSAC's float noise (see above) may differ."""
+    make_benchmark(tmp_path / "data", n_fragments=4)
+    toy = ToyDescriber()
+    runs = [evaluate(tmp_path / "data", [toy], EvalConfig(sample_sizes=[40], cache_dir=str(tmp_path / "cache"), jobs=jobs),
+                     tmp_path / f"out{jobs}")["methods"]["toy"] for jobs in (1, 2)]
+    assert toy.calls == 4  # the second run describes nothing
+    noisy = ("estimate", "rotation_error_deg", "translation_error_m")
+    for a, b in [(runs[0]["pairs"], runs[1]["pairs"]), (runs[0]["sample_sizes"]["40"]["pairs"], runs[1]["sample_sizes"]["40"]["pairs"])]:
+        assert len(a) == len(b) == 6
+        assert [{k: v for k, v in r.items() if k not in noisy} for r in a] == [{k: v for k, v in r.items() if k not in noisy} for r in b]
+        for ra, rb in zip(a, b):
+            assert ra["rotation_error_deg"] == pytest.approx(rb["rotation_error_deg"], abs=1e-6)
+            assert ra["translation_error_m"] == pytest.approx(rb["translation_error_m"], abs=1e-6)
+    assert any(r["success"] for r in runs[1]["pairs"]) and runs[1]["sample_sizes"]["40"]["pairs"][0]["matches"] <= 40
+    with pytest.raises(ValueError, match="jobs"):
+        EvalConfig(jobs=0)
+
+
 def test_keypoints_from_file_or_sampled_and_saved(tmp_path):
     frag = tmp_path / "cloud_bin_4.ply"
     write_ply(frag, np.random.default_rng(0).normal(size=(300, 3)))
@@ -266,9 +286,10 @@ def test_eval_cli_writes_results_tables_and_plots(tmp_path, tiny_checkpoint):
     make_benchmark(tmp_path / "data")
     out = tmp_path / "out"
     res = CliRunner().invoke(app, ["eval", str(tmp_path / "data"), "--checkpoint", str(tiny_checkpoint),
-                                   "--keypoints", "12", "--baseline", "fpfh", "--out", str(out)])
+                                   "--keypoints", "12", "--baseline", "fpfh", "--out", str(out), "--jobs", "2"])
     assert res.exit_code == 0, res.output
     results = json.loads((out / "results.json").read_text())
+    assert results["config"]["jobs"] == 2
     assert set(results["methods"]) == {next(iter(results["methods"])), "FPFH (Open3D)"}
     table = (out / "results.md").read_text()
     assert "Feature-match recall, tau2 = 0.05" in table and "| **average** |" in table
@@ -279,6 +300,8 @@ def test_eval_cli_writes_results_tables_and_plots(tmp_path, tiny_checkpoint):
         assert m["keypoints_described"] == 36 and m["ms_per_keypoint"]["total"] > 0
     res = CliRunner().invoke(app, ["eval", str(tmp_path / "data"), "--rotated", "--sparse", "0.5", "--baseline", "fpfh"])
     assert res.exit_code == 2 and "one variant" in res.output
+    res = CliRunner().invoke(app, ["eval", str(tmp_path / "data"), "--baseline", "fpfh", "--jobs", "0"])
+    assert res.exit_code == 2 and "--jobs" in res.output
 
 
 def test_official_ground_truth_files_parse():

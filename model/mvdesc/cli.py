@@ -311,8 +311,10 @@ def evaluate_cmd(
     exact: bool = typer.Option(False, "--exact", help=EXACT_HELP),
     device: Device = typer.Option(Device.cpu, "--device"),
     no_plots: bool = typer.Option(False, "--no-plots"),
-    sample_sizes: Optional[str] = typer.Option(None, "--sample-sizes", help="Also evaluate the first n keypoints for each n, e.g. 250,500,1000,2500 (descriptors computed once)."),
+    sample_sizes: Optional[str] = typer.Option(
+        None, "--sample-sizes", help="Also evaluate the first n keypoints for each n, e.g. 250,500,1000,2500 (descriptors computed once)."),
     cache_dir: Optional[Path] = typer.Option(None, "--cache-dir", help="Descriptor cache root (default --out); share it between benchmarks."),
+    jobs: int = typer.Option(1, "--jobs", min=1, help="Worker processes for matching and RANSAC (results do not depend on it)."),
 ) -> None:
     """Evaluate descriptors on the 3DMatch protocol: FMR, inlier ratio, registration recall, timing."""
     from .evaluation import PROFILES, EvalConfig, FPFHDescriber, MVDescDescriber, Variant, evaluate, lmvcnn_describer
@@ -347,7 +349,7 @@ def evaluate_cmd(
                      ransac_seed=seed, keypoint_seed=seed, gt_root=str(gt_root) if gt_root else None,
                      scenes=scenes.split(",") if scenes else None,
                      sample_sizes=[int(n) for n in _numbers(sample_sizes, len(sample_sizes.split(",")), "--sample-sizes", int)]
-                     if sample_sizes else None, cache_dir=str(cache_dir) if cache_dir else None)
+                     if sample_sizes else None, cache_dir=str(cache_dir) if cache_dir else None, jobs=jobs)
     if cfg.sample_sizes and (min(cfg.sample_sizes) < 1 or (keypoints and max(cfg.sample_sizes) > keypoints)):
         _fail("--sample-sizes must be between 1 and --keypoints")
     try:

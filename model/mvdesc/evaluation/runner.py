@@ -8,8 +8,10 @@ matches + Open3D RANSAC on the keypoints) with source = fragment j, target = fra
 from __future__ import annotations
 
 import json
+import multiprocessing
 import sys
 import time
+from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -40,6 +42,13 @@ class EvalConfig:
     sample_sizes: list[int] | None = None
     cache_dir: str | None = None  # descriptor cache root (default: the output folder); share it between runs
     fragments: list[int] | None = None  # only these fragment numbers (default: all present)
+    # pair evaluations (matching, RANSAC) in this many worker processes; every RANSAC call is
+    # seeded and single-threaded, so the results do not depend on it
+    jobs: int = 1
+
+    def __post_init__(self) -> None:
+        if self.jobs < 1:
+            raise ValueError("jobs must be at least 1")
 
 
 @dataclass
@@ -136,25 +145,56 @@ def _prefix(fr: FragmentResult, n: int) -> FragmentResult:
     return FragmentResult(fr.keypoints[:n], fr.coords[:n], fr.descriptors[:n], fr.rotation, timing)
 
 
-def _pair(scene: Scene, i: int, j: int, fi: FragmentResult, fj: FragmentResult, cfg: EvalConfig) -> dict:
-    truth = scene.gt[(i, j)]
+@dataclass(frozen=True)
+class PairJob:
+    """Everything one pair's evaluation needs (picklable, for the worker processes): the
+    ground truth ``truth`` (4, 4) maps fragment ``j`` into fragment ``i``; ``info`` (6, 6) is its
+    gt.info matrix or None."""
+
+    scene: str
+    i: int
+    j: int
+    truth: np.ndarray
+    info: np.ndarray | None
+    fi: FragmentResult
+    fj: FragmentResult
+    tau1: float
+    ransac_iterations: int
+    ransac_seed: int
+
+
+def _job(scene: Scene, i: int, j: int, fi: FragmentResult, fj: FragmentResult, cfg: EvalConfig) -> PairJob:
+    return PairJob(scene.name, i, j, scene.gt[(i, j)], scene.info.get((i, j)), fi, fj, cfg.tau1,
+                   cfg.ransac_iterations, cfg.ransac_seed)
+
+
+def evaluate_pair(job: PairJob) -> dict:
+    """Matches, inliers and registration of one pair (source = fragment j, target = i)."""
+    fi, fj, truth = job.fi, job.fj, job.truth
     # the same transform between the variant frames: T' = R_i T R_j^-1
     truth_v = fi.rotation @ truth @ np.linalg.inv(fj.rotation)
     matches = mutual_matches(fj.descriptors, fi.descriptors)  # source = j, target = i
-    inl = M.match_inliers(fj.coords, fi.coords, matches, truth_v, cfg.tau1)
-    opts = RansacOptions(max_iterations=cfg.ransac_iterations, seed=cfg.ransac_seed)
+    inl = M.match_inliers(fj.coords, fi.coords, matches, truth_v, job.tau1)
+    opts = RansacOptions(max_iterations=job.ransac_iterations, seed=job.ransac_seed)
     reg = register(fj.coords, fi.coords, fj.descriptors, fi.descriptors, opts)
     # a failed registration (reg.success False) returns the identity and counts as a failure
     estimate = np.linalg.inv(fi.rotation) @ reg.transformation @ fj.rotation  # back to the original frames
-    ok, rule, value = M.registration_success(estimate, truth, scene.info.get((i, j)))
+    ok, rule, value = M.registration_success(estimate, truth, job.info)
     return {
-        "scene": scene.name, "i": i, "j": j, "matches": int(len(matches)), "correct": int(inl.sum()),
-        "inlier_ratio": M.inlier_ratio(inl), "registration_pair": M.is_registration_pair(i, j),
+        "scene": job.scene, "i": job.i, "j": job.j, "matches": int(len(matches)), "correct": int(inl.sum()),
+        "inlier_ratio": M.inlier_ratio(inl), "registration_pair": M.is_registration_pair(job.i, job.j),
         "success": bool(ok), "success_rule": rule, "error_value": value,
         "registration_ok": bool(reg.success), "registration_reason": reg.reason,
         "rotation_error_deg": M.rotation_error_deg(estimate, truth),
         "translation_error_m": M.translation_error(estimate, truth), "estimate": estimate.tolist(),
     }
+
+
+def _run_pairs(jobs: list[PairJob], pool: Executor | None) -> list[dict]:
+    """:func:`evaluate_pair` of every job, in order (in ``pool``'s workers when given)."""
+    if pool is None or len(jobs) < 2:
+        return [evaluate_pair(job) for job in jobs]
+    return list(pool.map(evaluate_pair, jobs))
 
 
 def _summary(pairs: list[dict]) -> dict:
@@ -217,50 +257,74 @@ def evaluate(root: str | Path, describers: list[Describer], cfg: EvalConfig, out
         raise FileNotFoundError("no gt.log pair has both fragments present")
     results = {"benchmark": cfg.benchmark, "root": str(root), "config": _config_dict(cfg), "methods": {},
                "skipped_pairs": skipped}
-    for d in describers:
-        pair_rows, per_scene, timing = [], {}, {"prepare_s": 0.0, "render_s": 0.0, "network_s": 0.0, "keypoints": 0}
-        sizes = sorted(set(cfg.sample_sizes or []))
-        curve_rows: dict[int, list[dict]] = {n: [] for n in sizes}
-        curve_scenes: dict[int, dict] = {n: {} for n in sizes}
-        for sc in scenes:
-            needed = sorted({k for p in plan[sc.name] for k in p})
-            frags = {}
-            for k in needed:
-                frags[k] = _fragment(d, sc, k, cfg, out)
-                for key in timing:
-                    timing[key] += frags[k].timing[key]
-            rows = [_pair(sc, i, j, frags[i], frags[j], cfg) for i, j in plan[sc.name]]
-            if rows:
-                per_scene[sc.name] = _summary(rows)
-                pair_rows += rows
-                log(f"  {d.name} / {sc.name}: FMR@0.05 {per_scene[sc.name]['fmr_0.05']:.3f}, "
-                    f"IR {per_scene[sc.name]['inlier_ratio']:.3f}")
-            for n in sizes:
-                if all(len(f.keypoints) <= n for f in frags.values()):
-                    rows_n = rows  # the prefix is every keypoint: the pairs just evaluated (RANSAC is seeded)
-                else:
-                    sub = {k: _prefix(f, n) for k, f in frags.items()}
-                    rows_n = [_pair(sc, i, j, sub[i], sub[j], cfg) for i, j in plan[sc.name]]
-                if rows_n:
-                    curve_scenes[n][sc.name] = _summary(rows_n)
-                    curve_rows[n] += rows_n
-        n = max(timing["keypoints"], 1)
-        results["methods"][d.name] = {
-            "key": d.key, "scenes": per_scene, "average": _mean_over_scenes(per_scene), "pairs": pair_rows,
-            "ms_per_keypoint": {"prepare": 1000 * timing["prepare_s"] / n, "render": 1000 * timing["render_s"] / n,
-                                "network": 1000 * timing["network_s"] / n,
-                                "total": 1000 * sum(timing[k] for k in ("prepare_s", "render_s", "network_s")) / n},
-            "keypoints_described": timing["keypoints"],
-        }
-        if sizes:
-            keep = ("scene", "i", "j", "matches", "correct", "inlier_ratio", "registration_pair", "success",
-                    "error_value", "rotation_error_deg", "translation_error_m")
-            results["methods"][d.name]["sample_sizes"] = {
-                str(n): {"average": _mean_over_scenes(curve_scenes[n]), "scenes": curve_scenes[n],
-                         "pairs": [{k: r[k] for k in keep} for r in curve_rows[n]]}
-                for n in sizes if curve_scenes[n]}
+    # spawned (not forked) workers: the parent holds torch / OpenVINO / numba thread pools
+    pool = (ProcessPoolExecutor(cfg.jobs, mp_context=multiprocessing.get_context("spawn"))
+            if cfg.jobs > 1 else None)
+    try:
+        for d in describers:
+            _evaluate_method(d, scenes, plan, cfg, out, pool, results)
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
     (out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
     return results
+
+
+def _evaluate_method(d: Describer, scenes: list[Scene], plan: dict, cfg: EvalConfig, out: Path,
+                     pool: Executor | None, results: dict) -> None:
+    """One describer over every scene's evaluable pairs (and the sample-size curve), into
+    ``results["methods"][d.name]``."""
+    pair_rows, per_scene, timing = [], {}, {"prepare_s": 0.0, "render_s": 0.0, "network_s": 0.0, "keypoints": 0}
+    sizes = sorted(set(cfg.sample_sizes or []))
+    curve_rows: dict[int, list[dict]] = {n: [] for n in sizes}
+    curve_scenes: dict[int, dict] = {n: {} for n in sizes}
+    for sc in scenes:
+        needed = sorted({k for p in plan[sc.name] for k in p})
+        frags = {}
+        for k in needed:
+            frags[k] = _fragment(d, sc, k, cfg, out)
+            for key in timing:
+                timing[key] += frags[k].timing[key]
+        # every pair of the full run and of each smaller sample size, evaluated in one batch
+        batches = {None: [_job(sc, i, j, frags[i], frags[j], cfg) for i, j in plan[sc.name]]}
+        for n in sizes:
+            if not all(len(f.keypoints) <= n for f in frags.values()):
+                sub = {k: _prefix(f, n) for k, f in frags.items()}
+                batches[n] = [_job(sc, i, j, sub[i], sub[j], cfg) for i, j in plan[sc.name]]
+        flat = [job for batch in batches.values() for job in batch]
+        t0 = time.perf_counter()
+        done = iter(_run_pairs(flat, pool))
+        evaluated = {n: [next(done) for _ in batch] for n, batch in batches.items()}
+        if flat:
+            log(f"  {d.name} / {sc.name}: {len(flat)} pair evaluations in {time.perf_counter() - t0:.0f} s"
+                f" ({cfg.jobs} process{'es' if cfg.jobs > 1 else ''})")
+        rows = evaluated[None]
+        if rows:
+            per_scene[sc.name] = _summary(rows)
+            pair_rows += rows
+            log(f"  {d.name} / {sc.name}: FMR@0.05 {per_scene[sc.name]['fmr_0.05']:.3f}, "
+                f"IR {per_scene[sc.name]['inlier_ratio']:.3f}")
+        for n in sizes:
+            # where the prefix is every keypoint, the pairs just evaluated (RANSAC is seeded)
+            rows_n = evaluated.get(n, rows)
+            if rows_n:
+                curve_scenes[n][sc.name] = _summary(rows_n)
+                curve_rows[n] += rows_n
+    n = max(timing["keypoints"], 1)
+    results["methods"][d.name] = {
+        "key": d.key, "scenes": per_scene, "average": _mean_over_scenes(per_scene), "pairs": pair_rows,
+        "ms_per_keypoint": {"prepare": 1000 * timing["prepare_s"] / n, "render": 1000 * timing["render_s"] / n,
+                            "network": 1000 * timing["network_s"] / n,
+                            "total": 1000 * sum(timing[k] for k in ("prepare_s", "render_s", "network_s")) / n},
+        "keypoints_described": timing["keypoints"],
+    }
+    if sizes:
+        keep = ("scene", "i", "j", "matches", "correct", "inlier_ratio", "registration_pair", "success",
+                "error_value", "rotation_error_deg", "translation_error_m")
+        results["methods"][d.name]["sample_sizes"] = {
+            str(n): {"average": _mean_over_scenes(curve_scenes[n]), "scenes": curve_scenes[n],
+                     "pairs": [{k: r[k] for k in keep} for r in curve_rows[n]]}
+            for n in sizes if curve_scenes[n]}
 
 
 def _config_dict(cfg: EvalConfig) -> dict:
