@@ -36,9 +36,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import print_table, write_json  # noqa: E402
 from mvdesc.cloud import read_cloud  # noqa: E402
 from mvdesc.evaluation import PROFILES, EvalConfig, FPFHDescriber, MVDescDescriber, Variant, evaluate  # noqa: E402
-from mvdesc.evaluation import lmvcnn_describer  # noqa: E402
+from mvdesc.evaluation import NoEvaluablePairs, lmvcnn_describer  # noqa: E402
 from mvdesc.fusion import FusionParams, fuse_scene  # noqa: E402
-from mvdesc.threedmatch import read_gt_log  # noqa: E402
 
 SCENE = "7-scenes-redkitchen"
 KEYPOINTS_PER_FRAGMENT = 5000  # the benchmark convention; smaller counts use prefixes
@@ -221,11 +220,12 @@ def main() -> None:
                              keypoint_seed=args.seed, gt_root=str(gt_root), scenes=[SCENE],
                              sample_sizes=sizes or None, cache_dir=str(out), fragments=fragments,
                              jobs=args.jobs)
-            if not any(i in fragments and j in fragments for i, j in read_gt_log(gt_root / SCENE / "gt.log")):
+            t0 = time.perf_counter()
+            try:
+                runs[name] = evaluate(fused_root, list(describers.values()), cfg, out / f"{bench}-{variant_name}")
+            except NoEvaluablePairs:
                 print(f"{name}: no ground-truth pair among fragments {args.fragments}; skipped", file=sys.stderr)
                 continue
-            t0 = time.perf_counter()
-            runs[name] = evaluate(fused_root, list(describers.values()), cfg, out / f"{bench}-{variant_name}")
             wall[f"eval {name}"] = time.perf_counter() - t0
     if not runs:
         sys.exit(f"error: no ground-truth pair among fragments {args.fragments}")

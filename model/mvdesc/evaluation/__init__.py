@@ -2,8 +2,8 @@
 
 from .layout import PROFILES, Profile, Scene, find_scenes
 from .methods import FPFHDescriber, MVDescDescriber, lmvcnn_describer
-from .runner import EvalConfig, evaluate
+from .runner import EvalConfig, NoEvaluablePairs, evaluate
 from .variants import Variant
 
-__all__ = ["EvalConfig", "FPFHDescriber", "MVDescDescriber", "PROFILES", "Profile", "Scene", "Variant", "evaluate",
-           "find_scenes", "lmvcnn_describer"]
+__all__ = ["EvalConfig", "FPFHDescriber", "MVDescDescriber", "NoEvaluablePairs", "PROFILES", "Profile", "Scene",
+           "Variant", "evaluate", "find_scenes", "lmvcnn_describer"]

@@ -51,6 +51,10 @@ class EvalConfig:
             raise ValueError("jobs must be at least 1")
 
 
+class NoEvaluablePairs(FileNotFoundError):
+    """No ground-truth pair has both its fragments present (or selected by ``fragments``)."""
+
+
 @dataclass
 class FragmentResult:
     keypoints: np.ndarray  # indices into the original fragment
@@ -254,7 +258,7 @@ def evaluate(root: str | Path, describers: list[Describer], cfg: EvalConfig, out
         log(f"{sc.name}: {len(sc.fragments)} fragments, {len(ok)} of {len(sc.gt)} gt pairs evaluable"
             + (f", {len(miss)} skipped (missing fragments)" if miss else "") + f"; ground truth from {sc.gt_source}")
     if not any(plan.values()):
-        raise FileNotFoundError("no gt.log pair has both fragments present")
+        raise NoEvaluablePairs("no gt.log pair has both fragments present")
     results = {"benchmark": cfg.benchmark, "root": str(root), "config": _config_dict(cfg), "methods": {},
                "skipped_pairs": skipped}
     # spawned (not forked) workers: the parent holds torch / OpenVINO / numba thread pools
