@@ -1,5 +1,5 @@
 """RGB-D fusion (mvdesc.fusion, ``mvdesc fuse``): geometry on an analytic scene, the kernels against
-each other, the raw layout, resuming, bad input, and the official redkitchen fragment (slow)."""
+each other, the raw layout, resuming, bad input, and the official redkitchen fragments 0 and 1 (slow)."""
 
 from __future__ import annotations
 
@@ -12,11 +12,10 @@ from PIL import Image
 from scipy.spatial import cKDTree
 from typer.testing import CliRunner
 
-from conftest import SHARED, need
+from conftest import FRAGMENTS, SHARED, need
 from mvdesc.cli import app
 from mvdesc.cloud import InputError, read_cloud
-from mvdesc.fusion import (FusionParams, _fuse_torch, fuse_fragment, plan_fragments, read_info, relative_poses,
-                           voxel_centres)
+from mvdesc.fusion import FusionParams, _fuse_torch, fuse_fragment, plan_fragments, read_info, relative_poses, voxel_centres
 
 runner = CliRunner()
 RGBD = SHARED / "data" / "3dmatch" / "rgbd" / "7-scenes-redkitchen"
@@ -116,6 +115,39 @@ def test_cpu_kernel_matches_the_torch_kernel(analytic):
     intr = np.array([K[0, 0], K[1, 1], K[0, 2], K[1, 2]], np.float32)
     mask = _fuse_torch(np.stack(depths), c2b, intr, SMALL, "cpu", slab_voxels=20_000)
     np.testing.assert_array_equal(voxel_centres(mask, SMALL), pts)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_frustum_span_never_drops_a_voxel(seed):
+    """The CPU kernel integrates each row only over the span that can project into the frame. With a
+    constant far depth, weight > 0 marks exactly the voxels a frame projects into: cameras inside
+    and outside the grid, looking every way (rows cross the image bounds and the camera plane),
+    must give the torch kernel's (unculled) mask voxel for voxel."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(seed)
+    grid = FusionParams(voxel_size=0.02, truncation=0.05, grid=(48, 40, 44), origin=(-0.47, -0.39, -0.43),
+                        max_depth=20.0, tsdf_threshold=2.0, min_weight=0)
+    intr = np.array([K[0, 0], K[1, 1], K[0, 2], K[1, 2]], np.float32)
+    for pose in range(6):
+        c2b = np.eye(4)
+        c2b[:3, :3] = Rotation.random(random_state=rng).as_matrix()
+        if pose % 2 == 0:  # inside the grid, looking any way
+            c2b[:3, 3] = rng.uniform(-0.3, 0.3, 3)
+        else:  # outside, the optical axis (camera z) within ~25 degrees of the grid's centre
+            out = rng.normal(size=3)
+            c2b[:3, 3] = 1.2 * out / np.linalg.norm(out)  # 1.2 m from the grid's centre
+            axis = -out / np.linalg.norm(out) + rng.uniform(-0.2, 0.2, 3)
+            z = axis / np.linalg.norm(axis)
+            x = np.cross(rng.normal(size=3), z)
+            x /= np.linalg.norm(x)
+            c2b[:3, :3] = np.stack([x, np.cross(z, x), z], 1)
+        depth = np.full((H, W), 10.0, np.float32) if pose < 4 else rng.uniform(0.05, 1.5, (H, W)).astype(np.float32)
+        pts = fuse_fragment([depth], c2b[None], K, grid)
+        rows = np.ascontiguousarray(c2b[None, :3, :4].reshape(1, 12), dtype=np.float32)
+        mask = _fuse_torch(depth[None], rows, intr, grid, "cpu", slab_voxels=20_000)
+        assert len(pts) > 100, (seed, pose)
+        np.testing.assert_array_equal(voxel_centres(mask, grid), pts, err_msg=f"seed {seed}, pose {pose}")
 
 
 def test_frames_beyond_max_depth_are_ignored(analytic):
@@ -311,3 +343,28 @@ def test_redkitchen_fragment_0_is_the_official_one(tmp_path):
     info = read_info(tmp_path / "cloud_bin_0.info.txt")
     assert (info["scene"], info["sequence"], info["first_frame"], info["last_frame"]) == (
         "7-scenes-redkitchen", "seq-01", 0, 49)
+
+
+def rigid_fit(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares rotation R (3, 3) and translation t (3,) with b ≈ a @ R.T + t, for (N, 3) rows paired by index."""
+    ca, cb = a.mean(0), b.mean(0)
+    u, _, vt = np.linalg.svd((a - ca).T @ (b - cb))
+    d = np.diag([1.0, 1.0, np.sign(np.linalg.det(vt.T @ u.T))])
+    r = vt.T @ d @ u.T
+    return r, cb - r @ ca
+
+
+@pytest.mark.slow
+@pytest.mark.shared
+def test_redkitchen_fragment_1_matches_the_published_copy(tmp_path):
+    """Fragment 1 against the benchmark's fragment 1 in the demo copy (``data/3dmatch/fragments``), which may
+    have been moved rigidly: same count, same order, and every point within 1e-5 m after one rigid fit."""
+    copy = FRAGMENTS / "cloud_bin_1.ply"
+    need(RGBD / "camera-intrinsics.txt", copy)
+    res = runner.invoke(app, ["fuse", str(RGBD), str(tmp_path), "--fragments", "1", "--no-progress"])
+    assert res.exit_code == 0, res.output
+    ours = read_cloud(tmp_path / "cloud_bin_1.ply").points.astype(np.float64)
+    theirs = read_cloud(copy).points.astype(np.float64)
+    assert ours.shape == theirs.shape == (268977, 3)
+    r, t = rigid_fit(ours, theirs)
+    assert np.linalg.norm(ours @ r.T + t - theirs, axis=1).max() <= 1e-5

@@ -145,16 +145,67 @@ def _round_half_away(v):  # pragma: no cover - compiled
     return t + np.float32(frac >= np.float32(0.5)) - np.float32(frac <= np.float32(-0.5))
 
 
+@njit(inline="always")
+def _clip_half_line(a, b, lo, hi):  # pragma: no cover - compiled
+    """Intersect the real interval [lo, hi] with {x : a + b x >= 0} (float64)."""
+    if b > 0.0:
+        lo = max(lo, -a / b)
+    elif b < 0.0:
+        hi = min(hi, -a / b)
+    elif a < 0.0:
+        hi = lo - 1.0
+    return lo, hi
+
+
+@njit(inline="always")
+def _row_span(ax, bx, ay, by, az, bz, fx, fy, cx, cy, width, height, nx):  # pragma: no cover - compiled
+    """The voxels x0 <= x < x1 of a row whose centre can project into the image, for a camera point
+    linear in the voxel index, ``p(x) = (ax + bx x, ay + by x, az + bz x)`` (float64, metres).
+
+    A superset, never a subset, of the voxels the kernel's float32 test accepts: the image bounds
+    are widened by one pixel (the kernel rounds to the nearest pixel, with float32 errors far below
+    a pixel), the voxels within 2 mm of the camera plane are always kept (there the bounds cannot
+    be multiplied through by the depth), and the span is padded by one voxel on each side."""
+    eps = 1e-3
+    lo, hi = -1.0, float(nx)
+    lo, hi = _clip_half_line(az - eps, bz, lo, hi)               # z >= 1 mm
+    lo, hi = _clip_half_line(fx * ax + (cx + 1.0) * az, fx * bx + (cx + 1.0) * bz, lo, hi)  # u >= -1
+    lo, hi = _clip_half_line((width - cx) * az - fx * ax, (width - cx) * bz - fx * bx, lo, hi)  # u <= W
+    lo, hi = _clip_half_line(fy * ay + (cy + 1.0) * az, fy * by + (cy + 1.0) * bz, lo, hi)  # v >= -1
+    lo, hi = _clip_half_line((height - cy) * az - fy * ay, (height - cy) * bz - fy * by, lo, hi)  # v <= H
+    # the voxels with |z| <= 2 mm (a camera plane crossing the row), kept whatever their pixel
+    if bz != 0.0:
+        r0 = (-2 * eps - az) / bz
+        r1 = (2 * eps - az) / bz
+        if r0 > r1:
+            r0, r1 = r1, r0
+        if r1 >= 0.0 and r0 <= nx:
+            if lo > hi:
+                lo, hi = r0, r1
+            else:
+                lo, hi = min(lo, r0), max(hi, r1)
+    elif abs(az) <= 2 * eps:
+        lo, hi = 0.0, float(nx)
+    if lo > hi:
+        return 0, 0
+    x0 = max(0, int(np.floor(lo)) - 1)
+    x1 = min(nx, int(np.ceil(hi)) + 2)
+    return x0, max(x0, x1)
+
+
 @njit(parallel=True, cache=True)
 def _fuse_kernel(depths, width, c2b, intr, origin, voxel, trunc, max_depth, tsdf_thr, min_w, mask):  # pragma: no cover - compiled
     """depths (F, H*W) f32 metres (rows of ``width`` pixels); c2b (F, 12) f32 rows of [R | t];
     intr (4,) f32 fx, fy, cx, cy; origin (3,) f32; scalars f32; mask (Z, Y, X) uint8 out: 1 where
     the voxel is a surface voxel.
 
-    Parallel over z-slices. Per row of voxels (fixed y, z) the frames are integrated in order, each
-    in two passes over x: a branch-free one (projection, rounding, pixel index; LLVM vectorises it)
-    and a scalar one (depth lookup and the running mean). Two exact shortcuts: ``dist`` is 1
-    without dividing when ``diff >= trunc``, and a voxel with tsdf 1 stays 1 when ``dist`` is 1."""
+    Parallel over z-slices, near and far ones alternating so that the threads' shares cost about
+    the same (far slices have more voxels inside the frusta). Per row of voxels (fixed y, z) the
+    frames are integrated in order, each in two passes over x: a branch-free one (projection,
+    rounding, pixel index; LLVM vectorises it) and a scalar one (depth lookup and the running
+    mean). Both run only over the row's voxels that can project into the frame (:func:`_row_span`,
+    a superset of those the test accepts). Two exact shortcuts: ``dist`` is 1 without dividing
+    when ``diff >= trunc``, and a voxel with tsdf 1 stays 1 when ``dist`` is 1."""
     n_frames = depths.shape[0]
     nz, ny, nx = mask.shape
     height = depths.shape[1] // width
@@ -163,10 +214,12 @@ def _fuse_kernel(depths, width, c2b, intr, origin, voxel, trunc, max_depth, tsdf
     fwidth = np.float32(width)
     fheight = np.float32(height)
     fx, fy, cx, cy = intr[0], intr[1], intr[2], intr[3]
+    vx = np.float64(voxel)
     base_x = np.empty(nx, np.float32)
     for x in range(nx):
         base_x[x] = _fma(np.float32(x), voxel, origin[0])
-    for z in prange(nz):
+    for zi in prange(nz):
+        z = zi // 2 if zi % 2 == 0 else nz - 1 - zi // 2  # near and far slices alternate (their work differs)
         bz = _fma(np.float32(z), voxel, origin[2])
         tsdf = np.empty(nx, np.float32)
         weight = np.empty(nx, np.float32)
@@ -182,8 +235,18 @@ def _fuse_kernel(depths, width, c2b, intr, origin, voxel, trunc, max_depth, tsdf
                 t1 = by - m[7]
                 t2 = bz - m[11]
                 kx, ky, kz = m[4] * t1, m[5] * t1, m[6] * t1
-                for x in range(nx):  # vectorised: voxel -> camera -> pixel
-                    t0 = base_x[x] - m[3]
+                s0 = np.float64(origin[0]) - np.float64(m[3])
+                x0, x1 = _row_span(
+                    np.float64(m[0]) * s0 + np.float64(kx) + np.float64(m[8]) * np.float64(t2), np.float64(m[0]) * vx,
+                    np.float64(m[1]) * s0 + np.float64(ky) + np.float64(m[9]) * np.float64(t2), np.float64(m[1]) * vx,
+                    np.float64(m[2]) * s0 + np.float64(kz) + np.float64(m[10]) * np.float64(t2), np.float64(m[2]) * vx,
+                    np.float64(fx), np.float64(fy), np.float64(cx), np.float64(cy),
+                    np.float64(width), np.float64(height), nx)
+                n = x1 - x0  # views of the span, indexed from 0 (keeps the first loop vectorised)
+                bx_s, pix_s, dz_s, ray_s = base_x[x0:x1], pix[x0:x1], depth_z[x0:x1], ray[x0:x1]
+                tsdf_s, weight_s = tsdf[x0:x1], weight[x0:x1]
+                for i in range(n):  # vectorised: voxel -> camera -> pixel
+                    t0 = bx_s[i] - m[3]
                     px = _fma(m[8], t2, _fma(m[0], t0, kx))
                     py = _fma(m[9], t2, _fma(m[1], t0, ky))
                     pz = _fma(m[10], t2, _fma(m[2], t0, kz))
@@ -192,28 +255,28 @@ def _fuse_kernel(depths, width, c2b, intr, origin, voxel, trunc, max_depth, tsdf
                     u = _round_half_away(_fma(fx, qx, cx))
                     v = _round_half_away(_fma(fy, qy, cy))
                     ok = (pz > zero) & (u >= zero) & (u < fwidth) & (v >= zero) & (v < fheight)
-                    pix[x] = np.int32(v * fwidth + u if ok else np.float32(-1.0))
-                    depth_z[x] = pz
-                    ray[x] = _sqrt(_fma(qy, qy, _fma(qx, qx, one)))
+                    pix_s[i] = np.int32(v * fwidth + u if ok else np.float32(-1.0))
+                    dz_s[i] = pz
+                    ray_s[i] = _sqrt(_fma(qy, qy, _fma(qx, qx, one)))
                 dep = depths[f]
-                for x in range(nx):  # scalar: depth lookup, running mean
-                    p = pix[x]
+                for i in range(n):  # scalar: depth lookup, running mean
+                    p = pix_s[i]
                     if p < 0:
                         continue
                     d = dep[p]
                     if d <= zero or d > max_depth:
                         continue
-                    diff = (d - depth_z[x]) * ray[x]
+                    diff = (d - dz_s[i]) * ray_s[i]
                     if diff <= -trunc:
                         continue
-                    w_old = weight[x]
+                    w_old = weight_s[i]
                     w_new = w_old + one
-                    weight[x] = w_new
+                    weight_s[i] = w_new
                     if diff >= trunc:  # dist = min(1, diff / trunc) = 1
-                        if tsdf[x] != one:
-                            tsdf[x] = _fma(tsdf[x], w_old, one) / w_new
+                        if tsdf_s[i] != one:
+                            tsdf_s[i] = _fma(tsdf_s[i], w_old, one) / w_new
                     else:
-                        tsdf[x] = _fma(tsdf[x], w_old, diff / trunc) / w_new
+                        tsdf_s[i] = _fma(tsdf_s[i], w_old, diff / trunc) / w_new
             for x in range(nx):
                 mask[z, y, x] = 1 if (abs(tsdf[x]) < tsdf_thr and weight[x] > min_w) else 0
 
@@ -425,8 +488,8 @@ def fuse_fragment(depths: Sequence[np.ndarray], cam2base, intrinsics, params: Fu
     nx, ny, nz = (int(g) for g in params.grid)
     if device == "cpu":
         mask = np.zeros((nz, ny, nx), np.uint8)
-        _fuse_kernel(stack.reshape(len(frames), -1), shape[1], c2b, intr, np.asarray(params.origin, dtype=np.float32), np.float32(params.voxel_size),
-                     np.float32(params.truncation), np.float32(params.max_depth),
+        _fuse_kernel(stack.reshape(len(frames), -1), shape[1], c2b, intr, np.asarray(params.origin, dtype=np.float32),
+                     np.float32(params.voxel_size), np.float32(params.truncation), np.float32(params.max_depth),
                      np.float32(params.tsdf_threshold), np.float32(params.min_weight), mask)
     else:
         mask = _fuse_torch(stack, c2b, intr, params, device)
