@@ -107,14 +107,17 @@ def test_voxel_order_and_centres(analytic):
     np.testing.assert_array_equal(voxel_centres(mask, SMALL), pts)
 
 
+def torch_points(depths, cam2base: np.ndarray, params: FusionParams) -> np.ndarray:
+    """The torch kernel (no frustum culling) on the CPU, in ``fuse_fragment``'s output form."""
+    c2b = np.ascontiguousarray(cam2base[:, :3, :4].reshape(len(depths), 12), dtype=np.float32)
+    intr = np.array([K[0, 0], K[1, 1], K[0, 2], K[1, 2]], np.float32)
+    return voxel_centres(_fuse_torch(np.stack(depths), c2b, intr, params, "cpu", slab_voxels=20_000), params)
+
+
 def test_cpu_kernel_matches_the_torch_kernel(analytic):
     """Two independent implementations of the recipe (numba loop vs torch tensors) agree voxel for voxel."""
     depths, cam2base, _ = analytic
-    pts = fuse_fragment(depths, cam2base, K, SMALL)
-    c2b = np.ascontiguousarray(cam2base[:, :3, :4].reshape(len(depths), 12), dtype=np.float32)
-    intr = np.array([K[0, 0], K[1, 1], K[0, 2], K[1, 2]], np.float32)
-    mask = _fuse_torch(np.stack(depths), c2b, intr, SMALL, "cpu", slab_voxels=20_000)
-    np.testing.assert_array_equal(voxel_centres(mask, SMALL), pts)
+    np.testing.assert_array_equal(torch_points(depths, cam2base, SMALL), fuse_fragment(depths, cam2base, K, SMALL))
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -128,7 +131,6 @@ def test_the_frustum_span_never_drops_a_voxel(seed):
     rng = np.random.default_rng(seed)
     grid = FusionParams(voxel_size=0.02, truncation=0.05, grid=(48, 40, 44), origin=(-0.47, -0.39, -0.43),
                         max_depth=20.0, tsdf_threshold=2.0, min_weight=0)
-    intr = np.array([K[0, 0], K[1, 1], K[0, 2], K[1, 2]], np.float32)
     for pose in range(6):
         c2b = np.eye(4)
         c2b[:3, :3] = Rotation.random(random_state=rng).as_matrix()
@@ -144,10 +146,8 @@ def test_the_frustum_span_never_drops_a_voxel(seed):
             c2b[:3, :3] = np.stack([x, np.cross(z, x), z], 1)
         depth = np.full((H, W), 10.0, np.float32) if pose < 4 else rng.uniform(0.05, 1.5, (H, W)).astype(np.float32)
         pts = fuse_fragment([depth], c2b[None], K, grid)
-        rows = np.ascontiguousarray(c2b[None, :3, :4].reshape(1, 12), dtype=np.float32)
-        mask = _fuse_torch(depth[None], rows, intr, grid, "cpu", slab_voxels=20_000)
         assert len(pts) > 100, (seed, pose)
-        np.testing.assert_array_equal(voxel_centres(mask, grid), pts, err_msg=f"seed {seed}, pose {pose}")
+        np.testing.assert_array_equal(torch_points([depth], c2b[None], grid), pts, err_msg=f"seed {seed}, pose {pose}")
 
 
 def test_frames_beyond_max_depth_are_ignored(analytic):
