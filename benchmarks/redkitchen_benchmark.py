@@ -35,9 +35,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import print_table, write_json  # noqa: E402
 from mvdesc.cloud import read_cloud  # noqa: E402
-from mvdesc.evaluation import PROFILES, EvalConfig, FPFHDescriber, MVDescDescriber, Variant, evaluate  # noqa: E402
-from mvdesc.evaluation import NoEvaluablePairs, lmvcnn_describer  # noqa: E402
+from mvdesc.evaluation import PROFILES, EvalConfig, FPFHDescriber, MVDescDescriber, NoEvaluablePairs, Variant, evaluate, lmvcnn_describer  # noqa: E402  # noqa: E402
 from mvdesc.fusion import FusionParams, fuse_scene  # noqa: E402
+from mvdesc.inference import DescribeOptions  # noqa: E402
 
 SCENE = "7-scenes-redkitchen"
 KEYPOINTS_PER_FRAGMENT = 5000  # the benchmark convention; smaller counts use prefixes
@@ -78,8 +78,11 @@ def ensure_keypoints(scene_dir: Path, fragments: list[int], seed: int) -> dict[i
     return status
 
 
-def make_describers(methods: list[str], checkpoint: str | None, device: str, precision: str):
+def make_describers(methods: list[str], checkpoint: str | None, device: str, precision: str,
+                    voxel_size: float | None = None):
     profile = PROFILES["3DMatch"]
+    options = DescribeOptions(radius=profile.radius, dist_factor=profile.dist_factor, precision=precision, device=device,
+                              voxel_size=voxel_size)
     out = {}
     lm = None
     if {"mvdesc", "lmvcnn"} & set(methods):
@@ -90,11 +93,9 @@ def make_describers(methods: list[str], checkpoint: str | None, device: str, pre
         lm = load_model(checkpoint, device=device)
     for m in methods:
         if m == "mvdesc":
-            out[m] = MVDescDescriber(lm, radius=profile.radius, dist_factor=profile.dist_factor, precision=precision,
-                                     device=device)
+            out[m] = MVDescDescriber(lm, options)
         elif m == "lmvcnn":
-            out[m] = lmvcnn_describer(lm, radius=profile.radius, dist_factor=profile.dist_factor, precision=precision,
-                                      device=device)
+            out[m] = lmvcnn_describer(lm, options)
         elif m == "fpfh":
             out[m] = FPFHDescriber(voxel=profile.fpfh_voxel, radius=profile.fpfh_radius)
         else:
@@ -181,6 +182,8 @@ def main() -> None:
     ap.add_argument("--device", default="cpu", help="describe on cpu or cuda")
     ap.add_argument("--fusion-device", default="cpu")
     ap.add_argument("--precision", default="fp32", choices=["fp32", "bf16"])
+    ap.add_argument("--voxel-size", type=float, default=None,
+                    help="canonical input sampling of mvdesc/lmvcnn, metres (default: the checkpoint's; 0: none)")
     args = ap.parse_args()
 
     t_start = time.perf_counter()
@@ -208,7 +211,7 @@ def main() -> None:
     # 2. keypoints
     kp_status = ensure_keypoints(scene_dir, fragments, args.seed)
     # 3. evaluation
-    describers = make_describers(args.methods.split(","), args.checkpoint, args.device, args.precision)
+    describers = make_describers(args.methods.split(","), args.checkpoint, args.device, args.precision, args.voxel_size)
     runs = {}
     for variant_name in args.variants.split(","):
         variant = Variant("rotated", seed=args.seed) if variant_name == "rotated" else Variant()

@@ -37,7 +37,7 @@ from mvdesc.losses import batch_hard_triplet_loss, viewpoint_range_loss  # noqa:
 from mvdesc.threedmatch import read_gt_log  # noqa: E402
 from mvdesc.training import load_config  # noqa: E402
 from mvdesc.training import loop as L  # noqa: E402
-from mvdesc.training.pairs import Fragment, FragmentStore, PairRecord, match_candidates  # noqa: E402
+from mvdesc.training.pairs import FragmentStore, PairRecord, match_candidates  # noqa: E402
 
 
 def reset_peak_rss() -> bool:
@@ -131,7 +131,7 @@ def main() -> None:
     device = torch.device(args.device)
     cfg = load_config(None, [f"point_pairs={args.pairs}", f"precision=\"{args.precision}\"", f"device=\"{args.device}\""])
     t0 = time.perf_counter()
-    store = FragmentStore(Path("out") / "bench-cache", cfg.model.default_radius, cfg.knn)
+    store = FragmentStore(Path("out") / "bench-cache", cfg.knn, whole_normals=cfg.model.voxel_size == 0)
     fi = store.get("redkitchen", frag_dir / "cloud_bin_0.ply")
     fj = store.get("redkitchen", frag_dir / "cloud_bin_1.ply")
     truth = read_gt_log(frag_dir / "gt.log")[(0, 1)]

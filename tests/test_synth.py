@@ -15,6 +15,7 @@ from mvdesc.evaluation.layout import find_scenes
 from mvdesc.fusion import FusionParams, fuse_fragment, read_info, relative_poses
 from mvdesc.synth import DepthCamera, SynthConfig, generate, generate_scene, hand_held, render_depth
 from mvdesc.synth.fragments import fuse_tight
+from mvdesc.synth.scenes import FURNITURE, ROOM_KINDS
 from mvdesc.synth.sensor import projector_shadow
 from mvdesc.synth.trajectories import FPS
 from mvdesc.threedmatch import read_gt_log, read_gt_overlap
@@ -117,19 +118,51 @@ def test_scenes_are_deterministic_and_varied():
     a = generate_scene(np.random.SeedSequence([5, 0]))
     b = generate_scene(np.random.SeedSequence([5, 0]))
     assert np.array_equal(np.asarray(a.mesh.vertices), np.asarray(b.mesh.vertices))
-    kinds, clutter = set(), 0
+    furniture, clutter = set(), 0
     for i in range(8):
         s = generate_scene(np.random.SeedSequence([5, i]))
+        room = ROOM_KINDS[s.kind]
         w, d, h = s.size
-        assert 3.0 <= w <= 7.5 and 3.0 <= d <= 6.5 and 2.4 <= h <= 3.1
-        kinds |= {k for k in s.counts if k in ("dining", "table", "desk", "shelf", "cabinet", "counter", "sofa", "bed")
-                  and s.counts[k]}
+        assert room.width[0] <= w <= room.width[1] and room.depth[0] <= d <= room.depth[1]
+        assert room.height[0] <= h <= room.height[1]
+        furniture |= {k for k in s.counts if k in FURNITURE and s.counts[k]}
         clutter += s.counts["clutter"]
         assert s.counts["doors"] >= 1
         for fp in s.footprints:  # furniture stays inside the room (not through walls)
             c = fp.corners()
             assert (c[:, 0] > 0).all() and (c[:, 0] < w).all() and (c[:, 1] > 0).all() and (c[:, 1] < d).all()
-    assert len(kinds) >= 6 and clutter > 40
+    assert len(furniture) >= 8 and clutter > 40
+
+
+@pytest.mark.parametrize("kind", sorted(ROOM_KINDS))
+def test_the_generator_makes_every_room_kind(kind):
+    """Each kind has its own furniture (a bathroom its tub/toilet/basins, a lab its benches...) and
+    a scan path through it; synth takes the kinds in turn, so a run of 8 scenes has them all."""
+    counts: dict[str, int] = {}
+    for seed in range(3):
+        s = generate_scene(np.random.SeedSequence([11, seed]), kind, kind)
+        assert s.kind == kind and len(s.mesh.triangles) > 1000
+        for k, v in s.counts.items():
+            counts[k] = counts.get(k, 0) + v
+        poses = hand_held(s, 60, np.random.default_rng(seed))
+        assert s.is_free(poses[:, :2, 3], 0.1).all()
+    own = set(ROOM_KINDS[kind].furniture)
+    assert sum(counts.get(k, 0) for k in own) >= 3 and not {k for k in FURNITURE if counts.get(k)} - own
+    assert counts["clutter"] + counts["floor_items"] > 0
+    assert [SynthConfig().kind_of(i) for i in range(8)] == sorted(ROOM_KINDS)
+    with pytest.raises(ValueError):
+        generate_scene(0, "x", "garage")
+
+
+def test_clutter_kinds_all_build():
+    from mvdesc.synth.scenes import CLUTTER, MeshBuilder
+
+    for name, build in CLUTTER.items():
+        b = MeshBuilder()
+        r = build(b, np.random.default_rng(0), 0.0, 0.0, 0.0, 0.5, 1.0, 0.3)
+        assert r > 0 and b.count > 0, name
+        v = np.concatenate(b.vertices)
+        assert np.isfinite(v).all() and v[:, 2].min() > -0.01 and v[:, 2].max() < 0.6, name  # stands on z = 0
 
 
 def test_trajectories_smooth_inside_and_deterministic():

@@ -140,7 +140,7 @@ def test_ground_truth_aligns_fragments_and_pairs_are_within_tolerance(data_root,
     cfg = tiny()
     data = load_training_data(data_root, cfg, tmp_path / "cache")
     assert data.val_scenes == ["scene-c"] and {r.scene for r in data.train} == {"scene-a", "scene-b"}
-    store = FragmentStore(tmp_path / "cache", 0.025)
+    store = FragmentStore(tmp_path / "cache")
     for rec in data.train:
         fi = store.get(rec.scene, data.fragment_path(rec.scene, rec.i))
         fj = store.get(rec.scene, data.fragment_path(rec.scene, rec.j))
@@ -170,7 +170,7 @@ def test_bad_data_is_a_clear_error(tmp_path):
 def _setup(data_root, tmp_path, **extra):
     cfg = tiny(**extra)
     data = load_training_data(data_root, cfg, tmp_path / "cache")
-    store = FragmentStore(tmp_path / "cache", 0.025)
+    store = FragmentStore(tmp_path / "cache")
     torch.manual_seed(0)
     model = L.MVDescModel(cfg.model).train()
     batch = L.make_batch(data, store, data.train[0], cfg, np.random.default_rng(0))
@@ -240,7 +240,7 @@ def test_ablation_configs_build_and_take_a_step(name, data_root, tmp_path):
     path = ROOT / "configs" / f"ablation-{name}.toml"
     cfg = load_config(path, ["model.render.image_size=16", "point_pairs=4", "min_separation=0.05", "val_scenes=[\"scene-c\"]"])
     data = load_training_data(data_root, cfg, tmp_path / "cache")
-    store = FragmentStore(tmp_path / "cache", 0.025)
+    store = FragmentStore(tmp_path / "cache")
     model = L.MVDescModel(cfg.model).train()
     opts = L.make_optimizers(model, cfg)
     assert ("renderer" in opts) == (cfg.model.render.viewpoints == "learned")

@@ -43,7 +43,9 @@ class Engine(str, Enum):
 
 PRECISION_HELP = "Network precision (auto: fp32; bf16 is about 3x faster on the OpenVINO engine, slightly less faithful)."
 ENGINE_HELP = "Network engine (auto: OpenVINO on CPU when installed, else torch; torch on CUDA)."
-EXACT_HELP = "Reference path: whole-cloud normals and rendering, torch fp32 (slower; for checking)."
+EXACT_HELP = "Reference path: the cloud as given (no sampling), whole-cloud normals and rendering, torch fp32 (slower; for checking)."
+VOXEL_HELP = ("Canonical input sampling in metres: the cloud is drawn as the centroids of its points per voxel "
+              "(default: the model's, from its checkpoint; 0: the cloud as given). Keypoints stay indices into CLOUD.")
 
 
 def _fail(message: str, code: int = 2) -> None:
@@ -67,6 +69,17 @@ def _load(checkpoint: Optional[Path], device: str):
     except CheckpointError as exc:
         _fail(f"{exc.code}: {exc}")
     except InputError as exc:  # device_unavailable: CUDA asked of a CPU-only torch or machine
+        _fail(f"{exc.code}: {exc.message}")
+
+
+def _options(**kwargs):
+    """A checked :class:`~mvdesc.inference.DescribeOptions`; a bad value is one error line and exit 2."""
+    from .cloud import InputError
+    from .inference import DescribeOptions
+
+    try:
+        return DescribeOptions(**kwargs)
+    except InputError as exc:
         _fail(f"{exc.code}: {exc.message}")
 
 
@@ -104,6 +117,7 @@ def describe(
     exact: bool = typer.Option(False, "--exact", help=EXACT_HELP),
     radius: Optional[str] = typer.Option(None, "--radius", help="Point radius in metres or 'per-point' (default: the model's, 0.025)."),
     dist_factor: Optional[float] = typer.Option(None, "--dist-factor", help="Viewpoint distance multiplier (3 for outdoor scans)."),
+    voxel_size: Optional[float] = typer.Option(None, "--voxel-size", help=VOXEL_HELP),
     knn: int = typer.Option(30, "--knn", min=3, help="Neighbours for normal estimation (when the file has none)."),
     sensor_origin: str = typer.Option("0,0,0", "--sensor-origin", help="Normals are oriented toward this point, 'x,y,z' metres."),
     batch_size: int = typer.Option(32, "--batch-size", min=1),
@@ -123,19 +137,18 @@ def describe(
     except InputError as exc:
         _fail(f"{exc.code}: {exc.message}")
     from .inference import DescribeStats
-    from .inference import describe as run_describe
-    from .pipeline import prepare
+    from .pipeline import describe_cloud
 
+    options = _options(radius=_radius(radius), dist_factor=dist_factor, voxel_size=voxel_size, knn=knn,
+                       sensor_origin=_origin(sensor_origin), batch_size=batch_size, device=device.value,
+                       precision=precision.value, engine=engine.value, exact=exact)
     lm = _load(checkpoint, device.value)
     try:
-        prep = prepare(pc, kp, num_keypoints, seed=seed, knn=knn, sensor_origin=_origin(sensor_origin))
-        scale = scale_warning(prep.cloud.points)
-        _warn(prep.warnings + ([f"{cloud}: {scale}"] if scale else []))
         stats = DescribeStats()
         t0 = time.perf_counter()
-        desc = run_describe(prep.cloud, prep.keypoints, lm, radius=_radius(radius), dist_factor=dist_factor,
-                            batch_size=batch_size, device=device.value, precision=precision.value, engine=engine.value,
-                            exact=exact, knn=knn, sensor_origin=_origin(sensor_origin), stats=stats)
+        desc, prep = describe_cloud(pc, lm, options, keypoints=kp, num_keypoints=num_keypoints, seed=seed, stats=stats)
+        scale = scale_warning(prep.cloud.points)
+        _warn(prep.warnings + ([f"{cloud}: {scale}"] if scale else []))
     except InputError as exc:
         _fail(f"{exc.code}: {exc.message}")
     out = out or cloud.with_suffix(".mvdesc.npy")
@@ -175,6 +188,7 @@ def register(
     exact: bool = typer.Option(False, "--exact", help=EXACT_HELP),
     radius: Optional[str] = typer.Option(None, "--radius"),
     dist_factor: Optional[float] = typer.Option(None, "--dist-factor"),
+    voxel_size: Optional[float] = typer.Option(None, "--voxel-size", help=VOXEL_HELP),
 ) -> None:
     """Register SOURCE onto TARGET; prints the rigid transform (source -> target) as JSON.
 
@@ -192,16 +206,16 @@ def register(
     from .pipeline import register_clouds
     from .registration import IcpOptions, RansacOptions
 
+    options = _options(radius=_radius(radius), dist_factor=dist_factor, voxel_size=voxel_size, device=device.value,
+                       precision=precision.value, engine=engine.value, exact=exact)
     lm = _load(checkpoint, device.value)
     t0 = time.perf_counter()
     try:
         opts = RansacOptions(distance=distance, max_iterations=max_iterations, confidence=confidence, seed=seed)
         stats = DescribeStats()
         result, src, tgt = register_clouds(
-            *clouds, lm, source_keypoints=skp, target_keypoints=tkp, num_keypoints=num_keypoints,
-            ransac=opts, icp=IcpOptions(distance=distance) if icp else None, radius=_radius(radius),
-            dist_factor=dist_factor, device=device.value, precision=precision.value, engine=engine.value, exact=exact,
-            stats=stats,
+            *clouds, lm, options, source_keypoints=skp, target_keypoints=tkp, num_keypoints=num_keypoints,
+            ransac=opts, icp=IcpOptions(distance=distance) if icp else None, stats=stats,
         )
     except InputError as exc:
         _fail(f"{exc.code}: {exc.message}")
@@ -309,6 +323,7 @@ def evaluate_cmd(
     precision: Precision = typer.Option(Precision.auto, "--precision", help=PRECISION_HELP),
     engine: Engine = typer.Option(Engine.auto, "--engine", help=ENGINE_HELP),
     exact: bool = typer.Option(False, "--exact", help=EXACT_HELP),
+    voxel_size: Optional[float] = typer.Option(None, "--voxel-size", help=VOXEL_HELP),
     device: Device = typer.Option(Device.cpu, "--device"),
     no_plots: bool = typer.Option(False, "--no-plots"),
     sample_sizes: Optional[str] = typer.Option(
@@ -327,6 +342,8 @@ def evaluate_cmd(
         _fail("--sparse takes a share in (0, 1), e.g. 0.5 or 0.25")
     variant = Variant("rotated", seed=seed) if rotated else Variant("sparse", keep=sparse, seed=seed) if sparse else Variant()
     profile = PROFILES[benchmark.value]
+    options = _options(radius=profile.radius, dist_factor=profile.dist_factor, voxel_size=voxel_size,
+                       precision=precision.value, device=device.value, engine=engine.value, exact=exact)
     describers = []
     lm = None
     from .checkpoint import default_checkpoint
@@ -334,13 +351,9 @@ def evaluate_cmd(
     if (checkpoint is not None or os.environ.get(CHECKPOINT_ENV) or Baseline.lmvcnn in baseline
             or (not baseline and default_checkpoint() is not None)):
         lm = _load(checkpoint, device.value)
-        describers.append(MVDescDescriber(lm, radius=profile.radius, dist_factor=profile.dist_factor,
-                                          precision=precision.value, device=device.value, engine=engine.value,
-                                          exact=exact))
+        describers.append(MVDescDescriber(lm, options))
     if Baseline.lmvcnn in baseline:
-        describers.append(lmvcnn_describer(lm, radius=profile.radius, dist_factor=profile.dist_factor,
-                                           precision=precision.value, device=device.value, engine=engine.value,
-                                           exact=exact))
+        describers.append(lmvcnn_describer(lm, options))
     if Baseline.fpfh in baseline:
         describers.append(FPFHDescriber(voxel=profile.fpfh_voxel, radius=profile.fpfh_radius))
     if not describers:
@@ -421,7 +434,13 @@ def synth(
     bounds: Bounds = typer.Option(Bounds.tight, "--bounds", help="tight: fuse only the grid blocks near measured surfaces; full: the whole grid."),
     scale: float = typer.Option(1.0, "--image-scale", help="Camera resolution factor (1 = 640x480, fx = fy = 585)."),
     voxel_size: float = typer.Option(0.006, "--voxel-size", help="Fusion voxel (m); the grid keeps the recipe's 3 m cube."),
+    truncation: Optional[float] = typer.Option(None, "--truncation", help=(
+        "TSDF truncation (m; default 5 voxels, the recipe's 0.03 m at 6 mm). A coarser voxel with the recipe's "
+        "0.03 m keeps thin surfaces apart.")),
     device: Device = typer.Option(Device.cpu, "--device", help="Fusion device (ray casting runs on the CPU)."),
+    kinds: Optional[str] = typer.Option(None, "--kinds", help=(
+        "Comma-separated room kinds, taken in turn by scene index (default: all of bathroom, bedroom, corridor, "
+        "kitchen, lab, living_room, office, store_room).")),
 ) -> None:
     """Simulated scans: generated rooms scanned by a simulated Kinect, fused like `mvdesc fuse` into 3DMatch-layout fragments."""
     from dataclasses import replace
@@ -438,9 +457,13 @@ def synth(
         _fail("bad_parameter: --voxel-size must be in [0.002, 0.1] metres")
     base = FusionParams()
     n = int(round(base.grid[0] * base.voxel_size / voxel_size))
-    params = replace(base, voxel_size=voxel_size, truncation=5 * voxel_size, grid=(n, n, n))
+    trunc = 5 * voxel_size if truncation is None else truncation
+    if not 2 * voxel_size <= trunc <= 0.5:
+        _fail("bad_parameter: --truncation must be at least 2 voxels and at most 0.5 m")
+    params = replace(base, voxel_size=voxel_size, truncation=trunc, grid=(n, n, n))
     cfg = SynthConfig(scenes=scenes, seed=seed, fragments_per_scene=fragments_per_scene, frames_per_fragment=frames_per_fragment,
-                      min_overlap=min_overlap, bounds=bounds.value, first_scene=first_scene, device=device.value)
+                      min_overlap=min_overlap, bounds=bounds.value, first_scene=first_scene, device=device.value,
+                      kinds=tuple(k.strip() for k in kinds.split(",") if k.strip()) if kinds else ())
     t0 = time.perf_counter()
     try:
         summaries = generate(out, cfg, DepthCamera().scaled(scale), params, log=lambda m: typer.echo(m, err=True))

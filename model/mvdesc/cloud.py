@@ -651,28 +651,39 @@ def normals_at(
     sensor_origin: tuple[float, float, float] | np.ndarray = (0.0, 0.0, 0.0),
 ) -> np.ndarray:
     """Normals of ``points[indices]`` alone, the way :func:`estimate_normals` makes them for
-    every point: PCA of the ``knn`` nearest neighbours (the point included, float64), the
-    eigenvector of the smallest eigenvalue, turned to face ``sensor_origin``. The neighbours
-    come from Open3D's own KD-tree: on gridded scans many neighbours are tied in distance,
-    and another tree would break the ties differently (and tilt some normals).
+    every point (:func:`normals_near` at those points' own positions).
     ``points`` (N, 3) metres, ``indices`` (K,) -> (K, 3) float32 unit vectors."""
+    idx = np.asarray(indices, dtype=np.int64)
+    return normals_near(points, points[idx], knn, sensor_origin)
+
+
+def normals_near(
+    points: np.ndarray, positions: np.ndarray, knn: int = DEFAULT_KNN,
+    sensor_origin: tuple[float, float, float] | np.ndarray = (0.0, 0.0, 0.0),
+) -> np.ndarray:
+    """Surface normals of the cloud ``points`` at ``positions``: PCA of the ``knn`` points
+    nearest to each position (float64), the eigenvector of the smallest eigenvalue, turned to
+    face ``sensor_origin``. A position that is a point of the cloud gets exactly
+    :func:`estimate_normals`'s normal of that point. The neighbours come from Open3D's own
+    KD-tree: on gridded scans many neighbours are tied in distance, and another tree would
+    break the ties differently (and tilt some normals).
+    ``points`` (N, 3) metres, ``positions`` (K, 3) metres -> (K, 3) float32 unit vectors."""
     if knn < 3:
         raise InputError("bad_parameter", "knn must be at least 3")
-    idx = np.asarray(indices, dtype=np.int64)
-    if idx.size == 0:
+    query = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    if query.shape[0] == 0:
         return np.zeros((0, 3), dtype=np.float32)
     o3d = _o3d()
     k = min(knn, points.shape[0])
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
     tree = o3d.geometry.KDTreeFlann(pcd)
-    query = points[idx].astype(np.float64)
     nb = np.stack([np.asarray(tree.search_knn_vector_3d(q, k)[1], dtype=np.int64) for q in query])
     nbr = points[nb].astype(np.float64)  # (K, k, 3)
     centred = nbr - nbr.mean(axis=1, keepdims=True)
     cov = np.einsum("kni,knj->kij", centred, centred) / k
     _, vecs = np.linalg.eigh(cov)
     nrm = vecs[:, :, 0]  # eigenvalues ascending: the smallest first
-    to_sensor = np.asarray(sensor_origin, dtype=np.float64).reshape(1, 3) - points[idx].astype(np.float64)
+    to_sensor = np.asarray(sensor_origin, dtype=np.float64).reshape(1, 3) - query
     flip = (nrm * to_sensor).sum(axis=1) < 0
     nrm[flip] *= -1.0
     length = np.linalg.norm(nrm, axis=1, keepdims=True)

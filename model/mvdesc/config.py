@@ -81,12 +81,20 @@ class NetConfig:
 @dataclass(frozen=True)
 class ModelConfig:
     """Everything needed to rebuild a model. ``default_radius`` and ``dist_factor`` are the
-    input scale the model was trained for (3DMatch: 0.025 m and 1; ETH: 0.1 m and 3)."""
+    input scale the model was trained for (3DMatch: 0.025 m and 1; ETH: 0.1 m and 3).
+    ``voxel_size`` (metres) is its canonical input sampling (:mod:`mvdesc.ops.sampling`): the
+    cloud it draws is the centroids of the user's points per cell of that size; 0 draws the
+    cloud as given (the published weights were trained that way, on 6 mm fragments)."""
 
     render: RenderConfig = field(default_factory=RenderConfig)
     net: NetConfig = field(default_factory=NetConfig)
     default_radius: float = 0.025
     dist_factor: float = 1.0
+    voxel_size: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.voxel_size) and self.voxel_size >= 0):
+            raise ValueError(f"voxel_size must be a length >= 0 in metres, got {self.voxel_size!r}")
 
     @property
     def total_views(self) -> int:

@@ -5,21 +5,34 @@ Used by the CLI, the evaluation, the service and the tests.
 
 from __future__ import annotations
 
+import math
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import torch
 
 from .checkpoint import LoadedModel
-from .cloud import DEFAULT_KNN, CloudLike, InputError, as_cloud, check_keypoints, keypoint_normals, point_radii, with_normals
-from .devices import DEVICES, resolve_device  # noqa: F401 (re-exported)
+from .cloud import (
+    DEFAULT_KNN,
+    CloudLike,
+    InputError,
+    PointCloud,
+    as_cloud,
+    check_keypoints,
+    normals_near,
+    point_radii,
+    with_normals,
+)
+from .devices import resolve_device
 from .engines import ENGINES, PRECISIONS, TorchEngine, inference_model, network_engine
 from .network import MVDescModel
-from .render.rasterize import resolve_backend
+from .ops.sampling import voxel_centroids
+from .render.rasterize import BACKENDS, resolve_backend
 
-__all__ = ["DescribeStats", "DeadlineExceeded", "describe", "resolve_device", "ENGINES", "PRECISIONS"]
+__all__ = ["DescribeOptions", "DescribeStats", "DeadlineExceeded", "ViewInput", "describe", "view_input",
+           "resolve_device", "ENGINES", "PRECISIONS"]
 
 DEFAULT_BATCH = 32
 
@@ -28,13 +41,86 @@ class DeadlineExceeded(TimeoutError):
     """``describe`` passed its ``deadline`` (checked between batches)."""
 
 
+def _bad(message: str) -> None:
+    raise InputError("bad_parameter", message)
+
+
+@dataclass(frozen=True)
+class DescribeOptions:
+    """How :func:`describe` turns a cloud into descriptors; checked once, on construction
+    (``InputError`` ``bad_parameter``). The same object travels from the CLI, the service, the
+    evaluation and training's validation into :func:`describe`.
+
+    Input scale (None: the model's own, from its checkpoint):
+      ``radius``: point radius in metres, or ``"per-point"``;
+      ``dist_factor``: viewpoint distance multiplier (1 indoors, 3 for outdoor scans);
+      ``voxel_size``: canonical input sampling in metres (:mod:`mvdesc.ops.sampling`; 0: none).
+    Normals (clouds without their own): ``knn`` neighbours, facing ``sensor_origin`` (metres).
+    Execution: ``batch_size`` keypoints per network call; ``device`` ``cpu``/``cuda``;
+      ``engine`` ``auto``/``torch``/``openvino`` and ``precision`` ``auto``/``fp32``/``bf16``
+      (:mod:`mvdesc.engines`); ``backend`` the rasteriser (``auto``, see
+      :func:`~mvdesc.render.rasterize.resolve_backend`).
+    ``exact``: the reference path -- no sampling, normals of the whole cloud, whole-cloud
+      rendering, torch fp32, one batch after the other; engine, precision and voxel_size must
+      then be left unset.
+    """
+
+    radius: float | str | None = None
+    dist_factor: float | None = None
+    voxel_size: float | None = None
+    knn: int = DEFAULT_KNN
+    sensor_origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    batch_size: int = DEFAULT_BATCH
+    device: str = "cpu"
+    engine: str = "auto"
+    precision: str = "auto"
+    backend: str = "auto"
+    exact: bool = False
+
+    def __post_init__(self) -> None:
+        r = self.radius
+        if isinstance(r, str):
+            if r != "per-point":
+                _bad(f"radius must be a number of metres or 'per-point', got {r!r}")
+        elif r is not None and not (isinstance(r, (int, float)) and math.isfinite(r) and r > 0):
+            _bad(f"radius must be a positive number of metres, got {r!r}")
+        df = self.dist_factor
+        if df is not None and not (isinstance(df, (int, float)) and math.isfinite(df) and df > 0):
+            _bad(f"dist_factor must be a positive number, got {df!r}")
+        v = self.voxel_size
+        if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            _bad(f"voxel_size must be a length >= 0 in metres, got {v!r}")
+        if not isinstance(self.knn, int) or isinstance(self.knn, bool) or self.knn < 3:
+            _bad(f"knn must be an integer of at least 3, got {self.knn!r}")
+        try:
+            origin = tuple(float(c) for c in self.sensor_origin)
+        except (TypeError, ValueError):
+            origin = ()
+        if len(origin) != 3 or not all(math.isfinite(c) for c in origin):
+            _bad(f"sensor_origin must be three finite numbers (metres), got {self.sensor_origin!r}")
+        object.__setattr__(self, "sensor_origin", origin)
+        if not isinstance(self.batch_size, int) or self.batch_size < 1:
+            _bad("batch_size must be >= 1")
+        if self.engine not in ENGINES:
+            _bad(f"engine must be one of {ENGINES}, got {self.engine!r}")
+        if self.precision not in PRECISIONS:
+            _bad(f"precision must be one of {PRECISIONS}, got {self.precision!r}")
+        if self.backend not in BACKENDS:
+            _bad(f"backend must be one of {BACKENDS}, got {self.backend!r}")
+        if self.exact and (self.engine not in ("auto", "torch") or self.precision not in ("auto", "fp32")):
+            _bad("exact=True is the torch fp32 path: leave engine and precision at auto")
+        if self.exact and self.voxel_size:
+            _bad("exact=True draws the cloud as given: leave voxel_size unset")
+
+
 @dataclass
 class DescribeStats:
     """Wall-clock seconds spent in each stage of :func:`describe`.
 
-    ``prepare_s``: reading, validation, normals, radii; ``index_s``: building the culling
+    ``prepare_s``: reading, validation, sampling, normals, radii; ``index_s``: building the culling
     index; ``render_s`` and ``network_s``: the two stages' own time (they overlap in the
-    default path, so their sum can exceed the wall time); ``extra``: engine and precision used."""
+    default path, so their sum can exceed the wall time); ``extra``: engine, precision and
+    the sampled cloud's size."""
 
     prepare_s: float = 0.0
     render_s: float = 0.0
@@ -44,79 +130,102 @@ class DescribeStats:
     extra: dict = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class ViewInput:
+    """What the renderer draws for K keypoints: the drawn cloud ``points`` (M, 3) float32
+    metres (the canonical sample of the cloud, or the cloud itself), its world point radii
+    ``radii`` (M,) float32 metres (before the renderer's radius ratio), and the keypoints'
+    ``centres`` (K, 3) and unit ``normals`` (K, 3) float32 (facing the sensor)."""
+
+    points: np.ndarray
+    radii: np.ndarray
+    centres: np.ndarray
+    normals: np.ndarray
+
+
+def view_input(cloud: PointCloud, keypoints: np.ndarray, *, voxel_size: float, radius: float | str,
+               knn: int = DEFAULT_KNN, sensor_origin=(0.0, 0.0, 0.0), whole_cloud_normals: bool = False) -> ViewInput:
+    """The renderer's input for ``keypoints`` (K,) (checked indices) of ``cloud``; the one
+    function :func:`describe` and training use.
+
+    The drawn cloud is :func:`~mvdesc.ops.sampling.voxel_centroids` of the points at
+    ``voxel_size`` (0: the points as given). Each keypoint is drawn at its own position. Its
+    normal is the cloud's own when the cloud has normals; else the PCA normal of the ``knn``
+    drawn points nearest to it, facing ``sensor_origin`` (with no sampling, exactly the normal
+    :func:`~mvdesc.cloud.estimate_normals` gives that point). ``whole_cloud_normals`` estimates
+    every point's normal first (the reference path; needs ``voxel_size`` 0)."""
+    kp = np.asarray(keypoints, dtype=np.int64)
+    centres = np.ascontiguousarray(cloud.points[kp], dtype=np.float32)
+    drawn = voxel_centroids(cloud.points, voxel_size) if voxel_size > 0 else cloud.points
+    if whole_cloud_normals:
+        if voxel_size > 0:
+            raise ValueError("whole-cloud normals are the unsampled reference path")
+        normals = with_normals(cloud, knn=knn, sensor_origin=sensor_origin).normals[kp]
+    elif cloud.normals is not None:
+        normals = cloud.normals[kp]
+    else:
+        normals = normals_near(drawn, centres, knn, sensor_origin)
+    return ViewInput(np.ascontiguousarray(drawn, dtype=np.float32), point_radii(drawn, radius), centres,
+                     np.ascontiguousarray(normals, dtype=np.float32))
 
 
 def describe(
     cloud: CloudLike,
     keypoints,
     model: MVDescModel | LoadedModel,
+    options: DescribeOptions | None = None,
     *,
-    radius: float | str | None = None,
-    dist_factor: float | None = None,
-    knn: int = DEFAULT_KNN,
-    sensor_origin=(0.0, 0.0, 0.0),
-    batch_size: int = DEFAULT_BATCH,
-    device: str | torch.device = "cpu",
-    precision: str = "auto",
-    engine: str = "auto",
-    exact: bool = False,
-    backend: str = "auto",
     progress: bool | None = None,
     stats: DescribeStats | None = None,
     deadline: float | None = None,
+    **overrides,
 ) -> np.ndarray:
     """Descriptors of ``keypoints`` in ``cloud``, one row per keypoint, in keypoint order.
 
-    ``cloud``: a path (PLY/PCD), an (N, 3) array in metres or a :class:`PointCloud`; normals
-    come from the file or are estimated at the keypoints (``knn`` neighbours, facing
-    ``sensor_origin``). ``keypoints``: (K,) distinct 0-based indices, at least one
-    (:func:`~mvdesc.cloud.check_keypoints`). ``radius``: point radius in
-    metres, ``"per-point"``, or None for the model's default (0.025 m for 3DMatch).
-    ``dist_factor``: viewpoint distance multiplier (None: the model's, 1 for indoor data; 3 for
-    outdoor scans).
+    ``cloud``: a path (PLY/PCD/XYZ/PTS), an (N, 3) array in metres or a :class:`PointCloud`.
+    ``keypoints``: (K,) distinct 0-based indices, at least one
+    (:func:`~mvdesc.cloud.check_keypoints`). ``options``: a :class:`DescribeOptions` (default:
+    the model's input scale, default path); keyword ``overrides`` replace its fields
+    (``describe(c, kp, m, radius=0.05)``).
 
-    Default path: culled rendering (bit-identical images to the whole-cloud renderer), the
-    network on the fastest engine that meets the fidelity bar (:mod:`mvdesc.engines`:
-    OpenVINO fp32 on CPU when installed, else torch fp32; bf16 is opt-in), rendering of the next batch
-    overlapped with the network. ``engine`` (``auto``/``torch``/``openvino``) and
-    ``precision`` (``auto``/``fp32``/``bf16``) override the choice. ``exact=True``: the
-    reference path -- normals of the whole cloud, whole-cloud rendering, torch fp32, one batch
-    after the other. ``model`` is never modified (safe to share across threads).
+    Default path: the model's canonical sampling (``voxel_size``), normals at the keypoints
+    alone, culled rendering (bit-identical images to the whole-cloud renderer), the network
+    on the fastest engine that meets the fidelity bar (:mod:`mvdesc.engines`: OpenVINO fp32 on
+    CPU when installed, else torch fp32; bf16 is opt-in), rendering of the next batch
+    overlapped with the network. ``model`` is never modified (safe to share across threads).
     ``deadline`` (a ``time.monotonic()`` value) stops the work between batches with
     :class:`DeadlineExceeded`. Returns (K, D) float32 unit vectors.
     """
+    opts = options if options is not None else DescribeOptions()
+    if overrides:
+        unknown = sorted(set(overrides) - set(DescribeOptions.__dataclass_fields__))
+        if unknown:
+            raise TypeError(f"describe() got unexpected keyword arguments {unknown}")
+        opts = replace(opts, **overrides)
     net = model.model if isinstance(model, LoadedModel) else model
-    dev = resolve_device(device)
-    if exact:
-        if engine not in ("auto", "torch") or precision not in ("auto", "fp32"):
-            raise InputError("bad_parameter", "exact=True is the torch fp32 path: leave engine and precision at auto")
-        engine, precision = "torch", "fp32"
+    dev = resolve_device(opts.device)
+    engine, precision = ("torch", "fp32") if opts.exact else (opts.engine, opts.precision)
     run_net = network_engine(net, engine, precision, dev)  # validates both before any work
-    if batch_size < 1:
-        raise InputError("bad_parameter", "batch_size must be >= 1")
     st = stats if stats is not None else DescribeStats()
-    st.extra.update(engine=run_net.name, precision=run_net.precision, exact=bool(exact))
+    cfg = net.cfg
+    voxel = 0.0 if opts.exact else (cfg.voxel_size if opts.voxel_size is None else float(opts.voxel_size))
+    st.extra.update(engine=run_net.name, precision=run_net.precision, exact=bool(opts.exact), voxel_size=voxel)
     t0 = time.perf_counter()
     pc = as_cloud(cloud)
     kp = check_keypoints(keypoints, len(pc))
-    if exact:
-        pc = with_normals(pc, knn=knn, sensor_origin=sensor_origin)
-        kp_normals = pc.normals[kp]
-    else:
-        kp_normals = keypoint_normals(pc, kp, knn=knn, sensor_origin=sensor_origin)
-    cfg = net.cfg
-    radii = point_radii(pc.points, cfg.default_radius if radius is None else radius)
-    df = cfg.dist_factor if dist_factor is None else float(dist_factor)
-    if not np.isfinite(df) or df <= 0:
-        raise InputError("bad_parameter", f"dist_factor must be a positive number, got {dist_factor!r}")
+    vi = view_input(pc, kp, voxel_size=voxel, radius=cfg.default_radius if opts.radius is None else opts.radius,
+                    knn=opts.knn, sensor_origin=opts.sensor_origin, whole_cloud_normals=opts.exact)
+    st.extra.update(drawn_points=len(vi.points))
+    df = cfg.dist_factor if opts.dist_factor is None else float(opts.dist_factor)
+    exact, batch_size, backend = opts.exact, opts.batch_size, opts.backend
     out = np.zeros((len(kp), net.desc_dim), dtype=np.float32)
     st.keypoints = len(kp)
     renderer_net = run_net.net if isinstance(run_net, TorchEngine) else inference_model(net, torch.device("cpu"))
     render_dev = dev if isinstance(run_net, TorchEngine) else torch.device("cpu")
-    points = torch.from_numpy(pc.points).to(render_dev)
-    radii_t = torch.from_numpy(radii).to(render_dev)
-    centres = points[torch.from_numpy(kp).to(render_dev)]
-    normals = torch.from_numpy(np.ascontiguousarray(kp_normals)).to(render_dev)
+    points = torch.from_numpy(vi.points).to(render_dev)
+    radii_t = torch.from_numpy(vi.radii).to(render_dev)
+    centres = torch.from_numpy(vi.centres).to(render_dev)
+    normals = torch.from_numpy(vi.normals).to(render_dev)
     st.prepare_s += time.perf_counter() - t0
     index = None
     if not exact and resolve_backend(backend, render_dev) == "numba":

@@ -1,6 +1,8 @@
-"""Two clouds in, a transform out: describe both clouds' keypoints, then :func:`register`.
+"""Clouds in, results out: the library calls the CLI and the service share.
 
-Shared by ``mvdesc register`` and the service's ``/v1/register``.
+* :func:`describe_cloud` -- read/validate one cloud, fix its keypoints (given or sampled),
+  describe them.
+* :func:`register_clouds` -- the same for two clouds, then :func:`~mvdesc.registration.register`.
 """
 
 from __future__ import annotations
@@ -10,16 +12,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .checkpoint import LoadedModel
-from .cloud import (
-    DEFAULT_KNN,
-    CloudLike,
-    PointCloud,
-    as_cloud,
-    check_keypoints,
-    sample_keypoints,
-    sample_warning,
-)
-from .inference import DescribeStats, describe
+from .cloud import CloudLike, PointCloud, as_cloud, check_keypoints, sample_keypoints, sample_warning
+from .inference import DescribeOptions, DescribeStats, describe
 from .network import MVDescModel
 from .registration import IcpOptions, RansacOptions, Registration, register
 
@@ -28,7 +22,7 @@ DEFAULT_NUM_KEYPOINTS = 1000
 
 @dataclass
 class PreparedCloud:
-    """A cloud with normals, its (K,) int64 keypoints, and the warnings met on the way (the
+    """A validated cloud, its (K,) int64 keypoints, and the warnings met on the way (the
     file's, and a short cloud for the requested keypoint count), each prefixed with the cloud's name."""
 
     cloud: PointCloud
@@ -37,15 +31,13 @@ class PreparedCloud:
 
 
 def prepare(
-    cloud: CloudLike, keypoints=None, num_keypoints: int | None = None, seed: int = 0, knn: int = DEFAULT_KNN,
-    sensor_origin=(0.0, 0.0, 0.0), what: str = "cloud", default_keypoints: int = DEFAULT_NUM_KEYPOINTS,
+    cloud: CloudLike, keypoints=None, num_keypoints: int | None = None, seed: int = 0, what: str = "cloud",
+    default_keypoints: int = DEFAULT_NUM_KEYPOINTS,
 ) -> PreparedCloud:
     """Read/validate a cloud and fix its keypoints: given (checked by
     :func:`~mvdesc.cloud.check_keypoints`), or ``num_keypoints`` sampled with ``seed``
     (``default_keypoints`` when None, silently capped at the cloud's size; an explicit count
-    larger than the cloud is capped with a warning). Normals are left to :func:`describe`,
-    which needs them at the keypoints alone; ``knn`` and ``sensor_origin`` are kept for
-    callers that pass them."""
+    larger than the cloud is capped with a warning). Normals are left to :func:`describe`."""
     pc = as_cloud(cloud)
     warnings = list(pc.warnings)
     if keypoints is not None:
@@ -58,43 +50,49 @@ def prepare(
     return PreparedCloud(pc, kp, warnings)
 
 
+def describe_cloud(
+    cloud: CloudLike, model: MVDescModel | LoadedModel, options: DescribeOptions | None = None, *, keypoints=None,
+    num_keypoints: int | None = None, seed: int = 0, progress: bool | None = None, stats: DescribeStats | None = None,
+    deadline: float | None = None,
+) -> tuple[np.ndarray, PreparedCloud]:
+    """Descriptors (K, D) float32 of one cloud's keypoints (given, else ``num_keypoints``
+    sampled with ``seed``; :func:`prepare`) and the prepared cloud (keypoints, warnings)."""
+    prep = prepare(cloud, keypoints, num_keypoints, seed=seed)
+    desc = describe(prep.cloud, prep.keypoints, model, options, progress=progress, stats=stats, deadline=deadline)
+    return desc, prep
+
+
 def register_clouds(
     source: CloudLike,
     target: CloudLike,
     model: MVDescModel | LoadedModel,
+    options: DescribeOptions | None = None,
     *,
     source_keypoints=None,
     target_keypoints=None,
     num_keypoints: int | None = None,
     ransac: RansacOptions | None = None,
     icp: IcpOptions | None = None,
-    radius: float | str | None = None,
-    dist_factor: float | None = None,
-    device: str = "cpu",
-    precision: str = "auto",
-    engine: str = "auto",
-    exact: bool = False,
     progress: bool | None = None,
     stats: DescribeStats | None = None,
     deadline: float | None = None,
-    sensor_origin=(0.0, 0.0, 0.0),
     default_keypoints: int = DEFAULT_NUM_KEYPOINTS,
 ) -> tuple[Registration, PreparedCloud, PreparedCloud]:
     """Register ``source`` onto ``target``; the result maps source into target's frame.
 
     Keypoints not given are sampled (``num_keypoints``, default ``default_keypoints`` = 1000 or
-    all points if fewer), seeded by the RANSAC seed (source) and the seed + 1 (target).
+    all points if fewer), seeded by the RANSAC seed (source) and the seed + 1 (target). Both
+    clouds are described with ``options`` (:class:`~mvdesc.inference.DescribeOptions`).
     Returns the registration and both prepared clouds (their ``warnings`` say "source: ..." /
     "target: ...").
     """
     opts = ransac or RansacOptions()
-    common = dict(sensor_origin=sensor_origin, default_keypoints=default_keypoints)
-    src = prepare(source, source_keypoints, num_keypoints, seed=opts.seed, what="source", **common)
-    tgt = prepare(target, target_keypoints, num_keypoints, seed=opts.seed + 1, what="target", **common)
-    kwargs = dict(radius=radius, dist_factor=dist_factor, device=device, precision=precision, engine=engine, exact=exact,
-                  progress=progress, stats=stats, deadline=deadline, sensor_origin=sensor_origin)
-    d_src = describe(src.cloud, src.keypoints, model, **kwargs)
-    d_tgt = describe(tgt.cloud, tgt.keypoints, model, **kwargs)
+    src = prepare(source, source_keypoints, num_keypoints, seed=opts.seed, what="source", default_keypoints=default_keypoints)
+    tgt = prepare(target, target_keypoints, num_keypoints, seed=opts.seed + 1, what="target",
+                  default_keypoints=default_keypoints)
+    run = dict(progress=progress, stats=stats, deadline=deadline)
+    d_src = describe(src.cloud, src.keypoints, model, options, **run)
+    d_tgt = describe(tgt.cloud, tgt.keypoints, model, options, **run)
     result = register(
         src.cloud.points[src.keypoints], tgt.cloud.points[tgt.keypoints], d_src, d_tgt, opts, icp,
         source_cloud=src.cloud.points, target_cloud=tgt.cloud.points, target_normals=tgt.cloud.normals,

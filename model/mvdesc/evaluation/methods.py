@@ -17,8 +17,8 @@ import numpy as np
 
 from ..baselines import fpfh
 from ..checkpoint import LoadedModel, state_sha256
-from ..cloud import PointCloud
-from ..inference import DescribeStats, describe
+from ..cloud import PointCloud, with_normals
+from ..inference import DescribeOptions, DescribeStats, describe
 from ..network import MVDescModel
 
 
@@ -31,30 +31,33 @@ class Describer(Protocol):
 
 @dataclass
 class MVDescDescriber:
+    """A checkpoint through :func:`~mvdesc.inference.describe` with ``options``."""
+
     model: LoadedModel
-    radius: float | str | None = None
-    dist_factor: float | None = None
-    precision: str = "auto"
-    device: str = "cpu"
+    options: DescribeOptions = DescribeOptions()
     name: str = ""
-    engine: str = "auto"
-    exact: bool = False
 
     def __post_init__(self) -> None:
         self.name = self.name or f"mvdesc ({self.model.model_id})"
 
     @property
+    def voxel_size(self) -> float:
+        """The canonical sampling the descriptors are computed at (metres; 0: none)."""
+        o = self.options
+        return 0.0 if o.exact else (self.model.model.cfg.voxel_size if o.voxel_size is None else float(o.voxel_size))
+
+    @property
     def key(self) -> str:
-        path = "exact" if self.exact else f"{self.engine}-{self.precision}"
-        return f"{self.model.model_id}-{path}-r{self.radius}-d{self.dist_factor}"
+        o = self.options
+        path = "exact" if o.exact else f"{o.engine}-{o.precision}"
+        voxel = f"-v{self.voxel_size:g}" if self.voxel_size else ""  # unsampled keys as before: their caches stay valid
+        return f"{self.model.model_id}-{path}-r{o.radius}-d{o.dist_factor}{voxel}"
 
     def describe(self, cloud, keypoints, stats):
-        return describe(cloud, keypoints, self.model, radius=self.radius, dist_factor=self.dist_factor,
-                        precision=self.precision, engine=self.engine, exact=self.exact, device=self.device,
-                        progress=len(keypoints) >= 1000, stats=stats)
+        return describe(cloud, keypoints, self.model, self.options, progress=len(keypoints) >= 1000, stats=stats)
 
 
-def lmvcnn_describer(source: LoadedModel, **kwargs) -> MVDescDescriber:
+def lmvcnn_describer(source: LoadedModel, options: DescribeOptions = DescribeOptions()) -> MVDescDescriber:
     """LMVCNN's viewpoint rule and max pooling with ``source``'s CNN and embedding weights."""
     cfg = source.model.cfg
     cfg = replace(cfg, render=replace(cfg.render, viewpoints="clustered", num_views=9),
@@ -68,7 +71,7 @@ def lmvcnn_describer(source: LoadedModel, **kwargs) -> MVDescDescriber:
     model.eval()
     sd = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
     loaded = LoadedModel(model, state_sha256(sd), {"source": f"LMVCNN rule with {source.model_id}'s CNN/embedding"})
-    return MVDescDescriber(loaded, name=f"LMVCNN rule ({source.model_id} CNN)", **kwargs)
+    return MVDescDescriber(loaded, options, name=f"LMVCNN rule ({source.model_id} CNN)")
 
 
 @dataclass
@@ -84,6 +87,7 @@ class FPFHDescriber:
 
     def describe(self, cloud, keypoints, stats):
         t = time.perf_counter()
+        cloud = with_normals(cloud)  # FPFH needs every point's normal (the search surface's too)
         out = fpfh(cloud, keypoints, voxel=self.voxel, radius=self.radius, max_nn=self.max_nn)
         stats.network_s += time.perf_counter() - t
         stats.keypoints = len(keypoints)

@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..cloud import point_radii, read_cloud, with_normals
+from ..cloud import read_cloud
+from ..inference import view_input
 from .layout import find_scenes
 from .methods import MVDescDescriber
 from .report import plot_recall_curves, plot_registration, plot_views
@@ -31,14 +32,13 @@ def make_plots(results: dict, root: str | Path, describers: list, cfg: EvalConfi
         z = np.load(out / "cache" / mv.key / cfg.variant.key / scene.name / f"cloud_bin_{k}.npz")
         cloud = read_cloud(scene.fragments[k])
         vcloud, vkp, _ = cfg.variant.apply(scene.name, k, cloud, z["keypoints"])
-        vcloud = with_normals(vcloud)
         net = mv.model.model
-        idx = int(vkp[0])
-        pts = torch.from_numpy(vcloud.points)
-        radii = torch.from_numpy(point_radii(vcloud.points, net.cfg.default_radius if mv.radius is None else mv.radius))
+        o = mv.options
+        vi = view_input(vcloud, vkp[:1], voxel_size=mv.voxel_size, radius=net.cfg.default_radius if o.radius is None else o.radius,
+                        knn=o.knn, sensor_origin=o.sensor_origin)
         with torch.inference_mode():
-            img = net.render(pts, radii, pts[[idx]], torch.from_numpy(vcloud.normals[[idx]]),
-                             dist_factor=mv.dist_factor)[0].numpy()
+            img = net.render(*(torch.from_numpy(a) for a in (vi.points, vi.radii, vi.centres, vi.normals)),
+                             dist_factor=o.dist_factor)[0].numpy()
         path = out / f"views_{scene.name}_{k}_kp{int(z['keypoints'][0])}.png"
         plot_views(img, path, f"{mv.name}: {scene.name} cloud_bin_{k}, keypoint {int(z['keypoints'][0])} "
                               f"({cfg.variant.key})")

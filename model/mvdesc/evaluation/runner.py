@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..cloud import read_cloud, with_normals
+from ..cloud import read_cloud
 from ..inference import DescribeStats
 from ..registration import RansacOptions, mutual_matches, register
 from . import metrics as M
@@ -118,9 +118,8 @@ def _fragment(describer: Describer, scene: Scene, k: int, cfg: EvalConfig, out: 
     todo = kp if done is None else kp[len(done.keypoints):]
     # the entry's path names the variant (kind, seed), scene and fragment: its rotation is this one
     vcloud, vkp, rot = cfg.variant.apply(scene.name, k, cloud, todo)
-    vcloud = with_normals(vcloud)
     stats = DescribeStats()
-    stats.prepare_s = time.perf_counter() - t0  # reading, variant, normals
+    stats.prepare_s = time.perf_counter() - t0  # reading, variant (the describer adds its own preparation)
     desc = describer.describe(vcloud, vkp, stats)
     timing = {"prepare_s": stats.prepare_s, "render_s": stats.render_s, "network_s": stats.network_s,
               "keypoints": int(len(todo))}

@@ -35,7 +35,7 @@ import numpy as np
 from ..cloud import InputError
 from ..fusion import RECIPE, FusionParams, fuse_fragment, relative_poses, settings_hash, write_fragment
 from ..threedmatch import write_gt_log
-from .scenes import Scene, generate_scene
+from .scenes import ROOM_KINDS, Scene, generate_scene
 from .sensor import DepthCamera, render_depth
 from .trajectories import FPS, hand_held
 
@@ -59,6 +59,12 @@ class SynthConfig:
     bounds: str = "tight"
     first_scene: int = 0
     device: str = "cpu"  # fusion device ("cuda": mvdesc.fusion's torch kernel)
+    kinds: tuple[str, ...] = ()  # room kinds, taken in turn by scene index (default: every kind of ROOM_KINDS)
+
+    def kind_of(self, index: int) -> str:
+        """The room kind of scene ``index``: the kinds in turn, so any run of scenes covers them evenly."""
+        kinds = self.kinds or tuple(sorted(ROOM_KINDS))
+        return kinds[index % len(kinds)]
 
     def check(self) -> "SynthConfig":
         if self.scenes < 1 or self.fragments_per_scene < 1 or self.frames_per_fragment < 2:
@@ -69,6 +75,9 @@ class SynthConfig:
             raise InputError("bad_parameter", f"bounds must be 'tight' or 'full', got {self.bounds!r}")
         if self.seed < 0 or self.first_scene < 0:
             raise InputError("bad_parameter", "seed and first scene must be >= 0")
+        unknown = sorted(set(self.kinds) - set(ROOM_KINDS))
+        if unknown:
+            raise InputError("bad_parameter", f"unknown room kinds {unknown}; known: {', '.join(sorted(ROOM_KINDS))}")
         return self
 
 
@@ -223,7 +232,7 @@ def synth_scene(out: Path, index: int, cfg: SynthConfig, camera: DepthCamera = D
     ss = np.random.SeedSequence([cfg.seed, index])
     s_scene, s_traj, s_sensor, s_overlap = ss.spawn(4)
     name = scene_name(cfg.seed, index)
-    scene: Scene = generate_scene(s_scene, name)
+    scene: Scene = generate_scene(s_scene, name, cfg.kind_of(index))
     rs = scene.raycasting_scene()
     n_frames = cfg.fragments_per_scene * cfg.frames_per_fragment
     poses = hand_held(scene, n_frames, np.random.default_rng(s_traj))
@@ -273,7 +282,7 @@ def synth_scene(out: Path, index: int, cfg: SynthConfig, camera: DepthCamera = D
         for (i, j), v in sorted(pairs.items()):
             f.write(f"{i},{j},{v:.4f}\n")
     summary = {
-        "scene": name, "seed": cfg.seed, "index": index, "room_size_m": [round(v, 3) for v in scene.size],
+        "scene": name, "seed": cfg.seed, "index": index, "kind": scene.kind, "room_size_m": [round(v, 3) for v in scene.size],
         "contents": scene.counts, "frames": n_frames, "fps": FPS, "fragments": frags,
         "pairs": len(pairs), "pairs_with_any_overlap": len(overlaps), "min_overlap": cfg.min_overlap,
         "camera": asdict(camera), "fusion": params.to_dict(), "bounds": cfg.bounds,

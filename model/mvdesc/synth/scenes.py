@@ -161,7 +161,8 @@ class Opening:
 class Scene:
     """A generated room. ``mesh``: legacy Open3D TriangleMesh (metres, world frame, z up);
     ``size``: (width, depth, height) of the room's inside; ``footprints``: furniture floor
-    footprints (obstacles for walking); ``openings``: doors, windows, alcoves."""
+    footprints (obstacles for walking); ``openings``: doors, windows, alcoves; ``kind``: which
+    of :data:`ROOM_KINDS` it is."""
 
     name: str
     mesh: object
@@ -169,6 +170,7 @@ class Scene:
     footprints: list[Footprint]
     openings: list[Opening]
     counts: dict
+    kind: str = "room"
 
     def is_free(self, xy: np.ndarray, margin: float = 0.35) -> np.ndarray:
         """(N,) bool: whether a person holding the camera can stand at the (N, 2) positions:
@@ -236,10 +238,11 @@ def _niche(b: MeshBuilder, frame, s0, s1, z0, z1, depth: float, widen: float = 0
     _wall_box(b, frame, a0 - t, a1 + t, z0 - t, z0, 0.0, depth)
 
 
-def _openings(rng: np.random.Generator, w: float, d: float, h: float) -> list[Opening]:
+def _openings(rng: np.random.Generator, w: float, d: float, h: float, doors: tuple[int, int] = (1, 2),
+              windows: tuple[int, int] = (0, 3)) -> list[Opening]:
     out: list[Opening] = []
-    n_doors = int(rng.integers(1, 3))
-    n_windows = int(rng.integers(0, 4))
+    n_doors = int(rng.integers(doors[0], doors[1] + 1))
+    n_windows = int(rng.integers(windows[0], windows[1] + 1))
     n_alcoves = int(rng.integers(0, 3))
     for kind, n in (("door", n_doors), ("window", n_windows), ("alcove", n_alcoves)):
         for _ in range(n):
@@ -552,6 +555,229 @@ def _plant(b, rng, fp: Footprint) -> list[Surface]:
     return []
 
 
+def _segment(b: MeshBuilder, p0, p1, radius: float, resolution: int = 8) -> None:
+    """A thin cylinder (rod, tube, cable piece) from ``p0`` to ``p1`` (world, metres)."""
+    p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
+    d = p1 - p0
+    length = float(np.linalg.norm(d))
+    if length < 1e-4:
+        return
+    b.cylinder((p0 + p1) / 2, radius, length, tilt=_z_to(d / length), resolution=resolution)
+
+
+def _z_to(direction: np.ndarray) -> np.ndarray:
+    """A rotation (3, 3) taking +z to the unit ``direction``."""
+    z = np.array([0.0, 0.0, 1.0])
+    v = np.cross(z, direction)
+    c = float(np.dot(z, direction))
+    if np.linalg.norm(v) < 1e-9:
+        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    k = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + k + k @ k * (1.0 / (1.0 + c))
+
+
+def _wardrobe(b, rng, fp: Footprint) -> list[Surface]:
+    """A tall two- or three-door wardrobe, back at +v; a cornice and feet."""
+    h = rng.uniform(1.8, 2.2)
+    b.obox([fp.cx, fp.cy, h / 2 + 0.05], [2 * fp.a, 2 * fp.b, h - 0.1], fp.yaw)
+    b.obox([fp.cx, fp.cy, h + 0.02], [2 * fp.a + 0.04, 2 * fp.b + 0.03, 0.04], fp.yaw)
+    _legs(b, fp, 0.05, 0.05, rng, True, 0.02)
+    doors = int(rng.integers(2, 4))
+    dw = 2 * fp.a / doors
+    for k in range(doors):
+        u = -fp.a + dw * (k + 0.5)
+        b.obox([*_local(fp, u, -fp.b - 0.01), h / 2 + 0.05], [dw - 0.008, 0.02, h - 0.12], fp.yaw)
+        b.cylinder([*_local(fp, u + (dw / 2 - 0.06) * (1 if k % 2 == 0 else -1), -fp.b - 0.04), h * 0.5], 0.01, 0.25)
+    return [Surface(fp.cx, fp.cy, h + 0.04, fp.a - 0.05, fp.b - 0.05, fp.yaw, 0.35)]
+
+
+def _armchair(b, rng, fp: Footprint) -> list[Surface]:
+    """An upholstered armchair, back at +v, with round-ish arms."""
+    seat = rng.uniform(0.38, 0.45)
+    b.obox([fp.cx, fp.cy, seat / 2], [2 * fp.a - 0.1, 2 * fp.b - 0.1, seat], fp.yaw)
+    b.obox([*_local(fp, 0.0, fp.b - 0.09), 0.45], [2 * fp.a - 0.1, 0.18, 0.85], fp.yaw)
+    for su in (-1, 1):
+        c = _local(fp, su * (fp.a - 0.07), 0.0)
+        b.obox([*c, 0.28], [0.14, 2 * fp.b, 0.56], fp.yaw)
+        b.cylinder([*c, 0.58], 0.07, 2 * fp.b, fp.yaw + np.pi / 2, tilt=np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0.0]]))
+    b.obox([*_local(fp, 0.0, -0.05), seat + 0.06], [2 * fp.a - 0.3, 2 * fp.b - 0.3, 0.12], fp.yaw)  # cushion
+    return []
+
+
+def _coffee_table(b, rng, fp: Footprint) -> list[Surface]:
+    return _table(b, rng, fp, height=rng.uniform(0.38, 0.48))
+
+
+def _stool(b, rng, fp: Footprint) -> list[Surface]:
+    """A round stool on three splayed thin legs with a ring."""
+    h = rng.uniform(0.45, 0.75)
+    r = fp.a
+    b.cylinder([fp.cx, fp.cy, h - 0.02], r, 0.04, resolution=24)
+    for k in range(3):
+        ang = fp.yaw + 2 * np.pi * k / 3
+        top = np.array([fp.cx + 0.6 * r * np.cos(ang), fp.cy + 0.6 * r * np.sin(ang), h - 0.04])
+        foot = np.array([fp.cx + 0.95 * r * np.cos(ang), fp.cy + 0.95 * r * np.sin(ang), 0.0])
+        _segment(b, foot, top, 0.012)
+    b.add(_o3d().geometry.TriangleMesh.create_torus(0.8 * r, 0.008, 24, 6), _place([fp.cx, fp.cy, h * 0.35]))
+    return []
+
+
+def _fridge(b, rng, fp: Footprint) -> list[Surface]:
+    h = rng.uniform(1.5, 1.95)
+    b.obox([fp.cx, fp.cy, h / 2], [2 * fp.a, 2 * fp.b, h], fp.yaw)
+    split = h * rng.uniform(0.3, 0.45)
+    b.obox([*_local(fp, 0.0, -fp.b - 0.005), split + 0.005], [2 * fp.a - 0.01, 0.012, 0.01], fp.yaw)  # door gap
+    for z0, z1 in ((split * 0.3, split * 0.8), (split + 0.15, split + 0.55)):
+        _segment(b, [*_local(fp, fp.a - 0.06, -fp.b - 0.04), z0], [*_local(fp, fp.a - 0.06, -fp.b - 0.04), z1], 0.012)
+    return [Surface(fp.cx, fp.cy, h, fp.a - 0.03, fp.b - 0.03, fp.yaw, 0.35)]
+
+
+def _stove(b, rng, fp: Footprint) -> list[Surface]:
+    h = 0.9
+    b.obox([fp.cx, fp.cy, h / 2], [2 * fp.a, 2 * fp.b, h], fp.yaw)
+    b.obox([*_local(fp, 0.0, -fp.b - 0.01), 0.45], [2 * fp.a - 0.08, 0.02, 0.45], fp.yaw)  # oven door
+    _segment(b, [*_local(fp, -fp.a + 0.08, -fp.b - 0.05), 0.72], [*_local(fp, fp.a - 0.08, -fp.b - 0.05), 0.72], 0.01)
+    for su in (-1, 1):
+        for sv in (-1, 1):
+            b.cylinder([*_local(fp, su * fp.a * 0.45, sv * fp.b * 0.45), h + 0.01], rng.uniform(0.07, 0.1), 0.02, resolution=20)
+    if rng.random() < 0.6:  # a pot on a burner
+        b.cylinder([*_local(fp, -fp.a * 0.45, -fp.b * 0.45), h + 0.1], 0.1, 0.16, resolution=20)
+    b.obox([*_local(fp, 0.0, fp.b - 0.04), h + 0.1], [2 * fp.a, 0.06, 0.2], fp.yaw)  # back panel
+    return []
+
+
+def _bathtub(b, rng, fp: Footprint) -> list[Surface]:
+    """A tub against the wall: a box shell with a rounded rim, a tap."""
+    h = rng.uniform(0.5, 0.6)
+    w = 0.07
+    for su in (-1, 1):
+        b.obox([*_local(fp, su * (fp.a - w / 2), 0.0), h / 2], [w, 2 * fp.b, h], fp.yaw)
+    for sv in (-1, 1):
+        b.obox([*_local(fp, 0.0, sv * (fp.b - w / 2)), h / 2], [2 * fp.a - 2 * w, w, h], fp.yaw)
+    b.obox([fp.cx, fp.cy, 0.05], [2 * fp.a - 2 * w, 2 * fp.b - 2 * w, 0.1], fp.yaw)
+    b.cylinder([*_local(fp, fp.a - 0.05, 0.0), h + 0.08], 0.015, 0.16)
+    b.add(_o3d().geometry.TriangleMesh.create_torus(0.05, 0.012, 16, 6),
+          _place([*_local(fp, fp.a - 0.1, 0.0), h + 0.16], fp.yaw, np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0.0]])))
+    return [Surface(*_local(fp, fp.a - 0.035, 0.0), h, 0.02, fp.b - 0.1, fp.yaw, 0.3)]
+
+
+def _toilet(b, rng, fp: Footprint) -> list[Surface]:
+    """A toilet: bowl (a squashed cylinder), seat ring, cistern against the wall at +v."""
+    o3d = _o3d()
+    bowl = o3d.geometry.TriangleMesh.create_cylinder(0.19, 0.38, 24, 1)
+    t = _place([*_local(fp, 0.0, -0.05), 0.19], fp.yaw) @ np.diag([1.0, 1.35, 1.0, 1.0])
+    b.add(bowl, t)
+    ring = o3d.geometry.TriangleMesh.create_torus(0.16, 0.03, 24, 8)
+    b.add(ring, _place([*_local(fp, 0.0, -0.08), 0.41], fp.yaw) @ np.diag([1.0, 1.3, 1.0, 1.0]))
+    b.obox([*_local(fp, 0.0, fp.b - 0.09), 0.6], [0.42, 0.18, 0.4], fp.yaw)
+    return [Surface(*_local(fp, 0.0, fp.b - 0.09), 0.8, 0.15, 0.05, fp.yaw, 0.3)]
+
+
+def _washbasin(b, rng, fp: Footprint) -> list[Surface]:
+    """A basin on a pedestal or a vanity unit, a mirror and a tap."""
+    h = rng.uniform(0.8, 0.88)
+    if rng.random() < 0.5:
+        b.cylinder([*_local(fp, 0.0, 0.05), h / 2], 0.08, h, resolution=16)
+    else:
+        b.obox([fp.cx, fp.cy, h / 2 - 0.05], [2 * fp.a, 2 * fp.b, h - 0.1], fp.yaw)
+    bowl = _o3d().geometry.TriangleMesh.create_sphere(1.0, 14)
+    b.add(bowl, _place([fp.cx, fp.cy, h - 0.04], fp.yaw) @ np.diag([fp.a * 0.9, fp.b * 0.9, 0.1, 1.0]))
+    b.obox([fp.cx, fp.cy, h], [2 * fp.a, 2 * fp.b, 0.03], fp.yaw)
+    _segment(b, [*_local(fp, 0.0, fp.b - 0.06), h], [*_local(fp, 0.0, fp.b - 0.06), h + 0.18], 0.014)
+    _segment(b, [*_local(fp, 0.0, fp.b - 0.06), h + 0.18], [*_local(fp, 0.0, fp.b - 0.2), h + 0.16], 0.012)
+    b.obox([*_local(fp, 0.0, fp.b + 0.005), h + 0.55], [2 * fp.a, 0.012, rng.uniform(0.5, 0.8)], fp.yaw)
+    return [Surface(*_local(fp, 0.0, -fp.b * 0.6), h + 0.015, fp.a - 0.05, fp.b * 0.3, fp.yaw, 0.3)]
+
+
+def _lab_bench(b, rng, fp: Footprint) -> list[Surface]:
+    """A long bench on a steel frame (thin tubes), a reagent shelf above on posts."""
+    h = rng.uniform(0.88, 0.95)
+    b.obox([fp.cx, fp.cy, h - 0.02], [2 * fp.a, 2 * fp.b, 0.04], fp.yaw)
+    for su in (-1, 1):
+        for sv in (-1, 1):
+            xy = _local(fp, su * (fp.a - 0.04), sv * (fp.b - 0.04))
+            _segment(b, [*xy, 0.0], [*xy, h - 0.04], 0.018)
+        a0, a1 = _local(fp, su * (fp.a - 0.04), -fp.b + 0.04), _local(fp, su * (fp.a - 0.04), fp.b - 0.04)
+        _segment(b, [*a0, 0.15], [*a1, 0.15], 0.012)
+    if rng.random() < 0.6:
+        c = _local(fp, -fp.a * 0.5, 0.0)
+        b.obox([*c, (h - 0.04) / 2], [0.5, 2 * fp.b - 0.06, h - 0.1], fp.yaw)
+    surfaces = [Surface(fp.cx, fp.cy, h, fp.a - 0.05, fp.b - 0.05, fp.yaw, 0.45)]
+    if rng.random() < 0.7:
+        zs = h + rng.uniform(0.45, 0.6)
+        for su in (-1, 0, 1):
+            xy = _local(fp, su * (fp.a - 0.05), fp.b - 0.1)
+            _segment(b, [*xy, h], [*xy, zs + 0.4], 0.01)
+        for z in (zs, zs + 0.35):
+            b.obox([*_local(fp, 0.0, fp.b - 0.12), z], [2 * fp.a - 0.04, 0.22, 0.02], fp.yaw)
+        surfaces.append(Surface(*_local(fp, 0.0, fp.b - 0.12), zs + 0.01, fp.a - 0.08, 0.08, fp.yaw, 0.3))
+    return surfaces
+
+
+def _rack(b, rng, fp: Footprint) -> list[Surface]:
+    """Open metal shelving: four thin posts, wire-like shelves (a deck and two rails each)."""
+    h = rng.uniform(1.5, 2.2)
+    for su in (-1, 1):
+        for sv in (-1, 1):
+            xy = _local(fp, su * (fp.a - 0.015), sv * (fp.b - 0.015))
+            _segment(b, [*xy, 0.0], [*xy, h], 0.012)
+    levels = int(rng.integers(3, 6))
+    surfaces = []
+    for k in range(levels):
+        z = 0.12 + k * (h - 0.2) / (levels - 1)
+        b.obox([fp.cx, fp.cy, z], [2 * fp.a - 0.02, 2 * fp.b - 0.02, 0.012], fp.yaw)
+        for sv in (-1, 1):
+            _segment(b, [*_local(fp, -fp.a, sv * fp.b), z + 0.02], [*_local(fp, fp.a, sv * fp.b), z + 0.02], 0.006)
+        if k < levels - 1:
+            surfaces.append(Surface(fp.cx, fp.cy, z + 0.006, fp.a - 0.04, fp.b - 0.03, fp.yaw, (h - 0.2) / (levels - 1) - 0.04))
+    return surfaces
+
+
+def _bench(b, rng, fp: Footprint) -> list[Surface]:
+    """A hall bench: slatted seat on legs, a shoe shelf below."""
+    h = rng.uniform(0.42, 0.48)
+    slats = int(rng.integers(3, 6))
+    for k in range(slats):
+        v = -fp.b + (k + 0.5) * 2 * fp.b / slats
+        b.obox([*_local(fp, 0.0, v), h - 0.015], [2 * fp.a, 2 * fp.b / slats - 0.01, 0.03], fp.yaw)
+    _legs(b, fp, h - 0.03, 0.04, rng, False, 0.02)
+    b.obox([fp.cx, fp.cy, 0.12], [2 * fp.a - 0.08, 2 * fp.b - 0.04, 0.02], fp.yaw)
+    return [Surface(fp.cx, fp.cy, 0.13, fp.a - 0.06, fp.b - 0.04, fp.yaw, h - 0.18)]
+
+
+def _coat_rack(b, rng, fp: Footprint) -> list[Surface]:
+    """A coat stand: a thin pole on a tripod with hooks, a coat or bag hung on some."""
+    h = rng.uniform(1.6, 1.85)
+    _segment(b, [fp.cx, fp.cy, 0.02], [fp.cx, fp.cy, h], 0.016)
+    for k in range(3):
+        ang = 2 * np.pi * k / 3 + fp.yaw
+        _segment(b, [fp.cx, fp.cy, 0.12], [fp.cx + 0.25 * np.cos(ang), fp.cy + 0.25 * np.sin(ang), 0.0], 0.012)
+    for k in range(int(rng.integers(3, 7))):
+        ang = rng.uniform(0, 2 * np.pi)
+        top = np.array([fp.cx, fp.cy, h - 0.08])
+        tip = top + [0.12 * np.cos(ang), 0.12 * np.sin(ang), 0.08]
+        _segment(b, top, tip, 0.007)
+        if rng.random() < 0.4:  # something hanging: an irregular lump
+            _blob_mesh(b, rng, tip - [0.0, 0.0, 0.35], np.array([0.18, 0.12, 0.35]))
+    return []
+
+
+def _box_stack(b, rng, fp: Footprint) -> list[Surface]:
+    """Cardboard boxes stacked on the floor (store rooms), slightly misaligned."""
+    z = 0.0
+    a, bb = fp.a, fp.b
+    for _ in range(int(rng.integers(1, 5))):
+        hh = rng.uniform(0.2, 0.5)
+        aa, bbb = a * rng.uniform(0.7, 1.0), bb * rng.uniform(0.7, 1.0)
+        b.obox([fp.cx + rng.normal(0, 0.02), fp.cy + rng.normal(0, 0.02), z + hh / 2], [2 * aa, 2 * bbb, hh],
+               fp.yaw + rng.normal(0, 0.1))
+        z += hh
+        a, bb = aa, bbb
+        if z > 1.6:
+            break
+    return [Surface(fp.cx, fp.cy, z, a * 0.8, bb * 0.8, fp.yaw, 0.3)]
+
+
 FURNITURE = {
     # kind: (builder, half size a range, half size b range, against wall)
     "dining": (_dining, (0.75, 1.2), (0.8, 1.0), False),
@@ -564,21 +790,37 @@ FURNITURE = {
     "bed": (_bed, (0.45, 0.9), (0.95, 1.05), True),
     "lamp": (_lamp, (0.15, 0.2), (0.15, 0.2), False),
     "plant": (_plant, (0.15, 0.3), (0.15, 0.3), False),
+    "wardrobe": (_wardrobe, (0.45, 1.0), (0.28, 0.32), True),
+    "armchair": (_armchair, (0.38, 0.45), (0.38, 0.45), False),
+    "coffee_table": (_coffee_table, (0.35, 0.6), (0.25, 0.4), False),
+    "stool": (_stool, (0.15, 0.2), (0.15, 0.2), False),
+    "fridge": (_fridge, (0.3, 0.45), (0.3, 0.35), True),
+    "stove": (_stove, (0.3, 0.45), (0.3, 0.32), True),
+    "bathtub": (_bathtub, (0.7, 0.85), (0.35, 0.4), True),
+    "toilet": (_toilet, (0.22, 0.25), (0.33, 0.36), True),
+    "washbasin": (_washbasin, (0.25, 0.4), (0.2, 0.25), True),
+    "lab_bench": (_lab_bench, (0.7, 1.5), (0.35, 0.45), True),
+    "rack": (_rack, (0.4, 0.9), (0.2, 0.3), True),
+    "bench": (_bench, (0.4, 0.8), (0.17, 0.22), True),
+    "coat_rack": (_coat_rack, (0.25, 0.25), (0.25, 0.25), False),
+    "box_stack": (_box_stack, (0.15, 0.35), (0.15, 0.3), False),
 }
 
 
-def _place_furniture(b, rng, w, d, h, openings: list[Opening], taken: list[Footprint]) -> tuple[list[Footprint], list[Surface], dict]:
-    kinds = list(FURNITURE)
-    n_items = int(rng.integers(8, 14)) + int(w * d / 4)
-    limits = {"dining": 1, "bed": 2, "counter": 2, "sofa": 2, "lamp": 2, "plant": 3, "table": 3}
+def _place_furniture(b, rng, w, d, h, openings: list[Opening], taken: list[Footprint],
+                     room: "RoomKind") -> tuple[list[Footprint], list[Surface], dict]:
+    kinds = list(room.furniture)
+    p = np.array([room.furniture[k][0] for k in kinds], float)
+    p /= p.sum()
+    n_items = int(rng.integers(*room.items)) + int(w * d / room.area_per_item)
     counts: dict[str, int] = {}
     placed: list[Footprint] = []
     surfaces: list[Surface] = []
     for _ in range(4 * n_items):
         if len(placed) >= n_items:
             break
-        kind = kinds[int(rng.integers(len(kinds)))]
-        if counts.get(kind, 0) >= limits.get(kind, 99):
+        kind = kinds[int(rng.choice(len(kinds), p=p))]
+        if counts.get(kind, 0) >= room.furniture[kind][1]:
             continue
         build, ar, br, wall_side = FURNITURE[kind]
         for _try in range(30):
@@ -617,92 +859,225 @@ def _place_furniture(b, rng, w, d, h, openings: list[Opening], taken: list[Footp
 
 # --- clutter --------------------------------------------------------------------------------------
 
-def _clutter_item(b: MeshBuilder, rng, x, y, z, max_h: float, scale: float = 1.0) -> float:
-    """One small object standing at (x, y, z); returns its footprint radius."""
-    o3d = _o3d()
-    kind = int(rng.integers(0, 11))
-    yaw = float(rng.uniform(0, 2 * np.pi))
-    s = scale
-    if kind == 0:  # box
-        size = rng.uniform(0.04, 0.3, 3) * s
-        size[2] = min(size[2], max_h)
-        b.obox([x, y, z + size[2] / 2], size, yaw)
-        return float(np.hypot(*size[:2]) / 2)
-    if kind == 1:  # cylinder: can, tin, vase
-        r, hh = rng.uniform(0.025, 0.12) * s, min(rng.uniform(0.05, 0.35) * s, max_h)
-        b.cylinder([x, y, z + hh / 2], r, hh, resolution=14)
-        return r
-    if kind == 2:  # sphere / ball
-        r = min(rng.uniform(0.03, 0.13) * s, max_h / 2)
-        b.add(o3d.geometry.TriangleMesh.create_sphere(r, 10), _place([x, y, z + r]))
-        return r
-    if kind == 3:  # cone
-        r, hh = rng.uniform(0.03, 0.12) * s, min(rng.uniform(0.06, 0.3) * s, max_h)
-        b.add(o3d.geometry.TriangleMesh.create_cone(r, hh, 14, 1), _place([x, y, z]))
-        return r
-    if kind == 4:  # torus lying flat or standing
-        R, r = rng.uniform(0.04, 0.12) * s, rng.uniform(0.012, 0.04) * s
-        if rng.random() < 0.5 or 2 * (R + r) > max_h:
-            b.add(o3d.geometry.TriangleMesh.create_torus(R, r, 20, 8), _place([x, y, z + r], yaw))
-        else:
-            tilt = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0.0]])
-            b.add(o3d.geometry.TriangleMesh.create_torus(R, r, 20, 8), _place([x, y, z + R + r], yaw, tilt))
-        return R + r
-    if kind == 5:  # bottle
-        r, hh = rng.uniform(0.03, 0.05) * s, min(rng.uniform(0.15, 0.3) * s, max_h - 0.08)
-        if hh < 0.05:
-            return 0.0
-        b.cylinder([x, y, z + hh / 2], r, hh, resolution=14)
-        b.add(o3d.geometry.TriangleMesh.create_cone(r, 0.06, 14, 1), _place([x, y, z + hh]))
-        b.cylinder([x, y, z + hh + 0.06], r * 0.35, 0.04, resolution=10)
-        return r
-    if kind == 6:  # mug
-        r, hh = rng.uniform(0.035, 0.05), rng.uniform(0.08, 0.11)
-        b.cylinder([x, y, z + hh / 2], r, hh, resolution=16)
-        tilt = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0.0]])
-        c, sn = np.cos(yaw), np.sin(yaw)
-        b.add(o3d.geometry.TriangleMesh.create_torus(hh * 0.3, 0.008, 14, 6), _place([x + c * r, y + sn * r, z + hh / 2], yaw, tilt))
-        return r + hh * 0.3
-    if kind == 7:  # a stack of books
-        n = int(rng.integers(2, 7))
-        zz = z
-        for _ in range(n):
-            t = rng.uniform(0.015, 0.05)
-            if zz + t - z > max_h:
-                break
-            b.obox([x, y, zz + t / 2], [rng.uniform(0.14, 0.3), rng.uniform(0.1, 0.22), t], yaw + rng.normal(0, 0.15))
-            zz += t
-        return 0.18
-    if kind == 8:  # polyhedra
-        r = min(rng.uniform(0.04, 0.12) * s, max_h / 2)
-        make = [o3d.geometry.TriangleMesh.create_icosahedron, o3d.geometry.TriangleMesh.create_octahedron,
-                o3d.geometry.TriangleMesh.create_tetrahedron][int(rng.integers(0, 3))]
-        m = make(r)
-        lo = np.asarray(m.vertices)[:, 2].min()
-        b.add(m, _place([x, y, z - lo], yaw))
-        return r
-    if kind == 9:  # upright books leaning in a row
-        n = int(rng.integers(3, 10))
-        hh = min(rng.uniform(0.18, 0.3), max_h)
-        c, sn = np.cos(yaw), np.sin(yaw)
-        off = 0.0
-        for _ in range(n):
-            t = rng.uniform(0.015, 0.045)
-            bh = hh * rng.uniform(0.8, 1.0)
-            b.obox([x + c * off, y + sn * off, z + bh / 2], [t, rng.uniform(0.12, 0.2), bh], yaw)
-            off += t + 0.002
-        return off / 2 + 0.1
-    # kind 10: a capsule-like object: cylinder with sphere caps, lying
+# Each clutter builder puts one small object standing at (x, y, z) with at most ``max_h`` of
+# height, scaled by ``s``, turned by ``yaw``; it returns the object's footprint radius (0: none made).
+
+_STAND = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0.0]])  # turns a z-axis mesh onto its side
+
+
+def _c_box(b, rng, x, y, z, max_h, s, yaw):
+    size = rng.uniform(0.04, 0.3, 3) * s
+    size[2] = min(size[2], max_h)
+    b.obox([x, y, z + size[2] / 2], size, yaw)
+    return float(np.hypot(*size[:2]) / 2)
+
+
+def _c_cylinder(b, rng, x, y, z, max_h, s, yaw):  # can, tin, vase
+    r, hh = rng.uniform(0.025, 0.12) * s, min(rng.uniform(0.05, 0.35) * s, max_h)
+    b.cylinder([x, y, z + hh / 2], r, hh, resolution=14)
+    return r
+
+
+def _c_sphere(b, rng, x, y, z, max_h, s, yaw):  # ball
+    r = min(rng.uniform(0.03, 0.13) * s, max_h / 2)
+    b.add(_o3d().geometry.TriangleMesh.create_sphere(r, 10), _place([x, y, z + r]))
+    return r
+
+
+def _c_cone(b, rng, x, y, z, max_h, s, yaw):
+    r, hh = rng.uniform(0.03, 0.12) * s, min(rng.uniform(0.06, 0.3) * s, max_h)
+    b.add(_o3d().geometry.TriangleMesh.create_cone(r, hh, 14, 1), _place([x, y, z]))
+    return r
+
+
+def _c_torus(b, rng, x, y, z, max_h, s, yaw):  # lying flat or standing
+    R, r = rng.uniform(0.04, 0.12) * s, rng.uniform(0.012, 0.04) * s
+    torus = _o3d().geometry.TriangleMesh.create_torus(R, r, 20, 8)
+    if rng.random() < 0.5 or 2 * (R + r) > max_h:
+        b.add(torus, _place([x, y, z + r], yaw))
+    else:
+        b.add(torus, _place([x, y, z + R + r], yaw, _STAND))
+    return R + r
+
+
+def _c_bottle(b, rng, x, y, z, max_h, s, yaw):
+    r, hh = rng.uniform(0.03, 0.05) * s, min(rng.uniform(0.15, 0.3) * s, max_h - 0.08)
+    if hh < 0.05:
+        return 0.0
+    b.cylinder([x, y, z + hh / 2], r, hh, resolution=14)
+    b.add(_o3d().geometry.TriangleMesh.create_cone(r, 0.06, 14, 1), _place([x, y, z + hh]))
+    b.cylinder([x, y, z + hh + 0.06], r * 0.35, 0.04, resolution=10)
+    return r
+
+
+def _c_mug(b, rng, x, y, z, max_h, s, yaw):
+    r, hh = rng.uniform(0.035, 0.05), rng.uniform(0.08, 0.11)
+    b.cylinder([x, y, z + hh / 2], r, hh, resolution=16)
+    c, sn = np.cos(yaw), np.sin(yaw)
+    b.add(_o3d().geometry.TriangleMesh.create_torus(hh * 0.3, 0.008, 14, 6), _place([x + c * r, y + sn * r, z + hh / 2], yaw, _STAND))
+    return r + hh * 0.3
+
+
+def _c_book_stack(b, rng, x, y, z, max_h, s, yaw):
+    zz = z
+    for _ in range(int(rng.integers(2, 7))):
+        t = rng.uniform(0.015, 0.05)
+        if zz + t - z > max_h:
+            break
+        b.obox([x, y, zz + t / 2], [rng.uniform(0.14, 0.3), rng.uniform(0.1, 0.22), t], yaw + rng.normal(0, 0.15))
+        zz += t
+    return 0.18
+
+
+def _c_polyhedron(b, rng, x, y, z, max_h, s, yaw):
+    r = min(rng.uniform(0.04, 0.12) * s, max_h / 2)
+    tm = _o3d().geometry.TriangleMesh
+    m = [tm.create_icosahedron, tm.create_octahedron, tm.create_tetrahedron][int(rng.integers(0, 3))](r)
+    lo = np.asarray(m.vertices)[:, 2].min()
+    b.add(m, _place([x, y, z - lo], yaw))
+    return r
+
+
+def _c_book_row(b, rng, x, y, z, max_h, s, yaw):  # upright books in a row
+    hh = min(rng.uniform(0.18, 0.3), max_h)
+    c, sn = np.cos(yaw), np.sin(yaw)
+    off = 0.0
+    for _ in range(int(rng.integers(3, 10))):
+        t = rng.uniform(0.015, 0.045)
+        bh = hh * rng.uniform(0.8, 1.0)
+        b.obox([x + c * off, y + sn * off, z + bh / 2], [t, rng.uniform(0.12, 0.2), bh], yaw)
+        off += t + 0.002
+    return off / 2 + 0.1
+
+
+def _c_capsule(b, rng, x, y, z, max_h, s, yaw):  # a cylinder with sphere caps, lying
     r, L = rng.uniform(0.02, 0.05) * s, rng.uniform(0.08, 0.25) * s
-    tilt = np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0.0]])
-    b.cylinder([x, y, z + r], r, L, yaw, tilt, resolution=12)
+    b.cylinder([x, y, z + r], r, L, yaw, np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0.0]]), resolution=12)
     c, sn = np.cos(yaw), np.sin(yaw)
     for e in (-1, 1):
-        b.add(o3d.geometry.TriangleMesh.create_sphere(r, 8), _place([x + e * c * L / 2, y + e * sn * L / 2, z + r]))
+        b.add(_o3d().geometry.TriangleMesh.create_sphere(r, 8), _place([x + e * c * L / 2, y + e * sn * L / 2, z + r]))
     return L / 2 + r
 
 
-def _scatter(b: MeshBuilder, rng, surf: Surface, density: float) -> int:
+def _blob_mesh(b: MeshBuilder, rng, centre, half: np.ndarray, bottom: float | None = None) -> None:
+    """An irregular smooth lump (a sphere with low-frequency radial bumps) of half sizes ``half``
+    about ``centre``; with ``bottom``, moved up or down so that its lowest point rests there."""
+    m = _o3d().geometry.TriangleMesh.create_sphere(1.0, 12)
+    v = np.asarray(m.vertices)
+    bump = np.ones(len(v))
+    for _ in range(4):
+        k = rng.normal(size=3) * rng.uniform(1.0, 3.0)
+        bump += rng.uniform(0.05, 0.2) * np.sin(v @ k + rng.uniform(0, 2 * np.pi))
+    t = _place(centre, float(rng.uniform(0, 2 * np.pi)))
+    v = v * bump[:, None] * half
+    if bottom is not None:
+        t[2, 3] += bottom - (v @ t[:3, :3].T + t[:3, 3])[:, 2].min()
+    m.vertices = _o3d().utility.Vector3dVector(v)
+    b.add(m, t)
+
+
+def _c_blob(b, rng, x, y, z, max_h, s, yaw):  # a bag, a cushion, a stone: irregular and curved
+    half = rng.uniform(0.04, 0.16, 3) * s
+    half[2] = min(half[2], max_h / 2.5)
+    _blob_mesh(b, rng, [x, y, z + half[2]], half, bottom=z)
+    return float(max(half[0], half[1]) * 1.2)
+
+
+def _c_bowl(b, rng, x, y, z, max_h, s, yaw):  # an open curved shell: bowl or pot
+    r = rng.uniform(0.06, 0.16) * s
+    m = _o3d().geometry.TriangleMesh.create_sphere(1.0, 16)
+    v = np.asarray(m.vertices)
+    keep = v[:, 2] <= rng.uniform(0.0, 0.4)
+    tri = np.asarray(m.triangles)
+    tri = tri[keep[tri].all(1)]
+    m.triangles = _o3d().utility.Vector3iVector(tri)
+    depth = min(r * rng.uniform(0.5, 1.0), max_h)
+    b.add(m, _place([x, y, z + depth]) @ np.diag([r, r, depth, 1.0]))
+    return r
+
+
+def _c_plate(b, rng, x, y, z, max_h, s, yaw):  # plates, a stack of them, or a tray
+    r = rng.uniform(0.08, 0.14)
+    n = int(rng.integers(1, 6))
+    for k in range(n):
+        b.cylinder([x, y, z + 0.006 + k * 0.012], r, 0.01, resolution=24)
+    return r
+
+
+def _c_cable(b, rng, x, y, z, max_h, s, yaw):  # a thin cable or hose lying in loose curves
+    p = np.array([x, y, z + 0.006])
+    heading = yaw
+    r = rng.uniform(0.003, 0.008)
+    for _ in range(int(rng.integers(6, 16))):
+        heading += rng.normal(0, 0.6)
+        q = p + rng.uniform(0.03, 0.08) * np.array([np.cos(heading), np.sin(heading), 0.0])
+        _segment(b, p, q, r, resolution=6)
+        p = q
+    return 0.15
+
+
+def _c_flask(b, rng, x, y, z, max_h, s, yaw):  # a conical flask with a neck, or a beaker
+    r = rng.uniform(0.03, 0.07)
+    hh = min(rng.uniform(0.08, 0.18), max_h - 0.05)
+    if hh < 0.04:
+        return 0.0
+    if rng.random() < 0.5:
+        b.add(_o3d().geometry.TriangleMesh.create_cone(r, hh, 16, 1), _place([x, y, z]))
+        b.cylinder([x, y, z + hh * 0.8 + 0.03], r * 0.25, 0.08, resolution=10)
+    else:
+        b.cylinder([x, y, z + hh / 2], r, hh, resolution=16)
+    return r
+
+
+def _c_tube_rack(b, rng, x, y, z, max_h, s, yaw):  # a rack of thin upright tubes
+    n = int(rng.integers(3, 9))
+    c, sn = np.cos(yaw), np.sin(yaw)
+    b.obox([x, y, z + 0.03], [0.03 * n + 0.02, 0.05, 0.012], yaw)
+    for k in range(n):
+        off = (k - (n - 1) / 2) * 0.03
+        _segment(b, [x + c * off, y + sn * off, z], [x + c * off, y + sn * off, z + min(0.12, max_h)], 0.007)
+    return 0.03 * n / 2 + 0.05
+
+
+def _c_towel(b, rng, x, y, z, max_h, s, yaw):  # a folded cloth: a thin, slightly rumpled slab
+    a, bb = rng.uniform(0.1, 0.25), rng.uniform(0.08, 0.2)
+    t = rng.uniform(0.01, 0.04)
+    b.obox([x, y, z + t / 2], [2 * a, 2 * bb, t], yaw)
+    _blob_mesh(b, rng, [x, y, z + t], np.array([a * 0.6, bb * 0.6, t * 0.8]), bottom=z)
+    return float(np.hypot(a, bb))
+
+
+def _c_spray(b, rng, x, y, z, max_h, s, yaw):  # a bottle with a trigger head
+    r = rng.uniform(0.03, 0.045)
+    hh = min(rng.uniform(0.15, 0.22), max_h - 0.08)
+    if hh < 0.06:
+        return 0.0
+    b.cylinder([x, y, z + hh / 2], r, hh, resolution=14)
+    b.obox([x, y, z + hh + 0.04], [0.035, 0.05, 0.08], yaw)
+    _segment(b, [x, y, z + hh + 0.07], [x + 0.07 * np.cos(yaw), y + 0.07 * np.sin(yaw), z + hh + 0.07], 0.008)
+    return r + 0.05
+
+
+CLUTTER = {
+    "box": _c_box, "cylinder": _c_cylinder, "sphere": _c_sphere, "cone": _c_cone, "torus": _c_torus,
+    "bottle": _c_bottle, "mug": _c_mug, "book_stack": _c_book_stack, "polyhedron": _c_polyhedron,
+    "book_row": _c_book_row, "capsule": _c_capsule, "blob": _c_blob, "bowl": _c_bowl, "plate": _c_plate,
+    "cable": _c_cable, "flask": _c_flask, "tube_rack": _c_tube_rack, "towel": _c_towel, "spray": _c_spray,
+}
+
+
+def _clutter_item(b: MeshBuilder, rng, x, y, z, max_h: float, scale: float = 1.0,
+                  weights: dict[str, float] | None = None) -> float:
+    """One small object of a kind drawn from ``weights`` (default: every kind alike) standing at
+    (x, y, z); returns its footprint radius."""
+    kinds = list(weights) if weights else list(CLUTTER)
+    p = np.array([weights[k] for k in kinds], float) if weights else np.ones(len(kinds))
+    kind = kinds[int(rng.choice(len(kinds), p=p / p.sum()))]
+    yaw = float(rng.uniform(0, 2 * np.pi))
+    return CLUTTER[kind](b, rng, x, y, z, max_h, scale, yaw)
+
+
+def _scatter(b: MeshBuilder, rng, surf: Surface, density: float, weights: dict[str, float] | None = None) -> int:
     area = 4 * surf.a * surf.b
     n = int(rng.poisson(density * area))
     taken: list[tuple[float, float, float]] = []
@@ -713,7 +1088,8 @@ def _scatter(b: MeshBuilder, rng, surf: Surface, density: float) -> int:
         x, y = surf.cx + c * u - s * v, surf.cy + s * u + c * v
         if any(np.hypot(x - px, y - py) < pr + 0.08 for px, py, pr in taken):
             continue
-        r = _clutter_item(b, rng, x, y, surf.z, surf.clearance, scale=min(1.0, 2 * min(surf.a, surf.b) / 0.3 + 0.3))
+        r = _clutter_item(b, rng, x, y, surf.z, surf.clearance, scale=min(1.0, 2 * min(surf.a, surf.b) / 0.3 + 0.3),
+                          weights=weights)
         if r > 0:
             taken.append((x, y, r))
             made += 1
@@ -758,23 +1134,95 @@ def _wall_items(b: MeshBuilder, rng, w, d, h, openings: list[Opening]) -> int:
     return made
 
 
-def generate_scene(seed: int | np.random.SeedSequence, name: str = "scene") -> Scene:
-    """One random room, reproducible from ``seed``. Sizes in metres: width 3-7.5, depth 3-6.5,
-    height 2.4-3.1; 1-2 doors, 0-3 windows, 0-2 alcoves; about 5-12 furniture items."""
+# --- room kinds -----------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class RoomKind:
+    """What a kind of room holds. Sizes (min, max) in metres; ``furniture``: kind -> (weight,
+    most per room); ``items``: furniture count range before ``area_per_item`` adds one per so
+    many square metres; ``clutter``: clutter kind -> weight; ``density``: clutter items per
+    square metre of support surface; ``floor_items``: loose floor clutter count range."""
+
+    width: tuple[float, float]
+    depth: tuple[float, float]
+    height: tuple[float, float]
+    furniture: dict
+    clutter: dict
+    items: tuple[int, int] = (6, 12)
+    area_per_item: float = 4.0
+    density: tuple[float, float] = (15.0, 40.0)
+    floor_items: tuple[int, int] = (4, 14)
+    doors: tuple[int, int] = (1, 2)
+    windows: tuple[int, int] = (0, 3)
+
+
+_EVERYDAY = {"box": 3, "cylinder": 2, "sphere": 1, "cone": 1, "torus": 1, "bottle": 2, "mug": 2, "book_stack": 2,
+             "polyhedron": 1, "book_row": 2, "capsule": 1, "blob": 2, "bowl": 2, "plate": 1, "cable": 1}
+ROOM_KINDS: dict[str, RoomKind] = {
+    "kitchen": RoomKind((3.0, 6.0), (2.6, 5.0), (2.4, 3.0),
+                        {"counter": (4, 3), "cabinet": (2, 3), "fridge": (2, 1), "stove": (2, 1), "dining": (1, 1),
+                         "table": (1, 1), "shelf": (1, 2), "stool": (2, 4), "plant": (0.5, 1)},
+                        {**_EVERYDAY, "bottle": 4, "mug": 4, "bowl": 4, "plate": 4, "spray": 2, "book_stack": 0.5,
+                         "book_row": 0.5}, density=(25.0, 50.0)),
+    "office": RoomKind((3.0, 7.5), (3.0, 6.5), (2.5, 3.1),
+                       {"desk": (5, 6), "shelf": (2, 3), "cabinet": (2, 3), "table": (1, 2), "rack": (1, 2),
+                        "plant": (1, 3), "armchair": (0.5, 1), "lamp": (0.5, 1)},
+                       {**_EVERYDAY, "book_row": 4, "book_stack": 4, "box": 4, "cable": 3, "mug": 3}),
+    "bedroom": RoomKind((2.8, 5.5), (2.8, 5.0), (2.4, 2.9),
+                        {"bed": (4, 2), "wardrobe": (3, 2), "cabinet": (2, 3), "desk": (1, 1), "shelf": (1, 2),
+                         "lamp": (1, 2), "armchair": (1, 1), "plant": (0.5, 1)},
+                        {**_EVERYDAY, "blob": 4, "book_stack": 3, "towel": 2}, items=(4, 9)),
+    "bathroom": RoomKind((1.8, 3.2), (1.8, 3.2), (2.3, 2.7),
+                         {"bathtub": (3, 1), "toilet": (3, 1), "washbasin": (3, 2), "cabinet": (1, 2), "shelf": (1, 1),
+                          "rack": (0.5, 1), "plant": (0.3, 1)},
+                         {"bottle": 4, "spray": 3, "towel": 4, "blob": 2, "cylinder": 2, "box": 1, "bowl": 1, "mug": 1},
+                         items=(3, 6), area_per_item=3.0, density=(20.0, 45.0), floor_items=(0, 4), windows=(0, 1)),
+    "corridor": RoomKind((1.4, 2.2), (4.0, 9.0), (2.4, 3.0),
+                         {"bench": (3, 2), "coat_rack": (2, 2), "cabinet": (2, 2), "shelf": (1, 2), "plant": (2, 3),
+                          "box_stack": (1, 2)},
+                         {**_EVERYDAY, "blob": 3, "box": 3}, items=(2, 6), area_per_item=6.0, floor_items=(1, 6),
+                         doors=(2, 4), windows=(0, 1)),
+    "lab": RoomKind((3.5, 7.5), (3.0, 6.5), (2.6, 3.2),
+                    {"lab_bench": (5, 5), "rack": (2, 3), "shelf": (1, 2), "cabinet": (2, 3), "stool": (2, 5),
+                     "fridge": (0.5, 1), "desk": (0.5, 1)},
+                    {"flask": 5, "tube_rack": 3, "bottle": 4, "box": 3, "cable": 2, "cylinder": 2, "spray": 1,
+                     "polyhedron": 1, "capsule": 1, "bowl": 1}, density=(25.0, 55.0)),
+    "living_room": RoomKind((3.5, 7.5), (3.5, 6.5), (2.4, 3.1),
+                            {"sofa": (4, 2), "armchair": (3, 2), "coffee_table": (3, 2), "shelf": (2, 3),
+                             "cabinet": (2, 2), "lamp": (2, 2), "plant": (2, 3), "table": (1, 1), "dining": (0.5, 1)},
+                            {**_EVERYDAY, "blob": 3, "book_row": 3, "bowl": 2}),
+    "store_room": RoomKind((2.2, 5.0), (2.2, 5.0), (2.3, 3.0),
+                           {"rack": (5, 6), "box_stack": (4, 8), "shelf": (2, 3), "cabinet": (1, 2)},
+                           {"box": 6, "blob": 3, "cylinder": 2, "bottle": 2, "capsule": 1, "polyhedron": 1, "cable": 1,
+                            "spray": 1, "towel": 1},
+                           items=(5, 10), area_per_item=2.0, density=(30.0, 60.0), floor_items=(4, 12), windows=(0, 1)),
+}
+
+
+def generate_scene(seed: int | np.random.SeedSequence, name: str = "scene", kind: str | None = None) -> Scene:
+    """One random room of ``kind`` (one of :data:`ROOM_KINDS`; None: drawn from the seed),
+    reproducible from ``seed``. Room sizes, furniture, clutter and openings follow the kind
+    (e.g. a bathroom is 1.8-3.2 m square with a tub, a toilet and basins; a corridor 1.4-2.2 m
+    wide and 4-9 m long with 2-4 doors)."""
     rng = np.random.default_rng(seed)
-    w, d, h = rng.uniform(3.0, 7.5), rng.uniform(3.0, 6.5), rng.uniform(2.4, 3.1)
+    names = sorted(ROOM_KINDS)
+    kind = names[int(rng.integers(len(names)))] if kind is None else kind
+    if kind not in ROOM_KINDS:
+        raise ValueError(f"room kind must be one of {names}, got {kind!r}")
+    room = ROOM_KINDS[kind]
+    w, d, h = rng.uniform(*room.width), rng.uniform(*room.depth), rng.uniform(*room.height)
     b = MeshBuilder()
-    openings = _openings(rng, w, d, h)
+    openings = _openings(rng, w, d, h, room.doors, room.windows)
     keep_out = _room_shell(b, rng, w, d, h, openings)
-    footprints, surfaces, counts = _place_furniture(b, rng, w, d, h, openings, keep_out)
-    clutter = sum(_scatter(b, rng, s, rng.uniform(15.0, 40.0)) for s in surfaces)
+    footprints, surfaces, counts = _place_furniture(b, rng, w, d, h, openings, keep_out, room)
+    clutter = sum(_scatter(b, rng, s, rng.uniform(*room.density), room.clutter) for s in surfaces)
     floor_items = 0
-    for _ in range(int(rng.integers(4, 14))):  # floor clutter: boxes, bins, balls
+    for _ in range(int(rng.integers(room.floor_items[0], room.floor_items[1] + 1))):  # floor clutter
         r = rng.uniform(0.12, 0.35)
         fp = Footprint(rng.uniform(r, w - r), rng.uniform(r, d - r), r, r, 0.0)
         if any(fp.overlaps(q) for q in footprints + keep_out):
             continue
-        _clutter_item(b, rng, fp.cx, fp.cy, 0.0, 0.7, scale=2.0 * r / 0.25)
+        _clutter_item(b, rng, fp.cx, fp.cy, 0.0, 0.7, scale=2.0 * r / 0.25, weights=room.clutter)
         footprints.append(fp)
         floor_items += 1
     wall_items = _wall_items(b, rng, w, d, h, openings)
@@ -782,4 +1230,4 @@ def generate_scene(seed: int | np.random.SeedSequence, name: str = "scene") -> S
     counts.update({"clutter": clutter, "floor_items": floor_items, "wall_items": wall_items,
                    "doors": sum(o.kind == "door" for o in openings), "windows": sum(o.kind == "window" for o in openings),
                    "alcoves": sum(o.kind == "alcove" for o in openings), "triangles": int(len(mesh.triangles))})
-    return Scene(name, mesh, (float(w), float(d), float(h)), footprints, openings, counts)
+    return Scene(name, mesh, (float(w), float(d), float(h)), footprints, openings, counts, kind)

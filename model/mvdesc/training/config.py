@@ -23,6 +23,7 @@ from typing import Any, get_args, get_origin, get_type_hints
 from ..cloud import InputError
 from ..config import ModelConfig
 from ..losses import METRIC_LOSSES
+from .augment import AugmentSettings
 
 PRECISIONS = ("fp32", "bf16")
 DEVICES = ("cpu", "cuda")
@@ -59,6 +60,15 @@ class TrainConfig:
     min_separation: float = 0.1  # anchors of one batch at least this far apart (no near-duplicate negatives)
     max_candidates: int = 5000  # cached matching candidates per pair
     rotate_degrees: float = 0.0  # random rotation of the second fragment per step, up to this angle
+    # augmentations of each fragment, independently (mvdesc.training.augment; all off by default)
+    aug_so3: float = 0.0  # share of fragments turned by a uniform random rotation
+    aug_gravity: float = 0.0  # share of the others turned about aug_gravity_axis
+    aug_gravity_axis: tuple[float, ...] = (0.0, -1.0, 0.0)  # fragment frame (RGB-D: the first camera's up, -y)
+    aug_voxel: float = 0.0  # share voxel-downsampled at a size in aug_voxel_range (metres)
+    aug_voxel_range: tuple[float, ...] = (0.01, 0.03)
+    aug_keep: float = 0.0  # share randomly subsampled to a fraction in aug_keep_range
+    aug_keep_range: tuple[float, ...] = (0.3, 1.0)
+    aug_noise_max: float = 0.0  # Gaussian point noise, standard deviation uniform in [0, this] metres
     radius: float = 0.0  # point radius (0: the model's default_radius)
     knn: int = 30  # neighbours for normals (fragments without normals; oriented toward the origin)
     crop_radius: float = 0.0  # backward-only crop of the soft gradient around each keypoint (0: whole cloud, as published)
@@ -74,6 +84,7 @@ class TrainConfig:
     precision: str = "fp32"
     backend: str = "auto"
     threads: int = 0  # torch threads (0: torch's default)
+    compile: bool = False  # torch.compile the network (CPU: about 1.5x faster training steps; needs a C++ compiler)
     log_every: int = 1
     checkpoint_every: int = 0  # extra checkpoints every N steps (0: only per epoch and on interrupt)
     progress: bool = True
@@ -94,6 +105,14 @@ class TrainConfig:
             (self.min_separation >= 0 and self.crop_radius >= 0 and self.radius >= 0, "lengths must be >= 0"),
             (self.max_candidates >= self.point_pairs, "max_candidates must be >= point_pairs"),
             (0 <= self.val_fraction < 1, "val_fraction must be in [0, 1)"),
+            (all(0 <= p <= 1 for p in (self.aug_so3, self.aug_gravity, self.aug_voxel, self.aug_keep)),
+             "aug_so3, aug_gravity, aug_voxel and aug_keep are probabilities in [0, 1]"),
+            (len(self.aug_gravity_axis) == 3 and any(self.aug_gravity_axis), "aug_gravity_axis must be a non-zero 3-vector"),
+            (len(self.aug_voxel_range) == 2 and 0 < self.aug_voxel_range[0] <= self.aug_voxel_range[1],
+             "aug_voxel_range must be [low, high] metres with 0 < low <= high"),
+            (len(self.aug_keep_range) == 2 and 0 < self.aug_keep_range[0] <= self.aug_keep_range[1] <= 1,
+             "aug_keep_range must be [low, high] with 0 < low <= high <= 1"),
+            (self.aug_noise_max >= 0, "aug_noise_max must be >= 0"),
             (self.val_pairs >= 0 and self.val_keypoints >= 1, "val_pairs >= 0 and val_keypoints >= 1"),
             (self.loss in METRIC_LOSSES and self.warmup_loss in METRIC_LOSSES + ("",),
              f"loss and warmup_loss must be one of {METRIC_LOSSES}"),
@@ -105,6 +124,13 @@ class TrainConfig:
         for ok, message in checks:
             if not ok:
                 raise InputError("bad_config", message)
+
+    @property
+    def augment(self) -> AugmentSettings:
+        """The augmentation settings (:mod:`mvdesc.training.augment`)."""
+        return AugmentSettings(so3=self.aug_so3, gravity=self.aug_gravity, gravity_axis=tuple(self.aug_gravity_axis),
+                               voxel=self.aug_voxel, voxel_range=tuple(self.aug_voxel_range), keep=self.aug_keep,
+                               keep_range=tuple(self.aug_keep_range), noise_max=self.aug_noise_max)
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)

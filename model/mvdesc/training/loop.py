@@ -25,7 +25,9 @@ import platform
 import signal
 import threading
 import time
-from dataclasses import dataclass, replace
+import warnings
+import weakref
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable
 
@@ -36,9 +38,11 @@ import torch.nn.functional as F
 from ..checkpoint import load_model, save_checkpoint
 from ..cloud import InputError
 from ..config import ModelConfig
+from ..inference import view_input
 from ..losses import descriptor_loss, pairwise_distances, viewpoint_range_loss
 from ..network import MVDescModel
 from . import distributed as D
+from .augment import Augmentation, augment_fragment, draw_augmentation
 from .config import TrainConfig
 from .pairs import Fragment, FragmentStore, PairRecord, TrainingData, load_training_data, sample_point_pairs
 from .plots import plot_curves, plot_viewpoints, read_metrics
@@ -99,12 +103,15 @@ def random_rotation(rng: np.random.Generator, max_degrees: float) -> np.ndarray:
 
 @dataclass
 class Batch:
-    """One step's input: fragments i and j (j possibly rotated) and (B, 2) point pairs (index in i, index in j)."""
+    """One step's input: fragments i and j, (B, 2) point pairs (index in i, index in j) and
+    each fragment's augmentation (:mod:`.augment`; ``rotate_degrees`` turns j as well)."""
 
     pair: PairRecord
     frag_i: Fragment
     frag_j: Fragment
     rows: np.ndarray
+    aug_i: Augmentation = field(default_factory=Augmentation.identity)
+    aug_j: Augmentation = field(default_factory=Augmentation.identity)
 
 
 def make_batch(data: TrainingData, store: FragmentStore, pair: PairRecord, cfg: TrainConfig,
@@ -112,22 +119,29 @@ def make_batch(data: TrainingData, store: FragmentStore, pair: PairRecord, cfg: 
     fi = store.get(pair.scene, data.fragment_path(pair.scene, pair.i))
     fj = store.get(pair.scene, data.fragment_path(pair.scene, pair.j))
     rows = sample_point_pairs(pair.candidates, fi.points, cfg.point_pairs, cfg.min_separation, rng)
+    aug_i, aug_j = Augmentation.identity(), Augmentation.identity()
     if cfg.rotate_degrees > 0:
-        r = random_rotation(rng, cfg.rotate_degrees).astype(np.float32)
-        fj = Fragment(fj.points @ r.T, fj.normals @ r.T, fj.radii)
-    return Batch(pair, fi, fj, rows)
+        aug_j = Augmentation(random_rotation(rng, cfg.rotate_degrees))
+    settings = cfg.augment
+    if settings.active:  # drawn only when asked for: runs without augmentation draw exactly what they did
+        aug_i = draw_augmentation(rng, settings)
+        extra = draw_augmentation(rng, settings)
+        aug_j = replace(extra, rotation=extra.rotation @ aug_j.rotation)
+    return Batch(pair, fi, fj, rows, aug_i, aug_j)
 
 
-def render_views(model: MVDescModel, frag: Fragment, idx: np.ndarray, cfg: TrainConfig, device) -> torch.Tensor:
-    """Depth images (B, V, S, S) around points ``idx`` (B,) of ``frag`` (whole cloud). The
+def render_views(model: MVDescModel, frag: Fragment, idx: np.ndarray, cfg: TrainConfig, device,
+                 aug: Augmentation | None = None) -> torch.Tensor:
+    """Depth images (B, V, S, S) around points ``idx`` (B,) of ``frag`` after its augmentation
+    ``aug``, drawn through the inference path's own input function
+    (:func:`~mvdesc.inference.view_input`: the model's canonical sampling, normals, radii). The
     renderer's backward-only crop (:attr:`MultiViewRenderer.soft_crop_radius`) follows
     ``cfg.crop_radius`` (0: off, the whole cloud feeds the gradient, as published)."""
     model.renderer.soft_crop_radius = cfg.crop_radius if cfg.crop_radius > 0 else None
-    pts = torch.from_numpy(frag.points).to(device)
-    nrm = torch.from_numpy(frag.normals).to(device)
-    rad = torch.from_numpy(frag.radii).to(device)
-    it = torch.from_numpy(np.asarray(idx, dtype=np.int64)).to(device)
-    return model.render(pts, rad, pts[it], nrm[it], backend=cfg.backend)
+    cloud, kp = augment_fragment(frag.points, frag.normals, idx, aug or Augmentation.identity())
+    vi = view_input(cloud, kp, voxel_size=cfg.model.voxel_size, radius=cfg.radius or cfg.model.default_radius, knn=cfg.knn)
+    pts, rad, ctr, nrm = (torch.from_numpy(a).to(device) for a in (vi.points, vi.radii, vi.centres, vi.normals))
+    return model.render(pts, rad, ctr, nrm, backend=cfg.backend)
 
 
 def autocast(cfg: TrainConfig, device):
@@ -136,10 +150,33 @@ def autocast(cfg: TrainConfig, device):
     return contextlib.nullcontext()
 
 
+_compiled: "weakref.WeakKeyDictionary[MVDescModel, Callable | None]" = weakref.WeakKeyDictionary()
+
+
+def network_fn(model: MVDescModel, compile_network: bool) -> Callable[[torch.Tensor], torch.Tensor]:
+    """``model.embed_views``, or its ``torch.compile`` version (built once per model; None in
+    the cache marks a compiler that failed here, and the eager network is used, with a warning)."""
+    if not compile_network:
+        return model.embed_views
+    if model not in _compiled:
+        _compiled[model] = torch.compile(model.embed_views, dynamic=False)
+    return _compiled[model] or model.embed_views
+
+
 def embed(model: MVDescModel, images: torch.Tensor, cfg: TrainConfig, device) -> torch.Tensor:
-    """(B, V, S, S) views -> (B, D) float32 unit descriptors (network under bf16 autocast when asked)."""
+    """(B, V, S, S) views -> (B, D) float32 unit descriptors (network under bf16 autocast when
+    asked; compiled with ``cfg.compile``: about 1.5x faster on CPU, same graph)."""
+    fn = network_fn(model, cfg.compile)
     with autocast(cfg, device):
-        desc = model.embed_views(images)
+        try:
+            desc = fn(images)
+        except Exception as exc:  # noqa: BLE001 - a missing C++ compiler etc.: train on, eagerly
+            if fn is model.embed_views:
+                raise
+            warnings.warn(f"torch.compile failed ({type(exc).__name__}: {exc}); training the eager network",
+                          RuntimeWarning, stacklevel=2)
+            _compiled[model] = None
+            desc = model.embed_views(images)
     return F.normalize(desc.float(), dim=1)
 
 
@@ -155,8 +192,8 @@ def batch_loss(model: MVDescModel, batch: Batch, cfg: TrainConfig, device,
     the range loss is left out: the loss then reaches the network only."""
     renderer_grad = renderer_grad and learned_viewpoints(model)
     with torch.set_grad_enabled(renderer_grad and torch.is_grad_enabled()):
-        img_i = render_views(model, batch.frag_i, batch.rows[:, 0], cfg, device)
-        img_j = render_views(model, batch.frag_j, batch.rows[:, 1], cfg, device)
+        img_i = render_views(model, batch.frag_i, batch.rows[:, 0], cfg, device, batch.aug_i)
+        img_j = render_views(model, batch.frag_j, batch.rows[:, 1], cfg, device, batch.aug_j)
     desc = embed(model, torch.cat((img_i, img_j), 0), cfg, device)  # instance norm: per view, so one call is exact
     d_i, d_j = desc[:len(img_i)], desc[len(img_i):]
     metric = descriptor_loss(loss_name or cfg.loss, d_i, d_j, cfg.margin, cfg.temperature)
@@ -311,7 +348,7 @@ def train(data_root: str | Path, out: str | Path, cfg: TrainConfig, *, init: str
     D.barrier(ctx)
     if not ctx.main:
         data = load_training_data(data_root, cfg, cache_dir)
-    store = FragmentStore(cache_dir, cfg.radius or cfg.model.default_radius, cfg.knn)
+    store = FragmentStore(cache_dir, cfg.knn, whole_normals=cfg.model.voxel_size == 0)
     steps_per_epoch = cfg.steps_per_epoch or max(1, len(data.train) // ctx.world)
     total = cfg.max_steps or cfg.epochs * steps_per_epoch
     opts = make_optimizers(model, cfg)

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..cloud import InputError, estimate_normals, point_radii, read_cloud
+from ..cloud import InputError, estimate_normals, read_cloud
 from ..evaluation.layout import Scene, fragments_in
 from ..fusion import read_info
 from ..threedmatch import read_gt_log, read_gt_overlap
@@ -178,12 +178,12 @@ def sample_point_pairs(candidates: np.ndarray, points_i: np.ndarray, count: int,
 
 @dataclass
 class Fragment:
-    """A fragment ready for rendering: points, unit normals (facing the sensor), radii.
-    (N, 3), (N, 3), (N,) float32, metres."""
+    """A training fragment: points (N, 3) float32 metres and unit normals (N, 3) float32
+    facing the sensor, or None where the model estimates them on its canonical sample
+    (:func:`mvdesc.inference.view_input`)."""
 
     points: np.ndarray
-    normals: np.ndarray
-    radii: np.ndarray
+    normals: np.ndarray | None
 
 
 def file_signature(path: Path) -> str:
@@ -192,12 +192,15 @@ def file_signature(path: Path) -> str:
 
 
 class FragmentStore:
-    """Loads fragments (normals estimated once and cached on disk) and keeps the last few."""
+    """Loads fragments and keeps the last few. ``whole_normals``: give every point a normal
+    (the file's, else estimated once with ``knn`` neighbours and cached on disk), as a model
+    drawing the cloud as given (no canonical sampling) needs; otherwise only the file's
+    normals are kept."""
 
-    def __init__(self, cache_dir: Path, radius: float, knn: int = 30, keep: int = 16):
+    def __init__(self, cache_dir: Path, knn: int = 30, whole_normals: bool = True, keep: int = 16):
         self.cache_dir = Path(cache_dir)
-        self.radius = radius
         self.knn = knn
+        self.whole_normals = whole_normals
         self.keep = keep
         self._recent: OrderedDict[str, Fragment] = OrderedDict()
 
@@ -207,9 +210,8 @@ class FragmentStore:
             self._recent.move_to_end(key)
             return self._recent[key]
         cloud = read_cloud(path)
-        if cloud.normals is not None:
-            normals = cloud.normals
-        else:
+        normals = cloud.normals
+        if normals is None and self.whole_normals:
             digest = hashlib.sha256(f"{file_signature(path)}:{self.knn}".encode()).hexdigest()[:16]
             cache = self.cache_dir / scene / f"{path.stem}.normals-{digest}.npy"
             if cache.is_file():
@@ -220,8 +222,7 @@ class FragmentStore:
                 tmp = cache.with_name(f"{cache.stem}.{os.getpid()}.tmp.npy")  # processes may race: own temp, atomic rename
                 np.save(tmp, normals)
                 tmp.replace(cache)
-        frag = Fragment(cloud.points.astype(np.float32), normals.astype(np.float32),
-                        point_radii(cloud.points, self.radius))
+        frag = Fragment(cloud.points.astype(np.float32), None if normals is None else normals.astype(np.float32))
         self._recent[key] = frag
         while len(self._recent) > self.keep:
             self._recent.popitem(last=False)

@@ -5,8 +5,8 @@ from __future__ import annotations
 from fastapi import APIRouter, Depends, File, Form, Request, UploadFile
 
 from mvdesc.checkpoint import LoadedModel
-from mvdesc.inference import DescribeStats, describe
-from mvdesc.pipeline import prepare
+from mvdesc.inference import DescribeOptions, DescribeStats
+from mvdesc.pipeline import describe_cloud
 
 from ..deps import ServiceState, get_model, get_state
 from ..errors import ApiError
@@ -59,12 +59,12 @@ async def describe_endpoint(
         pc = read_cloud_upload(data, cloud.filename, "cloud", s.max_points)
         timer.mark("parse")
         kp = parse_keypoints("keypoints", keypoints, len(pc), s.max_keypoints)
-        prep = prepare(pc, kp, num_keypoints, seed=seed, sensor_origin=origin)
         stats = DescribeStats()
-        desc = describe(prep.cloud, prep.keypoints, lm, radius=r, dist_factor=dist_factor, device=s.device,
-                        precision=s.precision, engine=s.engine, sensor_origin=origin, progress=False, stats=stats,
-                        deadline=deadline)
-        # "normals": describe's preparation (validation, normals at the keypoints, radii)
+        options = DescribeOptions(radius=r, dist_factor=dist_factor, sensor_origin=origin, device=s.device,
+                                  precision=s.precision, engine=s.engine)
+        desc, prep = describe_cloud(pc, lm, options, keypoints=kp, num_keypoints=num_keypoints, seed=seed,
+                                    progress=False, stats=stats, deadline=deadline)
+        # "normals": describe's preparation (validation, sampling, normals at the keypoints, radii)
         timing = timer.result(normals=ms(stats.prepare_s), index=ms(stats.index_s), render=ms(stats.render_s),
                               network=ms(stats.network_s))
         return desc, prep.keypoints, prep.warnings + cloud_warnings(prep.cloud.points, "cloud"), timing

@@ -8,7 +8,7 @@ from dataclasses import asdict
 from fastapi import APIRouter, Depends, File, Form, UploadFile
 
 from mvdesc.checkpoint import LoadedModel
-from mvdesc.inference import DescribeStats
+from mvdesc.inference import DescribeOptions, DescribeStats
 from mvdesc.pipeline import register_clouds
 from mvdesc.registration import IcpOptions, RansacOptions
 
@@ -73,10 +73,11 @@ async def register_endpoint(
         skp = parse_keypoints("source_keypoints", source_keypoints, len(src), s.max_keypoints)
         tkp = parse_keypoints("target_keypoints", target_keypoints, len(tgt), s.max_keypoints)
         stats = DescribeStats()
+        options = DescribeOptions(radius=r, dist_factor=dist_factor, sensor_origin=origin, device=s.device,
+                                  precision=s.precision, engine=s.engine)
         result, ps, pt = register_clouds(
-            src, tgt, lm, source_keypoints=skp, target_keypoints=tkp, num_keypoints=num_keypoints, ransac=opts,
-            icp=IcpOptions(distance=distance) if icp else None, radius=r, dist_factor=dist_factor, device=s.device,
-            precision=s.precision, engine=s.engine, progress=False, stats=stats, deadline=deadline, sensor_origin=origin,
+            src, tgt, lm, options, source_keypoints=skp, target_keypoints=tkp, num_keypoints=num_keypoints, ransac=opts,
+            icp=IcpOptions(distance=distance) if icp else None, progress=False, stats=stats, deadline=deadline,
             default_keypoints=default_count,
         )
         warnings = ps.warnings + pt.warnings
