@@ -84,6 +84,19 @@ def redkitchen_counterparts(count: int, max_dist: float = 0.01):
     return kp0[ok][:count], nn[ok][:count], truth
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _private_export_cache(tmp_path_factory):
+    """The exported-network cache of this test session (and of the CLIs it starts): never the
+    user's ~/.cache."""
+    old = os.environ.get("MVDESC_CACHE_DIR")
+    os.environ["MVDESC_CACHE_DIR"] = str(tmp_path_factory.mktemp("mvdesc-cache"))
+    yield
+    if old is None:
+        os.environ.pop("MVDESC_CACHE_DIR", None)
+    else:
+        os.environ["MVDESC_CACHE_DIR"] = old
+
+
 @pytest.fixture(scope="session")
 def scene() -> np.ndarray:
     return synthetic_scene()

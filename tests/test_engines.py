@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import threading
 
 import numpy as np
@@ -135,6 +136,37 @@ def test_engine_cache_per_model_and_refresh_on_new_weights(fresh_model):
     ref = engines.network_engine(net, "torch", "fp32")(images)
     assert (b(images) * ref).sum(1).min() > 0.9999
     assert not torch.allclose(before, b(images), atol=1e-3)
+
+
+@needs_openvino
+def test_the_disk_cached_network_is_the_converted_one_and_bad_entries_are_rebuilt(fresh_model, tmp_path, monkeypatch):
+    monkeypatch.setenv("MVDESC_CACHE_DIR", str(tmp_path))
+    net = fresh_model.model
+    cfg = net.cfg.render
+    images = torch.rand(3, cfg.num_views, cfg.image_size, cfg.image_size) * 2.0
+    blocked = tmp_path / "not-a-folder"
+    blocked.write_text("")  # a cache "folder" that cannot be created (chmod does not stop root)
+    uncached = engines.OpenVINOEngine(engines._openvino_model(net, cfg.image_size, cfg.num_views, folder=blocked),
+                                      "fp32")(images)  # converted, through a private temporary copy
+    reference = engines.network_engine(net, "torch", "fp32")(images)
+    assert (reference * uncached).sum(1).min() > 0.9999
+    first = engines._openvino_model(net, cfg.image_size, cfg.num_views)  # converts and writes the entry
+    (entry,) = (tmp_path / "openvino").iterdir()
+    assert json.loads((entry / "key.json").read_text())["network_sha256"] == engines._network_sha256(net)
+    calls = []
+    monkeypatch.setattr(engines, "_convert", lambda *a: calls.append(a) or pytest.fail("converted again"))
+    second = engines._openvino_model(net, cfg.image_size, cfg.num_views)  # read back, not converted
+    for m in (first, second):
+        assert torch.equal(engines.OpenVINOEngine(m, "fp32")(images), uncached)  # bit-identical descriptors
+    monkeypatch.undo()
+    monkeypatch.setenv("MVDESC_CACHE_DIR", str(tmp_path))
+    (entry / "network.bin").write_bytes(b"not a network")  # corrupt
+    assert torch.equal(engines.OpenVINOEngine(engines._openvino_model(net, cfg.image_size, cfg.num_views), "fp32")(images),
+                       uncached)
+    key = json.loads((entry / "key.json").read_text())
+    (entry / "key.json").write_text(json.dumps({**key, "network_sha256": "0" * 64}))  # foreign
+    engines._openvino_model(net, cfg.image_size, cfg.num_views)
+    assert json.loads((entry / "key.json").read_text()) == key  # rebuilt with the right key
 
 
 def test_cpu_features_are_booleans_and_native_bf16_follows_them():

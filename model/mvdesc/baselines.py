@@ -193,3 +193,65 @@ def fpfh(cloud: PointCloud, keypoints, voxel: float = 0.025, radius: float = 0.1
     q_nrm = cloud.normals[kp].astype(np.float64)
     q_nrm /= np.maximum(np.linalg.norm(q_nrm, axis=1, keepdims=True), 1e-12)
     return fpfh_at(cloud.points[kp], q_nrm, s_pts, s_nrm, radius=radius, max_nn=max_nn)
+
+
+# ---------------------------------------------------------------------------------------------
+# Open3D's own global registration pipeline (its tutorial's recipe), the tool users actually run
+# beside mvdesc: every voxel of both clouds described by FPFH, feature matching + RANSAC, then
+# point-to-plane ICP. Not keypoint-based; compared by registration alone.
+# ---------------------------------------------------------------------------------------------
+
+def open3d_global_registration(source: np.ndarray, target: np.ndarray, voxel: float = 0.025,
+                               iterations: int = 100_000, confidence: float = 0.999, seed: int = 0,
+                               refine: bool = True) -> dict:
+    """Register ``source`` (N, 3) onto ``target`` (M, 3) (metres; the result maps source into
+    target's frame) as Open3D's global-registration tutorial does: both clouds voxel-
+    downsampled at ``voxel``, normals from a ``2 voxel`` radius (30 neighbours), FPFH at
+    ``5 voxel`` (100 neighbours) on every voxel, mutual feature matching, RANSAC (3 points,
+    inlier distance ``1.5 voxel``, edge-length 0.9 and distance checkers, ``iterations``,
+    ``confidence``) seeded and single-threaded (deterministic), then point-to-plane ICP at
+    ``0.4 voxel`` when ``refine``. Returns ``transformation`` (4, 4), ``ransac`` (4, 4),
+    ``fitness`` / ``inlier_rmse`` (Open3D's, of the returned transform), the voxel counts and
+    timings (s)."""
+    import time
+
+    import open3d as o3d
+
+    reg = o3d.pipelines.registration
+    t0 = time.perf_counter()
+
+    def prepare(points):
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
+        down = pcd.voxel_down_sample(voxel)
+        down.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2 * voxel, max_nn=30))
+        feat = reg.compute_fpfh_feature(down, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * voxel, max_nn=100))
+        return down, feat
+
+    src, src_f = prepare(source)
+    tgt, tgt_f = prepare(target)
+    t1 = time.perf_counter()
+    dist = 1.5 * voxel
+    from .registration import _OPEN3D_RNG_LOCK  # Open3D's generator and thread limit are process-wide
+
+    with _OPEN3D_RNG_LOCK:
+        previous = o3d.utility.get_max_threads()
+        o3d.utility.set_max_threads(1)
+        try:
+            o3d.utility.random.seed(int(seed))
+            coarse = reg.registration_ransac_based_on_feature_matching(
+                src, tgt, src_f, tgt_f, True, dist, reg.TransformationEstimationPointToPoint(False), 3,
+                [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9), reg.CorrespondenceCheckerBasedOnDistance(dist)],
+                reg.RANSACConvergenceCriteria(iterations, confidence))
+        finally:
+            o3d.utility.set_max_threads(previous)
+    t2 = time.perf_counter()
+    result = coarse
+    if refine:
+        result = reg.registration_icp(src, tgt, 0.4 * voxel, coarse.transformation,
+                                      reg.TransformationEstimationPointToPlane())
+    t3 = time.perf_counter()
+    return {"transformation": np.asarray(result.transformation, dtype=np.float64).copy(),
+            "ransac": np.asarray(coarse.transformation, dtype=np.float64).copy(),
+            "fitness": float(result.fitness), "inlier_rmse": float(result.inlier_rmse),
+            "source_voxels": len(src.points), "target_voxels": len(tgt.points),
+            "timing_s": {"features": t1 - t0, "ransac": t2 - t1, "icp": t3 - t2, "total": t3 - t0}}

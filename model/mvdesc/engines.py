@@ -20,18 +20,30 @@ opt-in. There is no int8: NNCF post-training quantisation was measured far below
 (median cosine 0.81-0.91 to fp32, ``benchmarks/int8_fidelity.py``).
 
 Exported engines live in memory, one per (model, engine, precision, device), keyed on the model
-object and refreshed when its tensors change; nothing is written to disk. Models are never
-mutated: a model on another device or in a training mode
-that changes its outputs is copied (once, cached) rather than moved or switched.
+object and refreshed when its tensors change. The OpenVINO export is also kept on disk
+(:func:`cache_dir`: ``$MVDESC_CACHE_DIR``, else ``$XDG_CACHE_HOME/mvdesc`` or
+``~/.cache/mvdesc``), keyed by the sha256 of the network's tensors, the input shape and the
+mvdesc, torch and OpenVINO versions, together with OpenVINO's compiled-kernel cache, so a new
+process skips tracing, conversion and compilation (measured in ``benchmarks/speed.py``). An
+entry that does not read back, or whose recorded key differs, is rebuilt; where the folder
+cannot be written the export stays in memory only. Models are never mutated: a model on
+another device or in a training mode that changes its outputs is copied (once, cached) rather
+than moved or switched.
 """
 
 from __future__ import annotations
 
 import contextlib
 import copy
+import hashlib
+import json
+import os
+import shutil
+import tempfile
 import threading
 import warnings
 import weakref
+from pathlib import Path
 from typing import Callable
 
 import torch
@@ -171,8 +183,43 @@ class TorchEngine:
         return F.normalize(desc.float(), dim=1)
 
 
-def _openvino_model(net: nn.Module, image_size: int, views: int):
-    """``net``'s network converted to an OpenVINO model (batch dimension dynamic)."""
+CACHE_ENV = "MVDESC_CACHE_DIR"
+CACHE_FORMAT = 1
+
+
+def cache_dir() -> Path:
+    """Where exported networks are kept: ``$MVDESC_CACHE_DIR``, else ``$XDG_CACHE_HOME/mvdesc``,
+    else ``~/.cache/mvdesc``."""
+    if os.environ.get(CACHE_ENV):
+        return Path(os.environ[CACHE_ENV])
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "mvdesc"
+
+
+def _network_sha256(net: nn.Module) -> str:
+    """Digest of the tensors the exported network depends on (everything but the renderer)."""
+    h = hashlib.sha256()
+    for name, t in sorted(net.state_dict().items()):
+        if name.startswith("renderer."):
+            continue
+        t = t.detach().cpu().contiguous()
+        h.update(f"{name}:{t.dtype}:{tuple(t.shape)}".encode())
+        h.update(t.view(-1).view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+    return h.hexdigest()
+
+
+def export_key(net: nn.Module, image_size: int, views: int) -> dict:
+    """Everything an exported network depends on; its digest names the cache entry."""
+    import openvino as ov
+
+    from . import __version__
+
+    return {"format": CACHE_FORMAT, "network_sha256": _network_sha256(net), "input": [views, image_size, image_size],
+            "rotations": net.cfg.net.num_rotations, "fusion": net.cfg.net.fusion, "mvdesc": __version__,
+            "torch": torch.__version__, "openvino": ov.__version__}
+
+
+def _convert(net: nn.Module, image_size: int, views: int):
     import openvino as ov
 
     example = torch.zeros(2, views, image_size, image_size)
@@ -182,6 +229,42 @@ def _openvino_model(net: nn.Module, image_size: int, views: int):
         model = ov.convert_model(_Embedder(copy.deepcopy(net)).eval(), example_input=example)
     model.reshape([-1, views, image_size, image_size])
     return model
+
+
+def _openvino_model(net: nn.Module, image_size: int, views: int, folder: Path | None = None):
+    """``net``'s network as an OpenVINO model (batch dimension dynamic), read from the disk
+    cache under ``folder`` (default :func:`cache_dir`) when an entry with the same key is there,
+    else converted and written there (atomically: a half-written entry is never read). The
+    model is always the one read back from a saved file: saving transforms the graph, and a
+    freshly converted graph computes the last bit differently (measured: 3e-8), so cached
+    and uncached runs give the same descriptors only this way. An unwritable cache saves to a
+    temporary folder instead."""
+    import openvino as ov
+
+    key = export_key(net, image_size, views)
+    digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:32]
+    entry = (folder or cache_dir()) / "openvino" / digest
+    core = ov.Core()
+    try:
+        if json.loads((entry / "key.json").read_text()) == key:
+            return core.read_model(str(entry / "network.xml"))
+    except Exception:  # noqa: BLE001 - missing, corrupt or foreign: rebuild below
+        pass
+    model = _convert(net, image_size, views)
+    tmp = entry.with_name(f"{entry.name}.{os.getpid()}.{threading.get_ident()}.tmp")
+    try:
+        tmp.mkdir(parents=True, exist_ok=True)
+        ov.save_model(model, str(tmp / "network.xml"), compress_to_fp16=False)
+        (tmp / "key.json").write_text(json.dumps(key, sort_keys=True))
+        shutil.rmtree(entry, ignore_errors=True)  # a corrupt or foreign entry
+        os.replace(tmp, entry)
+        return core.read_model(str(entry / "network.xml"))
+    except OSError:  # unwritable cache (read-only home, full disk, a racing writer): a private copy
+        shutil.rmtree(tmp, ignore_errors=True)
+    with tempfile.TemporaryDirectory(prefix="mvdesc-ov-", ignore_cleanup_errors=True) as private:
+        ov.save_model(model, os.path.join(private, "network.xml"), compress_to_fp16=False)
+        core.set_property({"ENABLE_MMAP": False})  # read the weights into memory: the folder goes
+        return core.read_model(os.path.join(private, "network.xml"))
 
 
 class OpenVINOEngine:
@@ -196,6 +279,11 @@ class OpenVINOEngine:
         self.precision = precision
         hint = "bf16" if precision == "bf16" else "f32"
         core = ov.Core()
+        kernels = cache_dir() / "openvino-kernels"
+        with contextlib.suppress(OSError):  # OpenVINO's compiled-kernel cache, where writable
+            kernels.mkdir(parents=True, exist_ok=True)
+            if os.access(kernels, os.W_OK):
+                core.set_property({"CACHE_DIR": str(kernels)})
         if precision == "bf16" and not _openvino_native_bf16(core):
             # measured on an AVX-512 CPU without bf16 units: OpenVINO bf16 about 3x SLOWER than fp32
             warnings.warn("this CPU has no bf16 arithmetic in hardware (AMX or AVX-512 bf16): OpenVINO emulates "
