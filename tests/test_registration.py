@@ -10,6 +10,7 @@ from mvdesc.cloud import InputError
 from mvdesc.registration import (
     IcpOptions,
     RansacOptions,
+    SuccessRule,
     mutual_matches,
     register,
     residuals,
@@ -204,3 +205,65 @@ def test_bad_options_rejected():
                    {"min_inliers": 0}, {"threads": -1}):
         with pytest.raises(InputError):
             RansacOptions(**kwargs)
+
+
+def planted_wrong_consensus(scene, planted: int, seed: int = 3):
+    """A source cloud, its target copy moved by ``truth``, 60 keypoints each (about the issue's
+    44 matches) whose descriptors match at random, except ``planted`` matches that agree with one
+    wrong transform (their target points added to the target cloud where that transform puts
+    their source points)."""
+    g = np.random.default_rng(seed)
+    truth = rigid(seed)
+    truth[:3, 3] *= 0.2
+    cloud = scene[::2].astype(np.float64)
+    target = apply(truth, cloud)
+    wrong = truth @ rigid(seed + 1)  # far from the truth: another rotation and a shift
+    src_kp = g.choice(len(cloud), 60, replace=False)
+    tgt_kp = g.choice(len(target), 60 - planted, replace=False)
+    planted_src = src_kp[:planted]
+    target = np.concatenate([target, apply(wrong, cloud[planted_src]) + g.normal(scale=0.003, size=(planted, 3))])
+    tgt_kp = np.concatenate([np.arange(len(target) - planted, len(target)), tgt_kp])
+    codes = g.normal(size=(60, 16)).astype(np.float32)
+    return cloud, target, src_kp, tgt_kp, codes, codes, truth, wrong
+
+
+@pytest.mark.parametrize("planted", [5, 8, 12])
+def test_a_planted_wrong_consensus_is_not_a_success(scene, planted):
+    """A minimal sample plus a few agreeing points is not evidence: a handful of mutually
+    consistent wrong matches among many random ones make RANSAC's best transform, and the
+    registration must say it found nothing (the issue's case: 4 inliers of 44, 54 degrees off)."""
+    cloud, target, skp, tkp, ds, dt, truth, wrong = planted_wrong_consensus(scene, planted)
+    r = register(cloud[skp], target[tkp], ds, dt, RansacOptions(seed=0), IcpOptions(), source_cloud=cloud,
+                 target_cloud=target)
+    assert r.ransac_fit is not None and r.ransac_fit.num_inliers >= planted  # RANSAC found the planted transform
+    assert rotation_error_deg(r.ransac_fit.transformation, wrong) < 2.0
+    assert r.success is False and r.reason == "insufficient_evidence", (r.evidence, r.message)
+    assert np.array_equal(r.transformation, np.eye(4)) and r.transform_source == "none"
+    assert r.evidence["overlap"] < 0.1 and r.summary()["stages"]["ransac"] is not None
+    if planted < SuccessRule().min_inliers:  # without the clouds, the keypoint evidence alone refuses it
+        alone = register(cloud[skp], target[tkp], ds, dt, RansacOptions(seed=0))
+        assert alone.success is False and alone.reason == "insufficient_evidence"
+
+
+def test_evidence_of_a_real_registration(scene):
+    cloud, moved, kp, codes, truth = keypoint_problem(scene)
+    r = register(cloud[kp], moved[kp], codes, codes, RansacOptions(seed=0), IcpOptions(), source_cloud=cloud,
+                 target_cloud=moved)
+    assert r.success and r.confidence > 0.999 and r.evidence["overlap"] > 0.99
+    assert r.evidence["inliers"] == 200 and r.evidence["chance_inliers"] < 20
+    assert translation_error(r.transformation, truth) < 0.002
+
+
+def test_chance_inliers_and_confidence():
+    from mvdesc.registration import chance_inliers, support_confidence
+
+    g = np.random.default_rng(0)
+    pts = g.uniform(0, 1, (1000, 3))
+    corr = np.stack([np.arange(1000), g.permutation(1000)], 1)
+    # random matches under the identity: as many inliers as chance_inliers says, on average
+    lam = chance_inliers(pts, pts, corr, np.eye(4), 0.1)
+    actual = np.mean([np.sum(np.linalg.norm(pts - pts[g.permutation(1000)], axis=1) < 0.1) for _ in range(200)])
+    assert lam == pytest.approx(actual, rel=0.15)
+    assert support_confidence(3, 0.5, 3, 50_000) == 0.0  # the minimal sample alone
+    assert support_confidence(6, 0.5, 3, 50_000) < 0.5 < support_confidence(14, 0.5, 3, 50_000)
+    assert support_confidence(30, 0.5, 3, 50_000) == pytest.approx(1.0)

@@ -172,7 +172,7 @@ class Client(_Base):
 
     def register(self, source: CloudInput, target: CloudInput, *, source_keypoints=None, target_keypoints=None,
                  num_keypoints: int | None = None, distance: float | None = None, max_iterations: int | None = None,
-                 confidence: float | None = None, seed: int | None = None, icp: bool = False,
+                 confidence: float | None = None, seed: int | None = None, icp: bool = True,
                  radius: float | str | None = None, dist_factor: float | None = None,
                  sensor_origin: Sequence[float] | None = None) -> Registration:
         """Register ``source`` onto ``target``; ``transformation`` maps source into target's frame."""
@@ -238,7 +238,7 @@ class AsyncClient(_Base):
     async def register(self, source: CloudInput, target: CloudInput, *, source_keypoints=None, target_keypoints=None,
                        num_keypoints: int | None = None, distance: float | None = None,
                        max_iterations: int | None = None, confidence: float | None = None, seed: int | None = None,
-                       icp: bool = False, radius: float | str | None = None, dist_factor: float | None = None,
+                       icp: bool = True, radius: float | str | None = None, dist_factor: float | None = None,
                        sensor_origin: Sequence[float] | None = None) -> Registration:
         files, form = _register_request(source, target, source_keypoints, target_keypoints, num_keypoints, distance,
                                         max_iterations, confidence, seed, icp, radius, dist_factor, sensor_origin)

@@ -33,7 +33,9 @@ class Registration:
     (C, 2) int64 point indices (source, target); ``inliers``: indices into ``correspondences``.
 
     ``success`` is False when the server found no registration: ``reason`` is then
-    ``too_few_correspondences`` or ``ransac_no_consensus`` and ``transformation`` the identity.
+    ``too_few_correspondences``, ``ransac_no_consensus`` or ``insufficient_evidence`` and
+    ``transformation`` the identity. ``confidence`` (0-1) and ``evidence`` say how well the
+    transform found is supported.
     ``transform_source``: ``ransac``, ``icp`` or ``none``; ``stages``: ``{"ransac": ..., "icp": ...}``
     with each stage's transform and fit (ICP is kept only when it does not lower the fit)."""
 
@@ -57,6 +59,8 @@ class Registration:
     message: str = ""
     transform_source: str = "ransac"
     stages: dict[str, Any] = field(default_factory=dict)
+    confidence: float = 0.0
+    evidence: dict[str, Any] | None = None
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> "Registration":
@@ -72,4 +76,5 @@ class Registration:
             warnings=list(d.get("warnings", [])), timing_ms=dict(d.get("timing_ms", {})),
             success=bool(d.get("success", True)), reason=d.get("reason"), message=str(d.get("message", "")),
             transform_source=str(d.get("transform_source", "ransac")), stages=dict(d.get("stages") or {}),
+            confidence=float(d.get("confidence", 0.0)), evidence=d.get("evidence"),
         )

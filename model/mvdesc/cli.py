@@ -175,7 +175,9 @@ def register(
     num_keypoints: Optional[int] = typer.Option(None, "--num-keypoints", min=1, help="Keypoints sampled per cloud without a keypoint file (default 1000)."),
     checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", help=CHECKPOINT_HELP),
     seed: int = typer.Option(0, "--seed", min=0, help="RANSAC (and keypoint sampling) seed."),
-    icp: bool = typer.Option(False, "--icp", help="Refine with point-to-plane ICP on the full clouds (kept only when it does not lower the fit)."),
+    icp: bool = typer.Option(True, "--icp/--no-icp", help=(
+        "Refine RANSAC's transform with point-to-plane ICP on the clouds' canonical samples (default; kept only when "
+        "it does not lower the fit); --no-icp: RANSAC only.")),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the JSON result here."),
     save_aligned: Optional[Path] = typer.Option(None, "--save-aligned", help="Write SOURCE moved into TARGET's frame (PLY, with normals)."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="Write a top-down picture of the registered pair (PNG)."),
@@ -204,7 +206,7 @@ def register(
         _fail(f"{exc.code}: {exc.message}")
     from .inference import DescribeStats
     from .pipeline import register_clouds
-    from .registration import IcpOptions, RansacOptions
+    from .registration import RansacOptions
 
     options = _options(radius=_radius(radius), dist_factor=dist_factor, voxel_size=voxel_size, device=device.value,
                        precision=precision.value, engine=engine.value, exact=exact)
@@ -215,7 +217,7 @@ def register(
         stats = DescribeStats()
         result, src, tgt = register_clouds(
             *clouds, lm, options, source_keypoints=skp, target_keypoints=tkp, num_keypoints=num_keypoints,
-            ransac=opts, icp=IcpOptions(distance=distance) if icp else None, stats=stats,
+            ransac=opts, icp=icp, stats=stats,
         )
     except InputError as exc:
         _fail(f"{exc.code}: {exc.message}")

@@ -15,9 +15,10 @@ from .checkpoint import LoadedModel
 from .cloud import CloudLike, PointCloud, as_cloud, check_keypoints, sample_keypoints, sample_warning
 from .inference import DescribeOptions, DescribeStats, describe
 from .network import MVDescModel
-from .registration import IcpOptions, RansacOptions, Registration, register
+from .registration import IcpOptions, RansacOptions, Registration, SuccessRule, register
 
 DEFAULT_NUM_KEYPOINTS = 1000
+DEFAULT_VOXEL = 0.025  # metres: the canonical sample of models drawing the cloud as given (ICP, overlap)
 
 
 @dataclass
@@ -72,7 +73,8 @@ def register_clouds(
     target_keypoints=None,
     num_keypoints: int | None = None,
     ransac: RansacOptions | None = None,
-    icp: IcpOptions | None = None,
+    icp: IcpOptions | bool = True,
+    rule: SuccessRule | None = SuccessRule(),
     progress: bool | None = None,
     stats: DescribeStats | None = None,
     deadline: float | None = None,
@@ -83,10 +85,17 @@ def register_clouds(
     Keypoints not given are sampled (``num_keypoints``, default ``default_keypoints`` = 1000 or
     all points if fewer), seeded by the RANSAC seed (source) and the seed + 1 (target). Both
     clouds are described with ``options`` (:class:`~mvdesc.inference.DescribeOptions`).
+    RANSAC's transform is refined by ICP on the clouds' canonical samples (``icp`` True: at
+    the model's voxel, :func:`canonical_voxel`, and the RANSAC distance; an
+    :class:`~mvdesc.registration.IcpOptions`; False: RANSAC only) and kept only when it does
+    not make the fit worse; ``rule`` decides whether the result counts as found.
     Returns the registration and both prepared clouds (their ``warnings`` say "source: ..." /
     "target: ...").
     """
     opts = ransac or RansacOptions()
+    voxel = canonical_voxel(model, options)
+    if icp is True:
+        icp = IcpOptions(distance=opts.distance, voxel=voxel)
     src = prepare(source, source_keypoints, num_keypoints, seed=opts.seed, what="source", default_keypoints=default_keypoints)
     tgt = prepare(target, target_keypoints, num_keypoints, seed=opts.seed + 1, what="target",
                   default_keypoints=default_keypoints)
@@ -94,7 +103,17 @@ def register_clouds(
     d_src = describe(src.cloud, src.keypoints, model, options, **run)
     d_tgt = describe(tgt.cloud, tgt.keypoints, model, options, **run)
     result = register(
-        src.cloud.points[src.keypoints], tgt.cloud.points[tgt.keypoints], d_src, d_tgt, opts, icp,
-        source_cloud=src.cloud.points, target_cloud=tgt.cloud.points, target_normals=tgt.cloud.normals,
+        src.cloud.points[src.keypoints], tgt.cloud.points[tgt.keypoints], d_src, d_tgt, opts, icp or None,
+        source_cloud=src.cloud.points, target_cloud=tgt.cloud.points, target_normals=tgt.cloud.normals, rule=rule,
+        voxel=voxel,
     )
     return result, src, tgt
+
+
+def canonical_voxel(model: MVDescModel | LoadedModel, options: DescribeOptions | None = None) -> float:
+    """The voxel (metres) of the clouds' canonical samples in registration: the one the model
+    draws (``options.voxel_size`` when set, else the checkpoint's), or :data:`DEFAULT_VOXEL`
+    for a model that draws the cloud as given."""
+    net = model.model if isinstance(model, LoadedModel) else model
+    v = options.voxel_size if options is not None and options.voxel_size is not None else net.cfg.voxel_size
+    return float(v) if v and v > 0 else DEFAULT_VOXEL

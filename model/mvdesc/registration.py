@@ -57,12 +57,47 @@ class RansacOptions:
 
 @dataclass(frozen=True)
 class IcpOptions:
-    """Point-to-plane ICP refinement on voxel-downsampled full clouds. ``distance``: the
-    correspondence distance (m), also the threshold of the keep-or-reject test; ``voxel``: m."""
+    """Point-to-plane ICP refinement on the clouds' canonical samples
+    (:func:`~mvdesc.ops.sampling.voxel_centroids` at ``voxel`` metres; the pipeline passes the
+    model's own voxel), coarse to fine: ``max_iterations`` at each correspondence distance
+    ``distance * s`` for ``s`` in ``scales``. ``distance`` (m) is also the threshold of the
+    keep-or-reject test (:func:`icp_verdict`)."""
 
     distance: float = 0.05
-    voxel: float = 0.01
-    max_iterations: int = 50
+    voxel: float = 0.025
+    max_iterations: int = 30
+    scales: tuple[float, ...] = (1.0, 0.5, 0.25)
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.distance) and self.distance > 0 and np.isfinite(self.voxel) and self.voxel >= 0):
+            raise InputError("bad_parameter", "ICP distance must be > 0 and voxel >= 0 (metres)")
+        if self.max_iterations < 0 or not self.scales or not all(0 < v <= 1 for v in self.scales):
+            raise InputError("bad_parameter", "ICP needs max_iterations >= 0 and scales in (0, 1]")
+
+
+@dataclass(frozen=True)
+class SuccessRule:
+    """When a registration counts as found (``success``): RANSAC's consensus of at least
+    ``RansacOptions.min_inliers`` keypoint matches is a candidate, not evidence, since a minimal
+    sample always agrees with itself and a few wrong matches can agree by chance. The returned
+    transform must also have
+
+    * at least ``min_inliers`` keypoint correspondences within the RANSAC distance, and at least
+      ``min_excess`` times the number that random matches would give under the same transform
+      (``chance``: :func:`chance_inliers`) beyond RANSAC's own minimal sample;
+    * where the clouds are given, an overlap (share of the source's canonical sample with a
+      target point within the RANSAC distance) of at least ``min_overlap``.
+
+    Calibrated on the Kitchen benchmark pairs (``benchmarks/success_rule.py``,
+    ``docs/evaluation.md``)."""
+
+    min_inliers: int = 6
+    min_excess: float = 3.0
+    min_overlap: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.min_inliers < 1 or self.min_excess < 0 or not 0 <= self.min_overlap <= 1:
+            raise InputError("bad_parameter", "success rule: min_inliers >= 1, min_excess >= 0, min_overlap in [0, 1]")
 
 
 # Stable reason codes of a failed registration (``Registration.reason``) and of a rejected ICP
@@ -70,6 +105,7 @@ class IcpOptions:
 REASONS = {
     "too_few_correspondences": "fewer mutual descriptor matches than RANSAC's sample size (ransac_n)",
     "ransac_no_consensus": "RANSAC found no transform supported by at least min_inliers correspondences",
+    "insufficient_evidence": "the best transform's support is within what random matches give, or its overlap is too small",
     "icp_diverged": "ICP returned a non-finite transform or lost every point pair (RANSAC's transform kept)",
     "icp_worse": "ICP lowered the fit on the clouds (RANSAC's transform kept)",
 }
@@ -109,7 +145,11 @@ class Registration:
     ``inlier_rmse`` = RMSE of those residuals (m): always measured on the keypoint
     correspondences at the RANSAC distance, whichever stage produced the transform.
     ``ransac_fit``: the same measures for RANSAC's transform (None when RANSAC did not run).
-    ``icp``: None without ICP, else the ICP stage: ``accepted`` (its transform was returned),
+    ``evidence``: what the success verdict (:class:`SuccessRule`) weighed, for the transform RANSAC
+    or ICP produced (also when it was rejected): ``inliers``, ``correspondences``,
+    ``chance_inliers`` (:func:`chance_inliers`), ``overlap`` (None without the clouds);
+    ``confidence`` in [0, 1]: :func:`support_confidence` of that transform (0 for a failure
+    before RANSAC). ``icp``: None without ICP, else the ICP stage: ``accepted`` (its transform was returned),
     ``reason`` (None, ``icp_diverged`` or ``icp_worse``, or the failure that skipped it), the
     keypoint measures of its transform, and ``cloud`` = fitness / inlier_rmse on the
     voxel-downsampled clouds at the ICP distance ``before`` (RANSAC's transform) and ``after``.
@@ -128,6 +168,8 @@ class Registration:
     ransac_fit: StageFit | None = None
     icp: dict | None = None
     extra: dict = field(default_factory=dict)
+    evidence: dict | None = None
+    confidence: float = 0.0
 
     @property
     def num_correspondences(self) -> int:
@@ -150,6 +192,8 @@ class Registration:
             "num_correspondences": self.num_correspondences,
             "num_inliers": self.num_inliers,
             "seed": self.seed,
+            "confidence": self.confidence,
+            "evidence": self.evidence,
             "stages": self.stages(),
         }
         out.update(self.extra)
@@ -233,42 +277,46 @@ def ransac(src_kp: np.ndarray, tgt_kp: np.ndarray, corr: np.ndarray, opts: Ransa
     return np.asarray(result.transformation, dtype=np.float64).copy()
 
 
-def _downsampled(points: np.ndarray, normals: np.ndarray | None, voxel: float):
-    pcd = _pcd(points, normals)
-    return pcd.voxel_down_sample(voxel) if voxel > 0 else pcd
-
-
 def icp_refine(
     source: np.ndarray, target: np.ndarray, target_normals: np.ndarray | None, init: np.ndarray, opts: IcpOptions
 ) -> tuple[np.ndarray, dict]:
-    """Point-to-plane ICP of the full clouds (voxel-downsampled), starting from ``init``.
+    """Point-to-plane ICP of the clouds' canonical samples (``opts.voxel``), from ``init``,
+    coarse to fine (``opts.scales`` of ``opts.distance``). Target normals: the given ones
+    averaged per voxel, else estimated on the sample (30 neighbours).
 
     Returns the ICP transform and ``{"before": {fitness, inlier_rmse}, "after": {...}, voxel,
-    distance}``: Open3D's fitness (share of downsampled source points with a target point
-    within ``distance``) and inlier RMSE (m) of ``init`` and of the result, on the same clouds
-    at the same distance, so the two can be compared.
+    distance}``: Open3D's fitness (share of sampled source points with a target point within
+    ``distance``) and inlier RMSE (m) of ``init`` and of the result, on the same clouds at the
+    same distance, so the two can be compared.
     """
     import open3d as o3d
 
+    from .ops.sampling import voxel_means
+
     reg = o3d.pipelines.registration
-    src = _downsampled(source, None, opts.voxel)
-    tgt = _downsampled(target, target_normals, opts.voxel)
+    src = _pcd(voxel_means(source, opts.voxel)[0])
+    tgt_pts, tgt_nrm = voxel_means(target, opts.voxel, target_normals)
+    tgt = _pcd(tgt_pts, tgt_nrm)
     if not tgt.has_normals():
         tgt.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(knn=30))
     else:
         tgt.normalize_normals()
     init = np.asarray(init, dtype=np.float64)
     before = reg.evaluate_registration(src, tgt, opts.distance, init)
-    res = reg.registration_icp(
-        src, tgt, opts.distance, init, reg.TransformationEstimationPointToPlane(),
-        reg.ICPConvergenceCriteria(max_iteration=opts.max_iterations),
-    )
+    current = init
+    for scale in opts.scales:
+        res = reg.registration_icp(src, tgt, opts.distance * scale, current, reg.TransformationEstimationPointToPlane(),
+                                   reg.ICPConvergenceCriteria(max_iteration=opts.max_iterations))
+        current = np.asarray(res.transformation, dtype=np.float64)
+        if not np.isfinite(current).all():
+            break
+    after = reg.evaluate_registration(src, tgt, opts.distance, current) if np.isfinite(current).all() else None
     info = {
         "before": {"fitness": float(before.fitness), "inlier_rmse": float(before.inlier_rmse)},
-        "after": {"fitness": float(res.fitness), "inlier_rmse": float(res.inlier_rmse)},
-        "voxel": opts.voxel, "distance": opts.distance,
+        "after": {"fitness": float(after.fitness) if after else 0.0, "inlier_rmse": float(after.inlier_rmse) if after else 0.0},
+        "voxel": opts.voxel, "distance": opts.distance, "scales": list(opts.scales),
     }
-    return np.asarray(res.transformation, dtype=np.float64).copy(), info
+    return current.copy(), info
 
 
 def icp_verdict(transform: np.ndarray, cloud: dict) -> str | None:
@@ -291,6 +339,46 @@ def icp_verdict(transform: np.ndarray, cloud: dict) -> str | None:
     return None
 
 
+def chance_inliers(src: np.ndarray, tgt: np.ndarray, corr: np.ndarray, transformation: np.ndarray,
+                   distance: float) -> float:
+    """How many of the correspondences would be inliers of ``transformation`` (within
+    ``distance``) if each one's target were a target keypoint drawn at random: the sum over the
+    correspondences of the share of target keypoints (K_t, 3) within ``distance`` of the moved
+    source keypoint. Keypoints (K, 3) metres, ``corr`` (C, 2) rows (source row, target row)."""
+    from scipy.spatial import cKDTree
+
+    if len(corr) == 0 or len(tgt) == 0:
+        return 0.0
+    s = src[corr[:, 0]].astype(np.float64)
+    moved = s @ transformation[:3, :3].T + transformation[:3, 3]
+    near = cKDTree(np.asarray(tgt, dtype=np.float64)).query_ball_point(moved, distance, return_length=True)
+    return float(np.sum(near) / len(tgt))
+
+
+def support_confidence(inliers: int, chance: float, sample: int, hypotheses: int) -> float:
+    """1 - the chance that random matches support some hypothesis this well: a hypothesis fits
+    its own ``sample`` (RANSAC's ransac_n) exactly, and beyond it random matches add a
+    Poisson(``chance``) number of inliers; over ``hypotheses`` tries (RANSAC's iterations) the
+    probability that one reaches ``inliers`` is at most ``hypotheses * P(X >= inliers - sample)``."""
+    from scipy.stats import poisson
+
+    extra = inliers - sample
+    if extra <= 0:
+        return 0.0
+    tail = float(poisson.sf(extra - 1, max(chance, 1e-12)))
+    return float(max(0.0, 1.0 - min(1.0, hypotheses * tail)))
+
+
+def cloud_overlap(source: np.ndarray, target_tree, transformation: np.ndarray, distance: float) -> float:
+    """Share of ``source`` (N, 3) points with a point of the target (a cKDTree) within
+    ``distance`` (m) once moved by ``transformation``."""
+    if len(source) == 0:
+        return 0.0
+    moved = np.asarray(source, dtype=np.float64) @ transformation[:3, :3].T + transformation[:3, 3]
+    d, _ = target_tree.query(moved, k=1, distance_upper_bound=distance)
+    return float(np.mean(d < distance))
+
+
 def _fit(src: np.ndarray, tgt: np.ndarray, corr: np.ndarray, transformation: np.ndarray, distance: float) -> tuple[StageFit, np.ndarray]:
     res = residuals(src, tgt, corr, transformation)
     inl = np.nonzero(res < distance)[0].astype(np.int64)
@@ -309,20 +397,32 @@ def register(
     source_cloud: np.ndarray | None = None,
     target_cloud: np.ndarray | None = None,
     target_normals: np.ndarray | None = None,
+    rule: SuccessRule | None = SuccessRule(),
+    voxel: float = 0.025,
 ) -> Registration:
     """Register source onto target from keypoint coordinates (Ks, 3), (Kt, 3) and their
-    descriptors (Ks, D), (Kt, D). ICP (when ``icp`` is given) needs the full clouds (N, 3).
+    descriptors (Ks, D), (Kt, D). ICP (when ``icp`` is given) needs the full clouds (N, 3); with
+    the clouds, the success verdict also weighs the overlap of their canonical samples
+    (``voxel`` metres, or ``icp.voxel``).
 
     Never fails silently: fewer than ``ransac_n`` mutual matches or a RANSAC consensus below
     ``min_inliers`` give ``success=False`` with the identity and a reason (ICP is then skipped);
-    an ICP result is returned only when :func:`icp_verdict` keeps it, else RANSAC's stays.
+    an ICP result is returned only when :func:`icp_verdict` keeps it, else RANSAC's stays; the
+    transform then found must pass ``rule`` (:class:`SuccessRule`; None: RANSAC's consensus
+    alone decides), else ``success=False``, reason ``insufficient_evidence``, the identity, and
+    the candidate in ``stages``.
     """
+    from scipy.spatial import cKDTree
+
+    from .ops.sampling import voxel_centroids
+
     opts = ransac_options or RansacOptions()
     src = np.asarray(source_keypoints, dtype=np.float64)
     tgt = np.asarray(target_keypoints, dtype=np.float64)
     if len(src) != len(source_descriptors) or len(tgt) != len(target_descriptors):
         raise InputError("bad_parameter", "each keypoint needs exactly one descriptor")
-    if icp is not None and (source_cloud is None or target_cloud is None):
+    have_clouds = source_cloud is not None and target_cloud is not None
+    if icp is not None and not have_clouds:
         raise InputError("bad_parameter", "ICP refinement needs the full source and target clouds")
     corr = mutual_matches(source_descriptors, target_descriptors)
     extra = {"ransac": asdict(opts)}
@@ -344,11 +444,40 @@ def register(
                      "keypoints": icp_fit.to_dict() if icp_fit is not None else None}
         if verdict is None:
             chosen, source_name, inl = icp_fit, "icp", icp_inl
+    overlap = None
+    if have_clouds:
+        v = icp.voxel if icp is not None else voxel
+        target_tree = cKDTree(voxel_centroids(target_cloud, v).astype(np.float64))
+        overlap = cloud_overlap(voxel_centroids(source_cloud, v), target_tree, chosen.transformation, opts.distance)
+    chance = chance_inliers(src, tgt, corr, chosen.transformation, opts.distance)
+    evidence = {"inliers": chosen.num_inliers, "correspondences": int(len(corr)), "sample": opts.ransac_n,
+                "chance_inliers": chance, "overlap": overlap}
+    confidence = support_confidence(chosen.num_inliers, chance, opts.ransac_n, opts.max_iterations)
+    why = rule_failure(rule, evidence) if rule is not None else None
+    if why is not None:
+        failed = _failed(corr, opts, None, extra, "insufficient_evidence", why, ransac_fit=ransac_fit)
+        failed.icp, failed.evidence, failed.confidence = icp_stage, evidence, confidence
+        return failed
     return Registration(
         transformation=chosen.transformation, correspondences=corr, inliers=inl, fitness=chosen.fitness,
         inlier_rmse=chosen.inlier_rmse, seed=opts.seed, transform_source=source_name, ransac_fit=ransac_fit,
-        icp=icp_stage, extra=extra,
+        icp=icp_stage, extra=extra, evidence=evidence, confidence=confidence,
     )
+
+
+def rule_failure(rule: SuccessRule, evidence: dict) -> str | None:
+    """Why ``evidence`` (:attr:`Registration.evidence`) fails ``rule``, or None when it passes."""
+    n, chance, overlap = evidence["inliers"], evidence["chance_inliers"], evidence["overlap"]
+    if n < rule.min_inliers:
+        return f"the transform is supported by {n} keypoint matches; at least {rule.min_inliers} are needed"
+    sample = evidence["sample"]
+    if n - sample < rule.min_excess * chance:
+        return (f"{n} supporting matches of {evidence['correspondences']}: random matches would give about "
+                f"{chance:.1f} beyond RANSAC's sample of {sample}, and {rule.min_excess:g}x that is needed")
+    if overlap is not None and overlap < rule.min_overlap:
+        return (f"the clouds overlap by {100 * overlap:.1f} % under the transform; at least "
+                f"{100 * rule.min_overlap:.0f} % is needed")
+    return None
 
 
 def _failed(corr, opts: RansacOptions, icp: IcpOptions | None, extra: dict, reason: str, message: str,

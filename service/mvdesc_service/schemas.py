@@ -49,10 +49,15 @@ class Stages(BaseModel):
 class RegisterResponse(BaseModel):
     success: bool = Field(description="false when no registration was found: then reason says why and "
                                       "transformation is the identity")
-    reason: str | None = Field(None, description="too_few_correspondences or ransac_no_consensus when success is false")
+    reason: str | None = Field(None, description="too_few_correspondences, ransac_no_consensus or insufficient_evidence "
+                                                 "when success is false")
     message: str = Field("", description="the reason in words")
     transformation: list[list[float]] = Field(description="4x4 rigid transform mapping source into target's frame")
     transform_source: str = Field(description="which stage produced transformation: ransac, icp or none")
+    confidence: float = Field(0.0, description="1 - the chance that random matches support a transform this well "
+                                               "(0 when no transform was found)")
+    evidence: dict[str, Any] | None = Field(None, description="what the success verdict weighed: inliers, "
+                                                              "correspondences, sample, chance_inliers, overlap")
     fitness: float = Field(description="num_inliers / num_correspondences, for the returned transformation")
     inlier_rmse: float = Field(description="RMSE of the inlier residuals, metres")
     correspondences: list[list[int]] = Field(description="pairs [source point index, target point index]")

@@ -179,8 +179,9 @@ def evaluate_pair(job: PairJob) -> dict:
     matches = mutual_matches(fj.descriptors, fi.descriptors)  # source = j, target = i
     inl = M.match_inliers(fj.coords, fi.coords, matches, truth_v, job.tau1)
     opts = RansacOptions(max_iterations=job.ransac_iterations, seed=job.ransac_seed)
-    reg = register(fj.coords, fi.coords, fj.descriptors, fi.descriptors, opts)
-    # a failed registration (reg.success False) returns the identity and counts as a failure
+    # the protocol's path: RANSAC alone on the keypoints, judged by its error (no ICP, no success rule);
+    # a failed registration (fewer than 4 RANSAC inliers: the identity) counts as a failure
+    reg = register(fj.coords, fi.coords, fj.descriptors, fi.descriptors, opts, rule=None)
     estimate = np.linalg.inv(fi.rotation) @ reg.transformation @ fj.rotation  # back to the original frames
     ok, rule, value = M.registration_success(estimate, truth, job.info)
     return {

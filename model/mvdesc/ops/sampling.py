@@ -29,16 +29,26 @@ def voxel_centroids(points: np.ndarray, voxel: float) -> np.ndarray:
     """The mean of the points in each occupied ``voxel``-metre cell (cells in (x, y, z) order,
     sums in float64). (N, 3) -> (M, 3) float32, M <= N. ``voxel`` <= 0 returns the points as
     float32 (no sampling)."""
+    return voxel_means(points, voxel)[0]
+
+
+def voxel_means(points: np.ndarray, voxel: float, values: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """:func:`voxel_centroids` and, per cell, the mean of ``values`` (N, C) given with the points
+    (e.g. normals, to be renormalised by the caller): ((M, 3) float32, (M, C) float32 or None)."""
     pts = np.asarray(points)
     if voxel <= 0 or len(pts) == 0:
-        return np.ascontiguousarray(pts, dtype=np.float32)
+        vals = None if values is None else np.ascontiguousarray(values, dtype=np.float32)
+        return np.ascontiguousarray(pts, dtype=np.float32), vals
     _, inverse, counts = np.unique(voxel_keys(pts, voxel), return_inverse=True, return_counts=True)
-    p64 = pts.astype(np.float64)
-    out = np.empty((len(counts), 3), dtype=np.float64)
-    for axis in range(3):
-        out[:, axis] = np.bincount(inverse, weights=p64[:, axis], minlength=len(counts))
-    out /= counts[:, None]
-    return out.astype(np.float32)
+
+    def mean(a: np.ndarray) -> np.ndarray:
+        a64 = np.asarray(a, dtype=np.float64)
+        out = np.empty((len(counts), a64.shape[1]), dtype=np.float64)
+        for c in range(a64.shape[1]):
+            out[:, c] = np.bincount(inverse, weights=a64[:, c], minlength=len(counts))
+        return (out / counts[:, None]).astype(np.float32)
+
+    return mean(pts), None if values is None else mean(values)
 
 
 def voxel_centroids_reference(points: np.ndarray, voxel: float) -> np.ndarray:

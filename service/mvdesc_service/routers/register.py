@@ -10,7 +10,7 @@ from fastapi import APIRouter, Depends, File, Form, UploadFile
 from mvdesc.checkpoint import LoadedModel
 from mvdesc.inference import DescribeOptions, DescribeStats
 from mvdesc.pipeline import register_clouds
-from mvdesc.registration import IcpOptions, RansacOptions
+from mvdesc.registration import RansacOptions
 
 from ..deps import ServiceState, get_model, get_state
 from ..errors import ApiError
@@ -30,8 +30,10 @@ DOC = dict(
         "indices; default 1000, or all points if fewer), RANSAC options and `icp`. The transform maps source into "
         "target's frame: for a 3DMatch pair (i, j), send fragment j as source and i as target. Same request and "
         "seed, same answer. A registration that found nothing still answers 200, with `success: false` and a "
-        "`reason` (too_few_correspondences, ransac_no_consensus); ICP is kept only when it does not lower the fit "
-        "(`stages` reports RANSAC and ICP, `transform_source` which one was returned)."
+        "`reason` (too_few_correspondences, ransac_no_consensus, insufficient_evidence: support within what random "
+        "matches give, or too little overlap); `confidence` and `evidence` say how well it is supported. RANSAC's "
+        "transform is refined by ICP on the clouds' canonical samples unless `icp` is false, and ICP is kept only "
+        "when it does not lower the fit (`stages` reports RANSAC and ICP, `transform_source` which one was returned)."
     ),
 )
 
@@ -48,7 +50,8 @@ async def register_endpoint(
     max_iterations: int = Form(50_000, ge=1, le=10_000_000),
     confidence: float = Form(0.999, gt=0, le=1),
     seed: int = Form(0, ge=0, lt=2**31, description="RANSAC seed (also seeds keypoint sampling)"),
-    icp: bool = Form(False, description="refine with point-to-plane ICP on the full clouds"),
+    icp: bool = Form(True, description="refine RANSAC's transform with point-to-plane ICP on the clouds' canonical samples "
+                                       "(kept only when it does not lower the fit); false: RANSAC only"),
     radius: str | None = Form(None),
     dist_factor: float | None = Form(None, gt=0),
     sensor_origin: str | None = Form(None),
@@ -77,7 +80,7 @@ async def register_endpoint(
                                   precision=s.precision, engine=s.engine)
         result, ps, pt = register_clouds(
             src, tgt, lm, options, source_keypoints=skp, target_keypoints=tkp, num_keypoints=num_keypoints, ransac=opts,
-            icp=IcpOptions(distance=distance) if icp else None, progress=False, stats=stats, deadline=deadline,
+            icp=icp, progress=False, stats=stats, deadline=deadline,
             default_keypoints=default_count,
         )
         warnings = ps.warnings + pt.warnings
@@ -91,6 +94,7 @@ async def register_endpoint(
     pairs = [[int(skp[a]), int(tkp[b])] for a, b in corr]
     return RegisterResponse(
         success=result.success, reason=result.reason, message=result.message, transform_source=result.transform_source,
+        confidence=result.confidence, evidence=result.evidence,
         stages=result.stages(),
         transformation=result.transformation.tolist(), fitness=result.fitness, inlier_rmse=result.inlier_rmse,
         correspondences=pairs, inliers=result.inliers.tolist(), num_correspondences=result.num_correspondences,

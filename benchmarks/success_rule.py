@@ -1,0 +1,153 @@
+"""When is a registration a registration? The success rule (mvdesc.registration.SuccessRule)
+measured on every pair of a benchmark, at several keypoint counts, plain and rotated.
+
+For each pair (source = fragment j, target = i) and each keypoint count n (the first n of the
+evaluation's cached keypoints and descriptors, so the keypoints are the benchmark's own), the
+one registration path runs twice: RANSAC alone (the protocol's path) and the default
+``register`` (RANSAC + ICP on the canonical samples). Each candidate transform's error against
+the ground truth and the evidence the rule weighs (keypoint inliers, what random matches would
+give, cloud overlap) are recorded. "Today's rule" is RANSAC's consensus alone (at least 4
+inliers); a pose is wrong when it is off by more than 15 degrees or 30 cm.
+
+Reads the descriptor cache that ``mvdesc eval`` / ``benchmarks/redkitchen_benchmark.py`` wrote
+(``--cache OUT`` of that run, ``--key`` the describer's cache key), so nothing is described here.
+
+    python benchmarks/success_rule.py --root /work/redkitchen-fused --gt-root ../shared/data/3dmatch/benchmarks \\
+        --cache /work/rk-ours --key <describer key> --out benchmarks/results/success_rule.json
+
+Prints, per rule setting, the wrong poses reported as success and the correct successes lost,
+and writes every row to JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from common import print_table, write_json  # noqa: E402
+from mvdesc.cloud import read_cloud  # noqa: E402
+from mvdesc.evaluation.layout import find_scenes  # noqa: E402
+from mvdesc.evaluation.variants import Variant  # noqa: E402
+from mvdesc.registration import (  # noqa: E402
+    IcpOptions,
+    RansacOptions,
+    SuccessRule,
+    register,
+    rotation_error_deg,
+    rule_failure,
+    translation_error,
+)
+
+WRONG_DEG, WRONG_M = 15.0, 0.30
+
+
+def candidate(reg) -> np.ndarray | None:
+    """The transform the registration found before its success verdict (None: RANSAC gave none)."""
+    if reg.icp is not None and reg.icp.get("accepted"):
+        return np.array(reg.icp["keypoints"]["transformation"])
+    return None if reg.ransac_fit is None else reg.ransac_fit.transformation
+
+
+def pair_rows(scene, i: int, j: int, variant: Variant, cache: Path, sizes: list[int], clouds: dict) -> list[dict]:
+    zi = np.load(cache / variant.key / scene.name / f"cloud_bin_{i}.npz")
+    zj = np.load(cache / variant.key / scene.name / f"cloud_bin_{j}.npz")
+    truth_v = zi["rotation"] @ scene.gt[(i, j)] @ np.linalg.inv(zj["rotation"])
+    rows = []
+    for n in sizes:
+        for path, icp in (("ransac", None), ("default", IcpOptions())):
+            reg = register(zj["coords"][:n], zi["coords"][:n], zj["descriptors"][:n], zi["descriptors"][:n],
+                           RansacOptions(seed=0), icp, source_cloud=clouds[j], target_cloud=clouds[i], rule=None)
+            t = candidate(reg)
+            row = {"scene": scene.name, "i": i, "j": j, "variant": variant.kind, "keypoints": n, "path": path,
+                   "ransac_reason": reg.reason, "evidence": reg.evidence, "confidence": reg.confidence}
+            if t is not None:
+                row.update(rotation_error_deg=rotation_error_deg(t, truth_v), translation_error_m=translation_error(t, truth_v))
+                row["correct"] = bool(row["rotation_error_deg"] <= WRONG_DEG and row["translation_error_m"] <= WRONG_M)
+            rows.append(row)
+    return rows
+
+
+def judge(rows: list[dict], rule: SuccessRule | None) -> dict:
+    """Wrong poses reported as success, and correct poses reported as success, under ``rule``
+    (None: today's rule, RANSAC's consensus alone)."""
+    wrong = right = 0
+    for r in rows:
+        if r["ransac_reason"] is not None:  # no candidate, or RANSAC's consensus below min_inliers
+            continue
+        ok = rule is None or rule_failure(rule, r["evidence"]) is None
+        if ok:
+            wrong += not r["correct"]
+            right += r["correct"]
+    return {"wrong_success": wrong, "correct_success": right}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--root", required=True, help="fragments root (one folder per scene)")
+    ap.add_argument("--gt-root", default=None, help="gt.log / gt.info root when not beside the fragments")
+    ap.add_argument("--benchmarks", default="3DMatch,3DLoMatch", help="subfolders of --gt-root to take pairs from")
+    ap.add_argument("--cache", required=True, help="the evaluation's output folder (holds cache/<key>/...)")
+    ap.add_argument("--key", required=True, help="the describer's cache key (a folder name under CACHE/cache)")
+    ap.add_argument("--variants", default="plain,rotated")
+    ap.add_argument("--sizes", default="100,250,1000")
+    ap.add_argument("--seed", type=int, default=0, help="the evaluation's seed (variants)")
+    ap.add_argument("--out", default="benchmarks/results/success_rule.json")
+    args = ap.parse_args()
+    sizes = [int(v) for v in args.sizes.split(",")]
+    cache = Path(args.cache) / "cache" / args.key
+    t0 = time.perf_counter()
+    rows: list[dict] = []
+    gt_roots = [Path(args.gt_root) / b for b in args.benchmarks.split(",")] if args.gt_root else [None]
+    for kind in args.variants.split(","):
+        variant = Variant(kind, seed=args.seed) if kind != "plain" else Variant()
+        for gt_root in gt_roots:
+            bench = gt_root.name if gt_root else "custom"
+            for scene in find_scenes(args.root, str(gt_root) if gt_root else None):
+                pairs, _ = scene.pairs()
+                needed = sorted({k for p in pairs for k in p})
+                clouds = {}
+                for k in needed:
+                    pc = read_cloud(scene.fragments[k])
+                    clouds[k] = variant.apply(scene.name, k, pc, np.zeros(0, dtype=np.int64))[0].points
+                for i, j in pairs:
+                    if not (cache / variant.key / scene.name / f"cloud_bin_{i}.npz").is_file():
+                        continue
+                    for r in pair_rows(scene, i, j, variant, cache, sizes, clouds):
+                        r["benchmark"] = bench
+                        rows.append(r)
+                print(f"{bench} {kind} {scene.name}: {len(pairs)} pairs, {len(rows)} rows so far", file=sys.stderr)
+    groups = {}
+    for r in rows:
+        groups.setdefault((r["benchmark"], r["variant"], r["keypoints"], r["path"]), []).append(r)
+    settings = [SuccessRule(*v) for v in itertools.product((4, 5, 6, 8), (0.0, 2.0, 3.0, 5.0), (0.0, 0.05, 0.1, 0.2))]
+    default = SuccessRule()
+    table, grid = [], []
+    for key, rs in sorted(groups.items()):
+        today, new = judge(rs, None), judge(rs, default)
+        table.append({"benchmark": key[0], "variant": key[1], "keypoints": key[2], "path": key[3], "pairs": len(rs),
+                      "today: wrong as success": today["wrong_success"], "today: correct": today["correct_success"],
+                      "rule: wrong as success": new["wrong_success"], "rule: correct": new["correct_success"],
+                      "correct lost": today["correct_success"] - new["correct_success"]})
+    every = [r for rs in groups.values() for r in rs]
+    base = judge(every, None)
+    for rule in settings:
+        j = judge(every, rule)
+        grid.append({"min_inliers": rule.min_inliers, "min_excess": rule.min_excess, "min_overlap": rule.min_overlap,
+                     "wrong as success": j["wrong_success"], "correct kept": j["correct_success"],
+                     "correct lost %": round(100 * (1 - j["correct_success"] / max(1, base["correct_success"])), 2)})
+    print_table(table, list(table[0]) if table else [])
+    print()
+    best = sorted(grid, key=lambda g: (g["wrong as success"], g["correct lost %"]))[:12]
+    print_table(best, list(grid[0]))
+    write_json(args.out, {"seconds": time.perf_counter() - t0, "default_rule": vars(default),
+                          "table": table, "grid": grid, "rows": rows})
+
+
+if __name__ == "__main__":
+    main()
