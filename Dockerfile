@@ -41,10 +41,18 @@ RUN useradd --create-home --uid 10001 mvdesc
 COPY --from=build /opt/venv /opt/venv
 ENV PATH=/opt/venv/bin:$PATH \
     PYTHONUNBUFFERED=1 \
-    NUMBA_CACHE_DIR=/tmp/numba-cache \
+    NUMBA_CACHE_DIR=/opt/mvdesc-cache/numba \
+    MVDESC_CACHE_DIR=/opt/mvdesc-cache \
     MVDESC_HOST=0.0.0.0 \
     MVDESC_PORT=8000 \
     MVDESC_DEVICE=cpu
+# Ready means fast: the image ships the compiled rendering kernels and the bundled checkpoint's
+# exported network (the service also warms up before /readyz; a CPU unlike the build machine's
+# recompiles the kernels once, into the same writable cache).
+RUN mkdir -p /opt/mvdesc-cache \
+    && python -c "from mvdesc.checkpoint import default_checkpoint, load_model; from mvdesc.inference import warm_up; \
+p = default_checkpoint(); print('warm-up:', round(warm_up(load_model(p)), 1), 's') if p else print('no bundled checkpoint')" \
+    && chown -R 10001 /opt/mvdesc-cache
 USER 10001
 EXPOSE 8000
 HEALTHCHECK --interval=30s --timeout=5s --start-period=120s --retries=3 \

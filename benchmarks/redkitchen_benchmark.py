@@ -104,11 +104,84 @@ def make_describers(methods: list[str], checkpoint: str | None, device: str, pre
 
 
 def _pct(v) -> str:
-    return "–" if v is None else f"{100 * v:.1f}"
+    return "–" if v is None or v != v else f"{100 * v:.1f}"
 
 
 def _num(v, fmt="{:.1f}") -> str:
     return "–" if v is None else fmt.format(v)
+
+
+def _open3d_pair(job: tuple) -> dict:
+    """Open3D's own pipeline on one pair (source = fragment j, target = i), in the variant's frames."""
+    from mvdesc.baselines import open3d_global_registration
+    from mvdesc.evaluation import metrics as M
+
+    scene_name, i, j, path_i, path_j, truth, info, variant, seed = job
+    clouds = {}
+    for k, path in ((i, path_i), (j, path_j)):
+        pc = read_cloud(path)
+        clouds[k] = variant.apply(scene_name, k, pc, np.zeros(0, dtype=np.int64))
+    res = open3d_global_registration(clouds[j][0].points, clouds[i][0].points, seed=seed)
+    estimate = np.linalg.inv(clouds[i][2]) @ res["transformation"] @ clouds[j][2]  # back to the fragments' frames
+    ok, rule, value = M.registration_success(estimate, truth, info)
+    return {"scene": scene_name, "i": i, "j": j, "registration_pair": M.is_registration_pair(i, j), "success": bool(ok),
+            "success_rule": rule, "error_value": value, "rotation_error_deg": M.rotation_error_deg(estimate, truth),
+            "translation_error_m": M.translation_error(estimate, truth), "seconds": res["timing_s"]["total"]}
+
+
+def open3d_run(fused_root: Path, gt_root: Path, variant: Variant, fragments: list[int], jobs: int, seed: int,
+               out: Path) -> dict | None:
+    """Registration recall of Open3D's global-registration pipeline on the benchmark's pairs
+    (resumable: finished pairs are kept in ``out``). Returns the runner's result layout."""
+    import json
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from mvdesc.evaluation.layout import find_scenes
+    from mvdesc.evaluation.runner import _mean_over_scenes, _summary
+
+    done = json.loads(out.read_text()) if out.is_file() else {}
+    per_scene, pair_rows = {}, []
+    for sc in find_scenes(fused_root, str(gt_root), [SCENE]):
+        sc.fragments = {k: v for k, v in sc.fragments.items() if k in set(fragments)}
+        pairs, _ = sc.pairs()
+        todo = [(sc.name, i, j, sc.fragments[i], sc.fragments[j], sc.gt[(i, j)], sc.info.get((i, j)), variant, seed)
+                for i, j in pairs if f"{i}-{j}" not in done]
+        if todo:
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(jobs, mp_context=ctx) if jobs > 1 else _Serial() as pool:
+                for row in pool.map(_open3d_pair, todo):
+                    done[f"{row['i']}-{row['j']}"] = row
+                    out.parent.mkdir(parents=True, exist_ok=True)
+                    out.write_text(json.dumps(done))
+        rows = [done[f"{i}-{j}"] for i, j in pairs]
+        for r in rows:  # the runner's summary reads these keys; this pipeline has no keypoint matching
+            r.update(matches=0, correct=0, inlier_ratio=float("nan"))
+        if rows:
+            per_scene[sc.name] = _summary(rows)
+            pair_rows += rows
+    if not per_scene:
+        return None
+    return {"methods": {OPEN3D_NAME: {"average": _mean_over_scenes(per_scene), "scenes": per_scene, "pairs": pair_rows,
+                                      "ms_per_keypoint": {"total": float("nan")}}}}
+
+
+OPEN3D_NAME = "Open3D global registration (FPFH on every 2.5 cm voxel + RANSAC + ICP)"
+
+
+class _Serial:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def map(self, fn, items):
+        return map(fn, items)
+
+
+class _Open3DMethod:
+    name = OPEN3D_NAME
 
 
 def summary_rows(runs: dict, methods: dict) -> list[dict]:
@@ -125,6 +198,8 @@ def summary_rows(runs: dict, methods: dict) -> list[dict]:
                          "RRE deg (succ.)": _num(a.get("rre_deg_successful"), "{:.2f}"),
                          "RTE cm (succ.)": _num(None if a.get("rte_m_successful") is None else 100 * a["rte_m_successful"]),
                          "ms/kp": _num(m["ms_per_keypoint"]["total"])})
+            if key == "open3d":  # a registration pipeline: no keypoint matches to score
+                rows[-1].update({"FMR@0.05": "–", "FMR@0.2": "–", "IR": "–", "correct": "–", "ms/kp": "–"})
         if run_name == "3DMatch/plain":
             for key, paper in PAPER_KITCHEN.items():
                 if key in methods:
@@ -173,9 +248,11 @@ def main() -> None:
     ap.add_argument("--fragments", default="0-18")
     ap.add_argument("--keypoints", type=int, default=5000)
     ap.add_argument("--sample-sizes", default=",".join(map(str, SAMPLE_SIZES)), help="'' for none")
-    ap.add_argument("--methods", default="mvdesc,fpfh,lmvcnn")
+    ap.add_argument("--methods", default="mvdesc,fpfh,lmvcnn",
+                    help="mvdesc, fpfh, lmvcnn (on the benchmark's keypoints), open3d (Open3D's own pipeline: RR only)")
     ap.add_argument("--benchmarks", default="3DMatch,3DLoMatch")
-    ap.add_argument("--variants", default="plain,rotated")
+    ap.add_argument("--variants", default="plain,rotated",
+                    help="plain, rotated, voxel (fragments at 2.5 cm, keypoints drawn from them)")
     ap.add_argument("--ransac-iterations", type=int, default=50_000)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--jobs", type=int, default=1, help="worker processes for matching and RANSAC (same results)")
@@ -211,10 +288,14 @@ def main() -> None:
     # 2. keypoints
     kp_status = ensure_keypoints(scene_dir, fragments, args.seed)
     # 3. evaluation
-    describers = make_describers(args.methods.split(","), args.checkpoint, args.device, args.precision, args.voxel_size)
+    methods = args.methods.split(",")
+    with_open3d = "open3d" in methods
+    describers = make_describers([m for m in methods if m != "open3d"], args.checkpoint, args.device, args.precision,
+                                 args.voxel_size)
     runs = {}
     for variant_name in args.variants.split(","):
-        variant = Variant("rotated", seed=args.seed) if variant_name == "rotated" else Variant()
+        variant = {"rotated": Variant("rotated", seed=args.seed), "voxel": Variant("voxel", seed=args.seed, voxel=0.025),
+                   "plain": Variant()}[variant_name]
         for bench, gt_root in gt_roots.items():
             name = f"{bench}/{variant_name}"
             print(f"== {name}", file=sys.stderr, flush=True)
@@ -225,16 +306,25 @@ def main() -> None:
                              jobs=args.jobs)
             t0 = time.perf_counter()
             try:
-                runs[name] = evaluate(fused_root, list(describers.values()), cfg, out / f"{bench}-{variant_name}")
+                runs[name] = (evaluate(fused_root, list(describers.values()), cfg, out / f"{bench}-{variant_name}")
+                              if describers else {"methods": {}})
             except NoEvaluablePairs:
                 print(f"{name}: no ground-truth pair among fragments {args.fragments}; skipped", file=sys.stderr)
                 continue
             wall[f"eval {name}"] = time.perf_counter() - t0
+            if with_open3d:
+                t0 = time.perf_counter()
+                o3d_run = open3d_run(fused_root, gt_root, variant, fragments, args.jobs, args.seed,
+                                     out / "open3d" / f"{bench}-{variant_name}.json")
+                if o3d_run is not None:
+                    runs[name]["methods"].update(o3d_run["methods"])
+                wall[f"open3d {name}"] = time.perf_counter() - t0
     if not runs:
         sys.exit(f"error: no ground-truth pair among fragments {args.fragments}")
     wall["total"] = time.perf_counter() - t_start
 
-    rows = summary_rows(runs, describers)
+    shown = {**describers, **({"open3d": _Open3DMethod()} if with_open3d else {})}
+    rows = summary_rows(runs, shown)
     curve = curve_rows(runs, describers)
     print_table(rows, ["run", "method", "pairs", "FMR@0.05", "FMR@0.2", "IR", "correct", "RR", "reg pairs",
                        "RRE deg (succ.)", "RTE cm (succ.)", "ms/kp"])
@@ -248,7 +338,7 @@ def main() -> None:
         "fusion": {"root": str(scene_dir), "recipe": "shared/docs/3dmatch-fragments.md", "fragments": fusion},
         "keypoints": {"per_fragment": KEYPOINTS_PER_FRAGMENT, "seed": args.seed, "status": kp_status,
                       "rule": "numpy default_rng([seed, k]).choice(n, 5000, replace=False), random order; prefixes"},
-        "methods": {k: d.name for k, d in describers.items()}, "paper_kitchen": PAPER_KITCHEN,
+        "methods": {k: d.name for k, d in shown.items()}, "paper_kitchen": PAPER_KITCHEN,
         "summary": rows, "curve": curve, "wall_s": wall, "runs": runs,
     })
     print(f"wrote {out / 'results.md'}")

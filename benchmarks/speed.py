@@ -244,6 +244,136 @@ def cli_rows(checkpoint: str, cloud: Path, kp_all: np.ndarray, repeats: int) -> 
     return rows
 
 
+STARTUP = r"""
+import json, sys, time
+t0 = time.perf_counter()
+import mvdesc.cli  # noqa: F401  what `mvdesc --help` pays
+t1 = time.perf_counter()
+import numpy as np
+from mvdesc.checkpoint import load_model
+from mvdesc.inference import describe, network_engine
+t2 = time.perf_counter()
+lm = load_model(sys.argv[1] or None)
+t3 = time.perf_counter()
+network_engine(lm.model)  # the OpenVINO export: read from MVDESC_CACHE_DIR, or traced, converted and written
+t4 = time.perf_counter()
+from mvdesc.cloud import read_cloud
+pc = read_cloud(sys.argv[2])
+t5 = time.perf_counter()
+describe(pc, [int(sys.argv[3])], lm, progress=False)
+t6 = time.perf_counter()
+print(json.dumps({"import cli": t1 - t0, "import torch + library": t2 - t1, "load checkpoint": t3 - t2,
+                  "network engine": t4 - t3, "read cloud": t5 - t4, "describe 1 keypoint": t6 - t5}))
+"""
+
+
+def startup_rows(checkpoint: str, cloud: Path, keypoint: int, repeats: int) -> list[dict]:
+    """The fixed cost of a fresh process by stage, with an empty export cache (the first run on a
+    machine) and with the cache the first run left (every later run); and the whole one-keypoint
+    ``mvdesc describe`` process (the issue's 2 s target)."""
+    import json
+    import os
+
+    cache = Path(tempfile.mkdtemp(prefix="mvdesc-speed-cache-"))
+    env = {**os.environ, "MVDESC_CACHE_DIR": str(cache)}
+    rows = []
+    for label in ("cold export cache", "warm export cache"):
+        out = subprocess.run([sys.executable, "-c", STARTUP, checkpoint or "", str(cloud), str(keypoint)], env=env,
+                             check=True, capture_output=True, text=True)
+        stages = json.loads(out.stdout.strip().splitlines()[-1])
+        rows.append({"part": "startup", "what": label, **{k: round(v, 2) for k, v in stages.items()},
+                     "total_s": round(sum(stages.values()), 2)})
+    exe = str(Path(sys.executable).with_name("mvdesc"))
+    kp_file = cache / "kp1.txt"
+    kp_file.write_text(f"{keypoint}\n")
+    ck = ["--checkpoint", checkpoint] if checkpoint else []
+    for label, cmd in (("mvdesc --help", [exe, "--help"]),
+                       ("mvdesc describe, 1 keypoint", [exe, "describe", str(cloud), "--keypoints", str(kp_file), *ck,
+                                                        "--out", str(cache / "d.npy")])):
+        best = float("inf")
+        for _ in range(repeats):
+            t = time.perf_counter()
+            subprocess.run(cmd, check=True, capture_output=True, env=env)
+            best = min(best, time.perf_counter() - t)
+        rows.append({"part": "startup", "what": label + " (process)", "total_s": round(best, 2)})
+    return rows
+
+
+def register_rows(checkpoint: str, folder: Path, keypoints: int) -> list[dict]:
+    """``mvdesc register`` of the shared pair (keypoints sampled by it, default register: RANSAC +
+    ICP) beside Open3D's own global-registration pipeline on the same pair, in this run: wall
+    time as a ratio, and each pose's error from gt.log."""
+    import json
+    import os
+
+    from mvdesc.baselines import open3d_global_registration
+    from mvdesc.registration import rotation_error_deg, translation_error
+    from mvdesc.threedmatch import read_gt_log
+
+    truth = read_gt_log(folder / "gt.log")[(0, 1)]
+    src, tgt = folder / "cloud_bin_1.ply", folder / "cloud_bin_0.ply"
+    exe = str(Path(sys.executable).with_name("mvdesc"))
+    out = Path(tempfile.mkdtemp()) / "r.json"
+    ck = ["--checkpoint", checkpoint] if checkpoint else []
+    env = dict(os.environ)
+    rows = []
+    for label in ("mvdesc register", "Open3D pipeline"):
+        t = time.perf_counter()
+        if label == "mvdesc register":
+            proc = subprocess.run([exe, "register", str(src), str(tgt), "--num-keypoints", str(keypoints), *ck, "--json",
+                                   str(out)], capture_output=True, text=True, env=env)
+            res = json.loads(out.read_text())
+            est, ok = np.array(res["transformation"]), res["success"]
+            detail = {"exit": proc.returncode, "stage_s": res.get("timing_s"), "confidence": res.get("confidence")}
+        else:
+            res = open3d_global_registration(read_cloud(src).points, read_cloud(tgt).points)
+            est, ok, detail = res["transformation"], True, {"stage_s": {k: round(v, 2) for k, v in res["timing_s"].items()}}
+        secs = time.perf_counter() - t
+        rows.append({"part": "register", "what": label, "keypoints": keypoints if label == "mvdesc register" else "all voxels",
+                     "wall_s": round(secs, 2), "success": ok, "rotation_deg": round(rotation_error_deg(est, truth), 3),
+                     "translation_cm": round(100 * translation_error(est, truth), 2), **detail})
+    rows[0]["ratio_to_open3d"] = round(rows[0]["wall_s"] / rows[1]["wall_s"], 2)
+    return rows
+
+
+MEMORY = r"""
+import json, resource, sys, time
+import numpy as np
+from mvdesc.checkpoint import load_model
+from mvdesc.inference import describe
+n = int(sys.argv[2])
+g = np.random.default_rng(0)
+
+u = g.uniform(0, 1, (n, 2)).astype(np.float32) * [8.0, 3.0]
+walls = g.integers(0, 5, n)  # a room: floor, ceiling and three walls, 5 million points
+pts = np.empty((n, 3), np.float32)
+pts[walls == 0] = np.c_[u[walls == 0, 0], u[walls == 0, 1] * 2, np.zeros((walls == 0).sum())]
+pts[walls == 1] = np.c_[u[walls == 1, 0], u[walls == 1, 1] * 2, np.full((walls == 1).sum(), 2.6)]
+pts[walls == 2] = np.c_[u[walls == 2, 0], np.zeros((walls == 2).sum()), u[walls == 2, 1] * 0.87]
+pts[walls == 3] = np.c_[np.zeros((walls == 3).sum()), u[walls == 3, 0] * 0.75, u[walls == 3, 1] * 0.87]
+pts[walls == 4] = np.c_[u[walls == 4, 0], np.full((walls == 4).sum(), 6.0), u[walls == 4, 1] * 0.87]
+pts += g.normal(0, 0.002, pts.shape).astype(np.float32)
+before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+lm = load_model(sys.argv[1] or None)
+t = time.perf_counter()
+d = describe(pts, g.choice(n, 100, replace=False), lm, progress=False)
+print(json.dumps({"points": n, "cloud_mb": pts.nbytes / 2**20, "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                  "peak_before_model_mb": before, "describe_100_s": time.perf_counter() - t}))
+"""
+
+
+def memory_rows(checkpoint: str, points: int) -> list[dict]:
+    """Peak resident memory of a process describing 100 keypoints of a generated
+    ``points``-point cloud (the issue's bar: 5 million points within 4 GB)."""
+    import json
+
+    out = subprocess.run([sys.executable, "-c", MEMORY, checkpoint or "", str(points)], check=True, capture_output=True,
+                         text=True)
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    return [{"part": "memory", "what": f"describe 100 keypoints of {points:,} points",
+             **{k: round(v, 1) for k, v in res.items()}}]
+
+
 def plot(rows: list[dict], path: Path) -> None:
     import matplotlib
 
@@ -275,12 +405,15 @@ def plot(rows: list[dict], path: Path) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--checkpoint", required=True)
+    ap.add_argument("--checkpoint", default="", help="default: the bundled default checkpoint")
     ap.add_argument("--shared", default="../shared")
     ap.add_argument("--quick", action="store_true", help="small counts, one repeat, no torch.compile")
     ap.add_argument("--cli", action="store_true", help="also time whole mvdesc describe processes (50 and 550 keypoints)")
-    ap.add_argument("--parts", default="fixed,render,network,describe",
-                    help="comma-separated parts to run: fixed, render, network, describe (and cli with --cli)")
+    ap.add_argument("--parts", default="startup,register,memory,fixed,render,network,describe",
+                    help="comma-separated parts to run: startup, register, memory, fixed, render, network, describe "
+                         "(and cli with --cli)")
+    ap.add_argument("--register-keypoints", type=int, default=1000)
+    ap.add_argument("--memory-points", type=int, default=5_000_000)
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--out", default="benchmarks/results/speed.json")
     args = ap.parse_args()
@@ -295,11 +428,18 @@ def main() -> None:
     rng = np.random.default_rng(0)
     pc = read_cloud(path)
     kp_all = np.r_[kp_file, rng.choice(np.setdiff1d(np.arange(len(pc)), kp_file), max(0, max(counts) - len(kp_file)), replace=False)]
-    model = load_model(args.checkpoint)
+    model = load_model(args.checkpoint or None)
     net = model.model
     t_start = time.perf_counter()
     parts = set(args.parts.split(","))
-    rows = fixed_cost(path, kp_all[:500], net.cfg.default_radius, repeats) if "fixed" in parts else []
+    rows = []
+    if "startup" in parts:
+        rows += startup_rows(args.checkpoint, path, int(kp_all[0]), repeats)
+    if "register" in parts:
+        rows += register_rows(args.checkpoint, folder, args.register_keypoints)
+    if "memory" in parts:
+        rows += memory_rows(args.checkpoint, args.memory_points)
+    rows += fixed_cost(path, kp_all[:500], net.cfg.default_radius, repeats) if "fixed" in parts else []
     if parts & {"render", "network"}:
         r_rows, images = render_rows(net, pc, kp_all[:16 if args.quick else 32], repeats)
         rows += r_rows if "render" in parts else []
@@ -309,7 +449,7 @@ def main() -> None:
         rows += describe_rows(model, pc, kp_all, counts, sizes, repeats)
     if args.cli:
         rows += cli_rows(args.checkpoint, path, kp_all, repeats)
-    for part in ("fixed", "render", "network", "describe", "cloud size", "cli"):
+    for part in ("startup", "register", "memory", "fixed", "render", "network", "describe", "cloud size", "cli"):
         sub = [r for r in rows if r["part"] == part]
         if sub:
             cols = list(dict.fromkeys(c for r in sub for c in r))
@@ -322,7 +462,7 @@ def main() -> None:
     feats = [k for k, v in here["cpu_features"].items() if v and k != "native_bf16"]
     print(f"\n{torch.get_num_threads()} torch threads, {os.cpu_count()} CPUs ({here['cpu']}; {', '.join(feats) or 'no AVX-512'}), "
           f"load average {load[0]:.1f}; harness took {time.perf_counter() - t_start:.0f} s")
-    write_json(args.out, {"benchmark": "speed", "args": vars(args), "load_average": load, "rows": rows})
+    write_json(args.out, {"benchmark": "speed", "args": vars(args), "model": model.model_id, "load_average": load, "rows": rows})
     if parts >= {"network", "describe"}:
         plot(rows, Path(args.out).with_suffix(".png"))
 

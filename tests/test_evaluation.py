@@ -150,6 +150,25 @@ def test_sparse_variant_keeps_keypoints(tmp_path):
     assert res["config"]["variant"] == "sparse0.5-s0" and len(res["methods"]["toy"]["pairs"]) == 3
 
 
+def test_voxel_variant_downsamples_and_draws_its_keypoints_from_the_sample(tmp_path):
+    from mvdesc.cloud import PointCloud
+    from mvdesc.ops.sampling import voxel_centroids
+
+    pts = np.random.default_rng(0).uniform(0, 1, size=(20000, 3)).astype(np.float32)
+    v = Variant("voxel", voxel=0.1, seed=2)
+    cloud, vkp, rot = v.apply("s", 0, PointCloud(pts), np.arange(50))
+    np.testing.assert_array_equal(cloud.points, voxel_centroids(pts, 0.1))  # the one canonical sampling
+    assert len(cloud) < 1100 and len(vkp) == 50 == len(set(vkp.tolist())) and np.array_equal(rot, np.eye(4))
+    more = v.apply("s", 0, PointCloud(pts), np.arange(80))[1]
+    np.testing.assert_array_equal(more[:50], vkp)  # prefixes: a larger request extends the same draw
+    assert not np.array_equal(v.apply("s", 1, PointCloud(pts), np.arange(50))[1], vkp)  # each fragment its own
+    assert v.key == "voxel0.1-s2" and not v.keypoint_independent
+    make_benchmark(tmp_path / "data")
+    res = evaluate(tmp_path / "data", [ToyDescriber()], EvalConfig(keypoints=300, variant=Variant("voxel", voxel=0.02)),
+                   tmp_path / "out")
+    assert res["config"]["variant"] == "voxel0.02-s0" and len(res["methods"]["toy"]["pairs"]) == 3
+
+
 def test_missing_fragments_are_skipped_and_reported(tmp_path):
     scene, _, _ = make_benchmark(tmp_path / "data", n_fragments=4)
     (scene / "cloud_bin_3.ply").unlink()

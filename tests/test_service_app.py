@@ -359,3 +359,20 @@ def test_no_import_cycle_between_app_and_routers():
     assert "mvdesc_service.deps" in graph
     for router in (m for m in graph if m.startswith("mvdesc_service.routers.")):
         assert not reaches(router, "mvdesc_service.app"), router
+
+
+def test_ready_means_warm(tiny_checkpoint, monkeypatch):
+    """Before /readyz says ready the service has described a generated cloud once: the first
+    request then finds the network's engine built and the kernels loaded (MVDESC_WARM_UP=false: not)."""
+    from mvdesc import engines, inference
+
+    calls = []
+    real = inference.warm_up
+    monkeypatch.setattr(inference, "warm_up", lambda m, o=None: calls.append(o) or real(m, o))
+    for warm in (True, False):
+        fresh = load_checkpoint(tiny_checkpoint)  # its own engine cache
+        with make_client(fresh, warm_up=warm) as c:
+            assert c.get("/readyz").json() == {"status": "ready"}
+            built = any(key[0] == "openvino" for key in engines._cache.get(fresh.model, {}))
+            assert built == (warm and engines.openvino_available())
+    assert len(calls) == 1 and calls[0].engine == "auto"

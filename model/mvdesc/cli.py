@@ -316,6 +316,9 @@ def evaluate_cmd(
     keypoints: Optional[int] = typer.Option(None, "--keypoints", min=1, help="First N of each keypoint file, or N sampled (default 5000)."),
     rotated: bool = typer.Option(False, "--rotated", help="Rotated variant: every fragment gets its own random rotation."),
     sparse: Optional[float] = typer.Option(None, "--sparse", help="Sparse variant: keep this share (0.5 or 0.25) of the non-keypoints."),
+    downsampled: Optional[float] = typer.Option(None, "--downsampled", help=(
+        "Voxel variant: fragments downsampled on this grid (metres; 0.025 is the input FCGF, Predator and "
+        "GeoTransformer are evaluated on), keypoints drawn from the downsampled clouds.")),
     baseline: list[Baseline] = typer.Option([], "--baseline", help="Also evaluate fpfh and/or lmvcnn on the same keypoints."),
     out: Path = typer.Option(Path("out/eval"), "--out", help="Results, tables, plots and the descriptor cache."),
     ransac_iterations: int = typer.Option(50_000, "--ransac-iterations", min=1, help="Paper: 55000 (tau2=0.05) / 860 (0.2)."),
@@ -338,11 +341,20 @@ def evaluate_cmd(
     from .evaluation.plots import make_plots
     from .evaluation.report import markdown
 
-    if rotated and sparse is not None:
-        _fail("choose one variant: --rotated or --sparse")
+    if sum((rotated, sparse is not None, downsampled is not None)) > 1:
+        _fail("choose one variant: --rotated, --sparse or --downsampled")
     if sparse is not None and not 0 < sparse < 1:
         _fail("--sparse takes a share in (0, 1), e.g. 0.5 or 0.25")
-    variant = Variant("rotated", seed=seed) if rotated else Variant("sparse", keep=sparse, seed=seed) if sparse else Variant()
+    if downsampled is not None and not 0 < downsampled <= 1:
+        _fail("--downsampled takes a voxel size in metres, e.g. 0.025")
+    if rotated:
+        variant = Variant("rotated", seed=seed)
+    elif sparse is not None:
+        variant = Variant("sparse", keep=sparse, seed=seed)
+    elif downsampled is not None:
+        variant = Variant("voxel", voxel=downsampled, seed=seed)
+    else:
+        variant = Variant()
     profile = PROFILES[benchmark.value]
     options = _options(radius=profile.radius, dist_factor=profile.dist_factor, voxel_size=voxel_size,
                        precision=precision.value, device=device.value, engine=engine.value, exact=exact)

@@ -31,7 +31,7 @@ from .network import MVDescModel
 from .ops.sampling import voxel_centroids
 from .render.rasterize import BACKENDS, resolve_backend
 
-__all__ = ["DescribeOptions", "DescribeStats", "DeadlineExceeded", "ViewInput", "describe", "view_input",
+__all__ = ["DescribeOptions", "DescribeStats", "DeadlineExceeded", "ViewInput", "describe", "view_input", "warm_up",
            "resolve_device", "ENGINES", "PRECISIONS"]
 
 DEFAULT_BATCH = 32
@@ -275,3 +275,18 @@ def describe(
         if bar is not None:
             bar.close()
     return out
+
+
+def warm_up(model: MVDescModel | LoadedModel, options: DescribeOptions | None = None) -> float:
+    """Describe two keypoints of a small generated surface, so that what the first real call
+    would pay once is paid now: the compiled rendering kernels load (or compile), the network's
+    engine is built (its export read from the disk cache, :mod:`mvdesc.engines`) and compiled.
+    The service runs it before it reports ready. Returns the seconds it took."""
+    t0 = time.perf_counter()
+    g = np.linspace(-0.5, 0.5, 41, dtype=np.float32)
+    u, v = np.meshgrid(g, g)
+    plane = np.stack([u.ravel(), v.ravel(), np.full(u.size, 1.5, np.float32)], axis=1)
+    bump = np.stack([u.ravel() * 0.3, np.full(u.size, 0.2, np.float32), 1.2 + v.ravel() * 0.3], axis=1)
+    cloud = np.concatenate([plane, bump])
+    describe(cloud, [0, len(plane) // 2], model, options, progress=False)
+    return time.perf_counter() - t0

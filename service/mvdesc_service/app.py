@@ -111,14 +111,19 @@ def create_app(settings: Settings | None = None, model: LoadedModel | None = Non
             import torch
 
             torch.set_num_threads(settings.torch_threads)
-        if model is not None:
-            state.model = model
-        else:
+        loaded = model
+        if loaded is None:
             # MVDESC_CHECKPOINT, else the package's bundled default; NoCheckpoint (no_checkpoint) says how to give one
             path = resolve_checkpoint(settings.checkpoint or None)
             t0 = time.perf_counter()
-            state.model = load_model(path, device=settings.device)
-            log.info("loaded %s from %s in %.1f s", state.model.model_id, path, time.perf_counter() - t0)
+            loaded = load_model(path, device=settings.device)
+            log.info("loaded %s from %s in %.1f s", loaded.model_id, path, time.perf_counter() - t0)
+        if settings.warm_up:  # before the model is published: ready means the first request is fast
+            from mvdesc.inference import DescribeOptions, warm_up
+
+            options = DescribeOptions(device=settings.device, precision=settings.precision, engine=settings.engine)
+            log.info("warmed up in %.1f s", warm_up(loaded, options))
+        state.model = loaded
         state.pool = InferencePool(settings.workers, settings.queue_size, settings.request_timeout_s)
         state.metrics.ready.set(1)
         try:

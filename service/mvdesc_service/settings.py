@@ -33,6 +33,8 @@ class Settings(BaseSettings):
     request_timeout_s: float = Field(600.0, gt=0, description="per-request limit on inference time")
     retry_after_s: int = Field(5, ge=1, description="Retry-After sent with 503")
     torch_threads: int = Field(0, ge=0, description="torch intra-op threads (0: torch's default)")
+    warm_up: bool = Field(True, description="describe a small generated cloud before reporting ready, so the first "
+                                            "request costs what later ones do (kernels, network export)")
 
     # auth: when keys are set, /v1/* needs 'Authorization: Bearer <key>' or 'X-API-Key: <key>'
     api_keys: Annotated[list[str], NoDecode] = Field(default_factory=list)

@@ -123,7 +123,8 @@ def _fragment(describer: Describer, scene: Scene, k: int, cfg: EvalConfig, out: 
     desc = describer.describe(vcloud, vkp, stats)
     timing = {"prepare_s": stats.prepare_s, "render_s": stats.render_s, "network_s": stats.network_s,
               "keypoints": int(len(todo))}
-    res = FragmentResult(todo, vcloud.points[vkp].astype(np.float64), desc.astype(np.float32), rot, timing)
+    # a voxel variant may hold fewer points than keypoints asked for: it describes what it has
+    res = FragmentResult(todo[:len(vkp)], vcloud.points[vkp].astype(np.float64), desc.astype(np.float32), rot, timing)
     meta = {"fragment": str(path), "keypoints_requested": cfg.keypoints, "keypoint_seed": cfg.keypoint_seed,
             "keypoint_source": kp_source,
             "describer": describer.name, "variant": cfg.variant.key, "timing": timing}

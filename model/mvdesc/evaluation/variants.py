@@ -1,5 +1,7 @@
 """Benchmark variants: plain, rotated (every fragment gets its own random rotation about the
-origin, seeded) and sparse (keep the keypoints, keep a share of the other points, seeded).
+origin, seeded), sparse (keep the keypoints, keep a share of the other points, seeded) and
+voxel (the fragment downsampled on a ``voxel`` grid -- 2.5 cm is the input FCGF, Predator and
+GeoTransformer are evaluated on -- with the keypoints drawn from the downsampled cloud, seeded).
 
 ``apply`` returns the changed cloud, the keypoints' indices in it and the 4x4 rotation used,
 so results can be mapped back: a transform estimated between variant clouds ``T'`` corresponds
@@ -15,19 +17,23 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..cloud import PointCloud
+from ..ops.sampling import voxel_means
 
 
 @dataclass(frozen=True)
 class Variant:
-    kind: str = "plain"  # plain | rotated | sparse
+    kind: str = "plain"  # plain | rotated | sparse | voxel
     keep: float = 1.0  # sparse: share of the non-keypoint points kept
     seed: int = 0
+    voxel: float = 0.025  # voxel: the grid (metres)
 
     def __post_init__(self) -> None:
-        if self.kind not in ("plain", "rotated", "sparse"):
+        if self.kind not in ("plain", "rotated", "sparse", "voxel"):
             raise ValueError(f"unknown variant {self.kind!r}")
         if self.kind == "sparse" and not 0 < self.keep < 1:
             raise ValueError("sparse variants keep a share in (0, 1) of the points")
+        if self.kind == "voxel" and not self.voxel > 0:
+            raise ValueError("voxel variants need a voxel size > 0 (metres)")
 
     @property
     def key(self) -> str:
@@ -35,13 +41,17 @@ class Variant:
             return "plain"
         if self.kind == "rotated":
             return f"rotated-s{self.seed}"
+        if self.kind == "voxel":
+            return f"voxel{self.voxel:g}-s{self.seed}"
         return f"sparse{self.keep:g}-s{self.seed}"
 
     @property
     def keypoint_independent(self) -> bool:
-        """Whether the changed cloud is the same whichever keypoints are asked for (plain,
-        rotated); a sparse variant keeps the keypoints themselves, so its cloud depends on them."""
-        return self.kind != "sparse"
+        """Whether the changed cloud and keypoints extend consistently whichever keypoints are
+        asked for (plain, rotated); a sparse variant keeps the keypoints themselves, so its cloud
+        depends on them, and a voxel variant draws its own keypoints, so only the same request
+        reuses a cached run."""
+        return self.kind in ("plain", "rotated")
 
     def _rng(self, scene: str, fragment: int) -> np.random.Generator:
         return np.random.default_rng([self.seed, zlib.crc32(scene.encode()), fragment])
@@ -60,6 +70,13 @@ class Variant:
             pts = (cloud.points.astype(np.float64) @ r.T).astype(np.float32)
             nrm = None if cloud.normals is None else (cloud.normals.astype(np.float64) @ r.T).astype(np.float32)
             return PointCloud(pts, nrm, cloud.normals_source), keypoints, rot
+        if self.kind == "voxel":
+            points, normals = voxel_means(cloud.points, self.voxel, cloud.normals)
+            if normals is not None:
+                normals = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+            count = min(len(keypoints), len(points))
+            vkp = self._rng(scene, fragment).permutation(len(points))[:count]  # any prefix is a random subset
+            return PointCloud(points, normals, cloud.normals_source if normals is not None else None), vkp, rot
         if self.kind == "sparse":
             n = len(cloud)
             is_kp = np.zeros(n, dtype=bool)
