@@ -154,6 +154,21 @@ def test_the_generator_makes_every_room_kind(kind):
         generate_scene(0, "x", "garage")
 
 
+@pytest.mark.parametrize("kind", ["corridor", "bathroom"])
+def test_narrow_rooms_always_build(kind):
+    """Short walls (a corridor's ends, a small bathroom) take no opening that does not fit; they
+    used to fail the draw of its position."""
+    from mvdesc.synth.scenes import _openings
+
+    room = ROOM_KINDS[kind]
+    for seed in range(300):
+        rng = np.random.default_rng(seed)
+        w, d, h = rng.uniform(*room.width), rng.uniform(*room.depth), rng.uniform(*room.height)
+        for o in _openings(rng, w, d, h, room.doors, room.windows):
+            length = w if o.wall % 2 == 0 else d
+            assert 0.25 <= o.s0 < o.s1 <= length - 0.25 + 1e-9
+
+
 def test_clutter_kinds_all_build():
     from mvdesc.synth.scenes import CLUTTER, MeshBuilder
 

@@ -253,13 +253,19 @@ def _openings(rng: np.random.Generator, w: float, d: float, h: float, doors: tup
                     width, z0 = rng.uniform(0.8, 1.0), 0.0
                     z1 = rng.uniform(2.0, min(2.2, h - 0.15))
                 elif kind == "window":
+                    if length - 0.8 < 0.7:  # a short wall (a corridor's end) takes no window: try another
+                        continue
                     width = rng.uniform(0.7, min(2.0, length - 0.8))
                     z0 = rng.uniform(0.75, 1.0)
                     z1 = min(h - 0.2, z0 + rng.uniform(0.9, 1.5))
                 else:
+                    if length - 0.8 < 0.6:
+                        continue
                     width = rng.uniform(0.6, min(1.8, length - 0.8))
                     z0 = float(rng.choice([0.0, rng.uniform(0.4, 1.0)]))
                     z1 = min(h - 0.1, z0 + rng.uniform(1.0, 2.2))
+                if length - width - 0.25 < 0.25:  # no room for it between the corners: try another wall
+                    continue
                 s0 = rng.uniform(0.25, length - width - 0.25)
                 cand = Opening(kind, wall, s0, s0 + width, z0, z1)
                 if all(o.wall != wall or cand.s1 + 0.3 < o.s0 or o.s1 + 0.3 < cand.s0 for o in out):
