@@ -216,11 +216,22 @@ def build_model(cfg: TrainConfig, init: str | Path | None) -> tuple[MVDescModel,
         torch.manual_seed(cfg.seed)
         return MVDescModel(cfg.model), cfg, {}
     loaded = load_model(init)
-    if cfg.model not in (ModelConfig(), loaded.model.cfg):
-        raise InputError("bad_config", "with --init the model settings come from the checkpoint: drop the model.* settings")
+    ck, default = loaded.model.cfg, ModelConfig()
+    if (cfg.model.render, cfg.model.net) not in ((default.render, default.net), (ck.render, ck.net)):
+        raise InputError("bad_config", "with --init the model settings come from the checkpoint: drop the model.render.* "
+                                       "and model.net.* settings (the input scale, model.voxel_size, default_radius "
+                                       "and dist_factor, may be set)")
+    # the input scale: what the config sets, else the checkpoint's (fine-tuning to a new input sampling)
+    scale = {k: getattr(cfg.model if getattr(cfg.model, k) != getattr(default, k) else ck, k)
+             for k in ("default_radius", "dist_factor", "voxel_size")}
+    model_cfg = replace(ck, **scale)
     torch.manual_seed(cfg.seed)
-    return loaded.model.train(), replace(cfg, model=loaded.model.cfg), {"path": str(init), "model": loaded.model_id,
-                                                                       "meta": loaded.meta}
+    model = loaded.model
+    if model_cfg != ck:
+        model = MVDescModel(model_cfg)
+        model.load_state_dict(loaded.model.state_dict())
+    return model.train(), replace(cfg, model=model_cfg), {"path": str(init), "model": loaded.model_id,
+                                                          "meta": loaded.meta}
 
 
 def make_optimizers(model: MVDescModel, cfg: TrainConfig) -> dict[str, torch.optim.Optimizer]:
