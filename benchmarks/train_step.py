@@ -33,7 +33,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).parent))
 from common import print_table, write_json  # noqa: E402
 from mvdesc.checkpoint import load_model  # noqa: E402
-from mvdesc.losses import batch_hard_triplet_loss, viewpoint_range_loss  # noqa: E402
+from mvdesc.losses import descriptor_loss, viewpoint_range_loss  # noqa: E402
 from mvdesc.threedmatch import read_gt_log  # noqa: E402
 from mvdesc.training import load_config  # noqa: E402
 from mvdesc.training import loop as L  # noqa: E402
@@ -86,7 +86,7 @@ def step(model, opts, batch: L.Batch, cfg, device, times: dict, renderer_grad: b
     desc = L.embed(model, views, cfg, device)
     t = mark("network forward", t)
     n = len(img_i)
-    loss = batch_hard_triplet_loss(desc[:n], desc[n:], cfg.margin)
+    loss = descriptor_loss(cfg.loss, desc[:n], desc[n:], cfg.margin, cfg.temperature)
     if renderer_grad:
         loss = loss + cfg.range_weight * viewpoint_range_loss(model.renderer)
     loss.backward()
@@ -114,13 +114,16 @@ def compare(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor], renderer: bo
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--shared", default="../shared")
-    ap.add_argument("--pairs", type=int, default=24)
+    ap.add_argument("--config", default=None, help="a training config (e.g. configs/synth-cpu.toml: its model, loss, "
+                                                   "canonical sampling; default: the published setup)")
+    ap.add_argument("--pairs", type=int, default=None, help="point pairs per step (default: the config's)")
     ap.add_argument("--repeats", type=int, default=2, help="steps timed (the first is reported apart)")
     ap.add_argument("--precision", default="fp32", choices=("fp32", "bf16"))
     ap.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
     ap.add_argument("--crop-radius", type=float, default=0.0)
     ap.add_argument("--checkpoint", default=None, help="start from these weights (default: random init, seed 0)")
     ap.add_argument("--threads", type=int, default=0)
+    ap.add_argument("--compile", action="store_true", help="torch.compile the network (the first step pays the compile)")
     ap.add_argument("--out", default="benchmarks/results/train_step.json")
     args = ap.parse_args()
     frag_dir = Path(args.shared) / "data" / "3dmatch" / "fragments" / "7-scenes-redkitchen"
@@ -129,7 +132,10 @@ def main() -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
     device = torch.device(args.device)
-    cfg = load_config(None, [f"point_pairs={args.pairs}", f"precision=\"{args.precision}\"", f"device=\"{args.device}\""])
+    overrides = [f"precision=\"{args.precision}\"", f"device=\"{args.device}\"", f"compile={str(args.compile).lower()}"]
+    overrides += [f"point_pairs={args.pairs}"] if args.pairs else []
+    cfg = load_config(args.config, overrides)
+    args.pairs = cfg.point_pairs
     t0 = time.perf_counter()
     store = FragmentStore(Path("out") / "bench-cache", cfg.knn, whole_normals=cfg.model.voxel_size == 0)
     fi = store.get("redkitchen", frag_dir / "cloud_bin_0.ply")
@@ -206,7 +212,7 @@ def main() -> None:
         probe = L.Batch(pair, fi, fj, batch.rows)
         m0 = copy.deepcopy(model)
         g_full = step(m0, L.make_optimizers(m0, cfg), probe, cfg, device, {})
-        crop_cfg = load_config(None, [f"point_pairs={args.pairs}", f"precision=\"{args.precision}\"",
+        crop_cfg = load_config(args.config, [f"point_pairs={args.pairs}", f"precision=\"{args.precision}\"",
                                       f"crop_radius={args.crop_radius}"])
         m1 = copy.deepcopy(model)
         crop_times: dict = {}
