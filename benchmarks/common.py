@@ -20,18 +20,14 @@ def _cpu_model() -> str:
 def machine() -> dict:
     """The machine a result was measured on: CPU model and the features that decide the network's
     speed (a CPU without AMX/AVX-512 bf16 runs bf16 emulated), load average, versions."""
-    import torch
-
+    from mvdesc.devices import host_info
     from mvdesc.engines import cpu_features
 
     return {
-        "platform": platform.platform(),
+        **host_info(),
         "cpu": _cpu_model(),
         "cpu_features": cpu_features(),
         "load_average": [round(v, 2) for v in os.getloadavg()] if hasattr(os, "getloadavg") else None,
-        "cpus": os.cpu_count(),
-        "torch_threads": torch.get_num_threads(),
-        "torch": torch.__version__,
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
 

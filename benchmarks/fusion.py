@@ -19,8 +19,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from common import print_table, write_json  # noqa: E402
-from mvdesc.cloud import read_cloud  # noqa: E402
-from mvdesc.fusion import FusionParams, _fuse_torch, fuse_fragment, load_fragment_frames, plan_fragments, read_intrinsics  # noqa: E402
+from mvdesc.fusion import FusionParams, fuse_fragment, load_fragment_frames  # noqa: E402
+from mvdesc.fusion.kernels import fuse_torch  # noqa: E402
+from mvdesc.io import read_cloud  # noqa: E402
+from mvdesc.io.rgbd import plan_fragments, read_intrinsics  # noqa: E402
 
 
 def main() -> None:
@@ -53,7 +55,7 @@ def main() -> None:
             zs = np.linspace(0, nz - 1, args.check_slices).round().astype(int)
             c2b = np.ascontiguousarray(cam2base[:, :3, :4].reshape(len(depths), 12), dtype=np.float32)
             intr = np.array([k_mat[0, 0], k_mat[1, 1], k_mat[0, 2], k_mat[1, 2]], np.float32)
-            ref = _fuse_torch(np.stack(depths), c2b, intr, params, "cpu", z_slices=zs)[zs]
+            ref = fuse_torch(np.stack(depths), c2b, intr, params, "cpu", z_slices=zs)[zs]
             idx = np.rint((pts - np.asarray(params.origin, np.float32)) / np.float32(params.voxel_size)).astype(int)
             ours = np.zeros((nz, ny, nx), np.uint8)
             ours[idx[:, 2], idx[:, 1], idx[:, 0]] = 1

@@ -27,7 +27,10 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import print_table, write_json  # noqa: E402
 from mvdesc import engines  # noqa: E402
 from mvdesc.checkpoint import load_model  # noqa: E402
-from mvdesc.cloud import PointCloud, keypoint_normals, read_cloud, read_keypoints, unique_keypoints  # noqa: E402
+from mvdesc.io import read_cloud, read_keypoints  # noqa: E402
+from mvdesc.ops.keypoints import unique_keypoints  # noqa: E402
+from mvdesc.ops.normals import keypoint_normals  # noqa: E402
+from mvdesc.pointcloud import PointCloud  # noqa: E402
 
 
 def view_stacks(net, pc: PointCloud, kp: np.ndarray) -> torch.Tensor:

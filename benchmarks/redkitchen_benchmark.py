@@ -34,10 +34,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from common import print_table, write_json  # noqa: E402
-from mvdesc.cloud import read_cloud  # noqa: E402
-from mvdesc.evaluation import PROFILES, EvalConfig, FPFHDescriber, MVDescDescriber, NoEvaluablePairs, Variant, evaluate, lmvcnn_describer  # noqa: E402  # noqa: E402
+from mvdesc.evaluation import PROFILES, EvalConfig, FPFHDescriber, MVDescDescriber, NoEvaluablePairs, Variant, evaluate, lmvcnn_describer  # noqa: E402
 from mvdesc.fusion import FusionParams, fuse_scene  # noqa: E402
 from mvdesc.inference import DescribeOptions  # noqa: E402
+from mvdesc.io import read_cloud  # noqa: E402
+from mvdesc.io.atomic import save_npy  # noqa: E402
+from mvdesc.threedmatch import parse_fragments  # noqa: E402
 
 SCENE = "7-scenes-redkitchen"
 KEYPOINTS_PER_FRAGMENT = 5000  # the benchmark convention; smaller counts use prefixes
@@ -47,14 +49,6 @@ PAPER_KITCHEN = {
     "mvdesc": {"fmr_0.05": 0.994, "fmr_0.2": 0.895, "correct": 380.0},
     "fpfh": {"fmr_0.05": 0.502, "fmr_0.2": 0.087, "correct": 104.0},
 }
-
-
-def fragment_list(text: str) -> list[int]:
-    out: list[int] = []
-    for part in text.split(","):
-        a, _, b = part.strip().partition("-")
-        out += list(range(int(a), int(b) + 1)) if b else [int(a)]
-    return sorted(set(out))
 
 
 def ensure_keypoints(scene_dir: Path, fragments: list[int], seed: int) -> dict[int, str]:
@@ -71,9 +65,7 @@ def ensure_keypoints(scene_dir: Path, fragments: list[int], seed: int) -> dict[i
                 status[k] = "kept"
                 continue
         kp = np.random.default_rng([seed, k]).choice(n, size=want, replace=False).astype(np.int64)
-        tmp = path.with_name(f".{path.name}.tmp.npy")
-        np.save(tmp, kp)
-        tmp.replace(path)
+        save_npy(path, kp)
         status[k] = "written"
     return status
 
@@ -200,7 +192,7 @@ def main() -> None:
     out = Path(args.out)
     fused_root = Path(args.fused) if args.fused else out / "fragments"
     scene_dir = fused_root / SCENE
-    fragments = fragment_list(args.fragments)
+    fragments = sorted(set(parse_fragments(args.fragments)))
     sizes = sorted({int(n) for n in args.sample_sizes.split(",") if n.strip() and int(n) <= args.keypoints})
 
     # 1. fusion (resumable: fragments already fused with these settings are skipped)

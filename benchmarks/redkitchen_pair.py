@@ -18,8 +18,10 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import print_table, write_json  # noqa: E402
 from mvdesc.baselines import fpfh  # noqa: E402
 from mvdesc.checkpoint import load_model  # noqa: E402
-from mvdesc.cloud import read_cloud, read_keypoints, unique_keypoints, with_normals  # noqa: E402
 from mvdesc.inference import DescribeStats, describe  # noqa: E402
+from mvdesc.io import read_cloud, read_keypoints  # noqa: E402
+from mvdesc.ops.keypoints import unique_keypoints  # noqa: E402
+from mvdesc.ops.normals import with_normals  # noqa: E402
 from mvdesc.registration import (  # noqa: E402
     RansacOptions,
     mutual_matches,

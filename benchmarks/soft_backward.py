@@ -35,7 +35,8 @@ import torch
 sys.path.insert(0, str(Path(__file__).parent))
 from common import print_table, write_json  # noqa: E402
 from mvdesc.checkpoint import load_model  # noqa: E402
-from mvdesc.cloud import read_cloud, read_keypoints, with_normals  # noqa: E402
+from mvdesc.io import read_cloud, read_keypoints  # noqa: E402
+from mvdesc.ops.normals import with_normals  # noqa: E402
 from mvdesc.render.rasterize import render_numba  # noqa: E402
 from mvdesc.render.soft import soft_vjp  # noqa: E402
 from mvdesc.render.soft_kernel import soft_vjp_numba  # noqa: E402

@@ -37,17 +37,12 @@ from common import machine, print_table, write_json  # noqa: E402
 from mvdesc import engines  # noqa: E402
 from mvdesc.baselines import fpfh  # noqa: E402
 from mvdesc.checkpoint import load_model  # noqa: E402
-from mvdesc.cloud import (  # noqa: E402
-    PointCloud,
-    estimate_normals,
-    keypoint_normals,
-    point_radii,
-    read_cloud,
-    read_keypoints,
-    unique_keypoints,
-    with_normals,
-)
 from mvdesc.inference import DescribeStats, describe  # noqa: E402
+from mvdesc.io import read_cloud, read_keypoints  # noqa: E402
+from mvdesc.ops.keypoints import unique_keypoints  # noqa: E402
+from mvdesc.ops.normals import estimate_normals, keypoint_normals, with_normals  # noqa: E402
+from mvdesc.ops.radii import point_radii  # noqa: E402
+from mvdesc.pointcloud import PointCloud  # noqa: E402
 from mvdesc.render.culling import build_index, render_culled  # noqa: E402
 from mvdesc.render.rasterize import render_numba  # noqa: E402
 

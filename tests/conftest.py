@@ -70,7 +70,7 @@ def redkitchen_counterparts(count: int, max_dist: float = 0.01):
     ``p_0 = T p_1``."""
     from scipy.spatial import cKDTree
 
-    from mvdesc.cloud import read_cloud, read_keypoints
+    from mvdesc.io import read_cloud, read_keypoints
     from mvdesc.threedmatch import read_gt_log
 
     need(FRAGMENTS / "cloud_bin_0.ply", FRAGMENTS / "cloud_bin_1.ply", FRAGMENTS / "gt.log")

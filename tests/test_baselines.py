@@ -8,7 +8,9 @@ import pytest
 
 from conftest import synthetic_scene
 from mvdesc.baselines import fpfh, fpfh_at, support_surface
-from mvdesc.cloud import PointCloud, as_cloud, with_normals
+from mvdesc.io import as_cloud
+from mvdesc.ops.normals import with_normals
+from mvdesc.pointcloud import PointCloud
 
 
 @pytest.fixture(scope="module")

@@ -191,8 +191,9 @@ def test_default_checkpoint_present_is_the_default_everywhere(bundled, tiny_chec
 
 
 def test_bundled_default_is_package_data():
-    import tomllib
     from pathlib import Path
+
+    import tomllib
 
     from mvdesc.checkpoint import DEFAULT_CHECKPOINT
 
@@ -204,7 +205,7 @@ def test_bundled_default_is_package_data():
 
 
 def test_cuda_on_a_cpu_machine_is_device_unavailable(tiny_checkpoint):
-    from mvdesc.cloud import InputError
+    from mvdesc.errors import InputError
 
     if torch.cuda.is_available():
         pytest.skip("this machine has CUDA")

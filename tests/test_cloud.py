@@ -8,21 +8,11 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from mvdesc.cloud import (
-    InputError,
-    as_cloud,
-    check_keypoints,
-    estimate_normals,
-    point_radii,
-    read_cloud,
-    read_cloud_bytes,
-    read_keypoints,
-    sample_keypoints,
-    sample_warning,
-    scale_warning,
-    unique_keypoints,
-    with_normals,
-)
+from mvdesc.errors import InputError
+from mvdesc.io import as_cloud, read_cloud, read_cloud_bytes, read_keypoints
+from mvdesc.ops.keypoints import check_keypoints, sample_keypoints, sample_warning, unique_keypoints
+from mvdesc.ops.normals import estimate_normals, with_normals
+from mvdesc.ops.radii import point_radii, scale_warning
 from plyfiles import header, malformed_corpus
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from conftest import FRAGMENTS, need
 
+from conftest import FRAGMENTS, need
 from mvdesc.config import RenderConfig
 from mvdesc.render import MultiViewRenderer
 from mvdesc.render.cameras import perspective_matrix
@@ -58,7 +58,7 @@ def test_random_clouds_bit_identical(seed, cell_size):
 def test_scene_with_occlusion_bit_identical(scene):
     """A room-like scene seen from its own points: near surfaces hide far ones (the
     cell-level z test skips cells), and the images are still identical."""
-    from mvdesc.cloud import estimate_normals
+    from mvdesc.ops.normals import estimate_normals
 
     pts = scene.astype(np.float32)
     nrm = estimate_normals(pts)
@@ -129,7 +129,8 @@ def test_empty_and_invisible_clouds():
 @pytest.mark.shared
 def test_real_fragment_bit_identical():
     need(FRAGMENTS / "cloud_bin_0.ply")
-    from mvdesc.cloud import keypoint_normals, read_cloud, read_keypoints
+    from mvdesc.io import read_cloud, read_keypoints
+    from mvdesc.ops.normals import keypoint_normals
 
     cloud = read_cloud(FRAGMENTS / "cloud_bin_0.ply")
     kp = read_keypoints(FRAGMENTS / "cloud_bin_0.keypoints.txt")[:6]

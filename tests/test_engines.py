@@ -10,7 +10,7 @@ import torch
 
 from mvdesc import engines
 from mvdesc.checkpoint import load_checkpoint
-from mvdesc.cloud import InputError
+from mvdesc.errors import InputError
 from mvdesc.inference import DescribeStats, describe
 from test_inference import cloud, model  # noqa: F401  (the same module-scoped fixtures)
 

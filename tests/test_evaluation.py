@@ -137,7 +137,7 @@ def test_rotated_variant_keeps_metrics_for_a_rotation_invariant_descriptor(tmp_p
 
 
 def test_sparse_variant_keeps_keypoints(tmp_path):
-    from mvdesc.cloud import PointCloud
+    from mvdesc.pointcloud import PointCloud
 
     pts = np.random.default_rng(0).normal(size=(1000, 3)).astype(np.float32)
     kp = np.array([5, 17, 900])
@@ -328,3 +328,30 @@ def test_official_ground_truth_files_parse():
         counts[name] = total
     assert counts["3DMatch"] == 1623  # the benchmark's pair count
     assert counts["3DLoMatch"] > 1000
+
+
+def test_eval_cli_model_choice(tmp_path, tiny_checkpoint, monkeypatch):
+    """Without --checkpoint, eval evaluates $MVDESC_CHECKPOINT (else the bundled default) beside
+    any --baseline and says which model; --no-model asks for the baselines alone."""
+    from mvdesc import checkpoint as C
+
+    make_benchmark(tmp_path / "data", n_fragments=2)
+    args = ["eval", str(tmp_path / "data"), "--keypoints", "8", "--baseline", "fpfh", "--no-plots"]
+    runner = CliRunner()
+    res = runner.invoke(app, args + ["--out", str(tmp_path / "a")], env={"MVDESC_CHECKPOINT": str(tiny_checkpoint)})
+    assert res.exit_code == 0, res.output
+    methods = json.loads((tmp_path / "a" / "results.json").read_text())["methods"]
+    model = next(m for m in methods if m.startswith("mvdesc ("))
+    assert set(methods) == {model, "FPFH (Open3D)"}
+    assert f"model: {model[len('mvdesc ('):-1]} ({tiny_checkpoint})" in res.output
+    res = runner.invoke(app, args + ["--no-model", "--out", str(tmp_path / "b")], env={"MVDESC_CHECKPOINT": str(tiny_checkpoint)})
+    assert res.exit_code == 0, res.output
+    assert set(json.loads((tmp_path / "b" / "results.json").read_text())["methods"]) == {"FPFH (Open3D)"}
+    assert "model: none (--no-model)" in res.output
+    res = runner.invoke(app, args[:2] + ["--no-model"])
+    assert res.exit_code == 2 and "--no-model needs --baseline" in res.output
+    res = runner.invoke(app, args + ["--no-model", "--checkpoint", str(tiny_checkpoint)])
+    assert res.exit_code == 2 and "not both" in res.output
+    monkeypatch.setattr(C, "DEFAULT_CHECKPOINT", tmp_path / "no-bundled-default.safetensors")
+    res = runner.invoke(app, args + ["--out", str(tmp_path / "c")], env={"MVDESC_CHECKPOINT": ""})
+    assert res.exit_code == 2 and "no_checkpoint" in res.output  # never a silent baseline-only run

@@ -14,8 +14,13 @@ from typer.testing import CliRunner
 
 from conftest import FRAGMENTS, SHARED, need
 from mvdesc.cli import app
-from mvdesc.cloud import InputError, read_cloud
-from mvdesc.fusion import FusionParams, _fuse_torch, fuse_fragment, plan_fragments, read_info, relative_poses, voxel_centres
+from mvdesc.errors import InputError
+from mvdesc.fusion import FusionParams, fuse_fragment, voxel_centres
+from mvdesc.fusion.kernels import fuse_torch
+from mvdesc.io import read_cloud
+from mvdesc.io.rgbd import plan_fragments
+from mvdesc.ops.poses import relative_poses
+from mvdesc.threedmatch import read_info
 
 runner = CliRunner()
 RGBD = SHARED / "data" / "3dmatch" / "rgbd" / "7-scenes-redkitchen"
@@ -111,7 +116,7 @@ def torch_points(depths, cam2base: np.ndarray, params: FusionParams) -> np.ndarr
     """The torch kernel (no frustum culling) on the CPU, in ``fuse_fragment``'s output form."""
     c2b = np.ascontiguousarray(cam2base[:, :3, :4].reshape(len(depths), 12), dtype=np.float32)
     intr = np.array([K[0, 0], K[1, 1], K[0, 2], K[1, 2]], np.float32)
-    return voxel_centres(_fuse_torch(np.stack(depths), c2b, intr, params, "cpu", slab_voxels=20_000), params)
+    return voxel_centres(fuse_torch(np.stack(depths), c2b, intr, params, "cpu", slab_voxels=20_000), params)
 
 
 def test_cpu_kernel_matches_the_torch_kernel(analytic):

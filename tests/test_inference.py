@@ -7,8 +7,10 @@ import pytest
 import torch
 
 from mvdesc.checkpoint import load_checkpoint
-from mvdesc.cloud import InputError, PointCloud, estimate_normals
+from mvdesc.errors import InputError
 from mvdesc.inference import DescribeStats, describe
+from mvdesc.ops.normals import estimate_normals
+from mvdesc.pointcloud import PointCloud
 
 
 @pytest.fixture(scope="module")

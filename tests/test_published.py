@@ -9,8 +9,11 @@ import pytest
 import torch
 
 from conftest import FRAGMENTS, GOLDEN, need, redkitchen_counterparts
-from mvdesc.cloud import PointCloud, read_cloud, read_keypoints, unique_keypoints, with_normals
 from mvdesc.inference import describe
+from mvdesc.io import read_cloud, read_keypoints
+from mvdesc.ops.keypoints import unique_keypoints
+from mvdesc.ops.normals import with_normals
+from mvdesc.pointcloud import PointCloud
 from mvdesc.registration import RansacOptions, mutual_matches, register, residuals, rotation_error_deg, translation_error
 from mvdesc.threedmatch import read_gt_log
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from mvdesc.cloud import InputError
+from mvdesc.errors import InputError
 from mvdesc.registration import (
     IcpOptions,
     RansacOptions,

@@ -10,10 +10,12 @@ import pytest
 import torch
 
 from mvdesc.checkpoint import LoadedModel, load_checkpoint
-from mvdesc.cloud import InputError, PointCloud, estimate_normals
+from mvdesc.errors import InputError
 from mvdesc.inference import DescribeOptions, DescribeStats, describe, view_input
 from mvdesc.network import MVDescModel
+from mvdesc.ops.normals import estimate_normals
 from mvdesc.ops.sampling import voxel_centroids, voxel_centroids_reference
+from mvdesc.pointcloud import PointCloud
 
 
 @pytest.fixture(scope="module")

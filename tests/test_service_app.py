@@ -11,8 +11,8 @@ import pytest
 from fastapi.testclient import TestClient
 
 from mvdesc.checkpoint import load_checkpoint
-from mvdesc.cloud import estimate_normals
 from mvdesc.inference import describe
+from mvdesc.ops.normals import estimate_normals
 from mvdesc_service import Settings, create_app
 from mvdesc_service.app import get_model
 from mvdesc_service.errors import STATUS, ApiError

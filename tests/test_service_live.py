@@ -12,8 +12,10 @@ import pytest
 
 from conftest import FRAGMENTS, WEIGHTS, need, redkitchen_counterparts
 from mvdesc.checkpoint import load_checkpoint, load_model
-from mvdesc.cloud import read_cloud, read_keypoints, unique_keypoints, with_normals
 from mvdesc.inference import describe
+from mvdesc.io import read_cloud, read_keypoints
+from mvdesc.ops.keypoints import unique_keypoints
+from mvdesc.ops.normals import with_normals
 from mvdesc.registration import rotation_error_deg, translation_error
 from mvdesc.threedmatch import read_gt_log
 from mvdesc_client import AsyncClient, Client, InvalidInput, Overloaded

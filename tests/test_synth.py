@@ -11,14 +11,14 @@ import open3d as o3d
 import pytest
 from scipy.spatial import cKDTree
 
-from mvdesc.evaluation.layout import find_scenes
-from mvdesc.fusion import FusionParams, fuse_fragment, read_info, relative_poses
-from mvdesc.synth import DepthCamera, SynthConfig, generate, generate_scene, hand_held, render_depth
+from mvdesc.fusion import FusionParams, fuse_fragment
+from mvdesc.ops.poses import relative_poses
+from mvdesc.synth import DepthCamera, SynthConfig, generate, generate_room, hand_held, render_depth
 from mvdesc.synth.fragments import fuse_tight
 from mvdesc.synth.scenes import FURNITURE, ROOM_KINDS
 from mvdesc.synth.sensor import projector_shadow
 from mvdesc.synth.trajectories import FPS
-from mvdesc.threedmatch import read_gt_log, read_gt_overlap
+from mvdesc.threedmatch import find_scenes, read_gt_log, read_gt_overlap, read_info
 
 SMALL = DepthCamera().scaled(0.25)  # 160 x 120, fx = fy = 146.25
 COARSE = FusionParams(voxel_size=0.02, truncation=0.1, grid=(150, 150, 150))
@@ -115,12 +115,12 @@ def test_projector_shadow_left_of_a_foreground_box():
 # --- scenes and trajectories ----------------------------------------------------------------------
 
 def test_scenes_are_deterministic_and_varied():
-    a = generate_scene(np.random.SeedSequence([5, 0]))
-    b = generate_scene(np.random.SeedSequence([5, 0]))
+    a = generate_room(np.random.SeedSequence([5, 0]))
+    b = generate_room(np.random.SeedSequence([5, 0]))
     assert np.array_equal(np.asarray(a.mesh.vertices), np.asarray(b.mesh.vertices))
     furniture, clutter = set(), 0
     for i in range(8):
-        s = generate_scene(np.random.SeedSequence([5, i]))
+        s = generate_room(np.random.SeedSequence([5, i]))
         room = ROOM_KINDS[s.kind]
         w, d, h = s.size
         assert room.width[0] <= w <= room.width[1] and room.depth[0] <= d <= room.depth[1]
@@ -140,7 +140,7 @@ def test_the_generator_makes_every_room_kind(kind):
     a scan path through it; synth takes the kinds in turn, so a run of 8 scenes has them all."""
     counts: dict[str, int] = {}
     for seed in range(3):
-        s = generate_scene(np.random.SeedSequence([11, seed]), kind, kind)
+        s = generate_room(np.random.SeedSequence([11, seed]), kind, kind)
         assert s.kind == kind and len(s.mesh.triangles) > 1000
         for k, v in s.counts.items():
             counts[k] = counts.get(k, 0) + v
@@ -151,7 +151,7 @@ def test_the_generator_makes_every_room_kind(kind):
     assert counts["clutter"] + counts["floor_items"] > 0
     assert [SynthConfig().kind_of(i) for i in range(8)] == sorted(ROOM_KINDS)
     with pytest.raises(ValueError):
-        generate_scene(0, "x", "garage")
+        generate_room(0, "x", "garage")
 
 
 def test_clutter_kinds_all_build():
@@ -166,14 +166,14 @@ def test_clutter_kinds_all_build():
 
 
 def test_trajectories_smooth_inside_and_deterministic():
-    scene = generate_scene(np.random.SeedSequence([1, 2]))
-    poses = hand_held(scene, 300, np.random.default_rng(4))
-    again = hand_held(scene, 300, np.random.default_rng(4))
+    room = generate_room(np.random.SeedSequence([1, 2]))
+    poses = hand_held(room, 300, np.random.default_rng(4))
+    again = hand_held(room, 300, np.random.default_rng(4))
     assert np.array_equal(poses, again)
     rot = poses[:, :3, :3]
     assert np.allclose(rot @ rot.transpose(0, 2, 1), np.eye(3), atol=1e-9)
     pos = poses[:, :3, 3]
-    assert scene.is_free(pos[:, :2], 0.17).all()
+    assert room.is_free(pos[:, :2], 0.17).all()
     assert (pos[:, 2] >= 1.05).all() and (pos[:, 2] <= 1.85).all()
     vel = np.diff(pos, axis=0) * FPS
     acc = np.diff(vel, axis=0) * FPS
@@ -188,9 +188,9 @@ def test_trajectories_smooth_inside_and_deterministic():
 # --- fusion -----------------------------------------------------------------------------------------
 
 def test_tight_bounds_give_the_full_grid_cloud():
-    scene = generate_scene(np.random.SeedSequence([2, 0]))
-    rs = scene.raycasting_scene()
-    poses = hand_held(scene, 8, np.random.default_rng(0))
+    room = generate_room(np.random.SeedSequence([2, 0]))
+    rs = room.raycasting_scene()
+    poses = hand_held(room, 8, np.random.default_rng(0))
     depths = np.stack([render_depth(rs, p, SMALL, np.random.default_rng(i)) for i, p in enumerate(poses)])
     cam2base = relative_poses(poses, 0)
     full = fuse_fragment(depths, cam2base, SMALL.intrinsics, COARSE)

@@ -18,11 +18,17 @@ from typer.testing import CliRunner
 
 from mvdesc.checkpoint import load_checkpoint, save_checkpoint
 from mvdesc.cli import app
-from mvdesc.cloud import InputError, read_cloud
+from mvdesc.errors import InputError
+from mvdesc.io import read_cloud
+from mvdesc.threedmatch import discover_scenes
 from mvdesc.training import TrainConfig, load_config, train
 from mvdesc.training import loop as L
 from mvdesc.training.pairs import (
-    FragmentStore, discover_scenes, load_training_data, pair_overlap, sample_point_pairs, transform_points,
+    FragmentStore,
+    load_training_data,
+    pair_overlap,
+    sample_point_pairs,
+    transform_points,
 )
 
 ROOT = Path(__file__).resolve().parents[1]

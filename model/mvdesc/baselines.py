@@ -35,7 +35,8 @@ import os
 import numba as nb
 import numpy as np
 
-from .cloud import PointCloud, check_keypoints
+from .ops.keypoints import check_keypoints
+from .pointcloud import PointCloud
 
 if "NUMBA_THREADING_LAYER" not in os.environ:  # as mvdesc.render.rasterize: OpenMP first
     nb.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
@@ -187,7 +188,7 @@ def fpfh(cloud: PointCloud, keypoints, voxel: float = 0.025, radius: float = 0.1
     """(K, 33) float32 FPFH descriptors of ``keypoints`` (rows in keypoint order) against the
     cloud downsampled on a ``voxel`` grid; each row depends on its keypoint alone (module doc)."""
     if cloud.normals is None:
-        raise ValueError("fpfh needs a cloud with normals (see mvdesc.cloud.with_normals)")
+        raise ValueError("fpfh needs a cloud with normals (see mvdesc.ops.normals.with_normals)")
     kp = check_keypoints(keypoints, len(cloud))
     s_pts, s_nrm = support_surface(cloud, voxel)
     q_nrm = cloud.normals[kp].astype(np.float64)

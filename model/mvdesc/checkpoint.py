@@ -23,7 +23,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,9 +32,10 @@ import torch
 from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 
-from . import __version__
+from . import CHECKPOINT_ENV, __version__
 from .config import ModelConfig
 from .devices import resolve_device
+from .io.atomic import atomic_write
 from .network import MVDescModel
 
 FORMAT = "mvdesc-checkpoint"
@@ -43,7 +43,6 @@ FORMAT_VERSION = 1
 PUBLISHED_PARTS = ("renderer", "cnn", "pool", "embed")
 # published part -> (our submodule prefix)
 PUBLISHED_PREFIX = {"renderer": "renderer.", "cnn": "cnn.", "pool": "fusion.", "embed": "embed."}
-CHECKPOINT_ENV = "MVDESC_CHECKPOINT"
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "weights" / "default.safetensors"
 FILE_MODE = 0o644
 
@@ -125,15 +124,8 @@ def save_checkpoint(model: MVDescModel, path: str | Path, meta: dict[str, Any] |
     }
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        save_file(state, tmp, metadata=header)
-        os.chmod(tmp, FILE_MODE)  # mkstemp makes 0600; a service user must be able to read it
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    # a service running as another user must be able to read it, whatever the umask
+    atomic_write(path, lambda tmp: save_file(state, str(tmp), metadata=header), mode=FILE_MODE)
     return digest
 
 

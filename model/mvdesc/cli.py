@@ -6,7 +6,6 @@ Results go to stdout (JSON) or files; progress and messages go to stderr.
 from __future__ import annotations
 
 import json
-import os
 import sys
 import time
 from enum import Enum
@@ -15,12 +14,12 @@ from typing import Optional
 
 import typer
 
+from . import CHECKPOINT_ENV
+
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Learned multi-view descriptors for 3D point clouds.")
 
-CHECKPOINT_ENV = "MVDESC_CHECKPOINT"
 CHECKPOINT_HELP = (f"Checkpoint: an mvdesc .safetensors file or the published weights folder "
                    f"(default ${CHECKPOINT_ENV}, else the bundled default checkpoint when the package has one).")
-EXIT_BAD_INPUT = 2
 EXIT_REGISTRATION_FAILED = 3
 
 
@@ -62,7 +61,7 @@ def _load(checkpoint: Optional[Path], device: str):
     """Load the model (--checkpoint, else $MVDESC_CHECKPOINT, else the bundled default) onto
     ``device``; every failure is one ``error: <code>: <message>`` line and exit 2."""
     from .checkpoint import CheckpointError, load_model
-    from .cloud import InputError
+    from .errors import InputError
 
     try:
         return load_model(checkpoint, device=device)
@@ -74,7 +73,7 @@ def _load(checkpoint: Optional[Path], device: str):
 
 def _options(**kwargs):
     """A checked :class:`~mvdesc.inference.DescribeOptions`; a bad value is one error line and exit 2."""
-    from .cloud import InputError
+    from .errors import InputError
     from .inference import DescribeOptions
 
     try:
@@ -127,7 +126,9 @@ def describe(
     --num-keypoints N, default 1000)."""
     import numpy as np
 
-    from .cloud import InputError, read_cloud, read_keypoints, scale_warning
+    from .errors import InputError
+    from .io import read_cloud, read_keypoints
+    from .ops.radii import scale_warning
 
     if keypoints is not None and num_keypoints is not None:
         _fail("give --keypoints or --num-keypoints, not both")
@@ -194,7 +195,8 @@ def register(
 
     Exit code 3 when no registration was found (too few matches, no RANSAC consensus): one
     line on stderr says why, and the JSON (with "success": false) is still written."""
-    from .cloud import InputError, read_cloud, read_keypoints
+    from .errors import InputError
+    from .io import read_cloud, read_keypoints
 
     try:  # the inputs are checked before torch and the model load: a bad file fails fast
         clouds = read_cloud(source), read_cloud(target)
@@ -309,7 +311,8 @@ class Baseline(str, Enum):
 @app.command("eval")
 def evaluate_cmd(
     root: Path = typer.Argument(..., help="Folder of scenes (or one scene) with cloud_bin_<k>.ply and gt.log."),
-    checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", help="Model to evaluate (default $MVDESC_CHECKPOINT)."),
+    checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", help=CHECKPOINT_HELP),
+    no_model: bool = typer.Option(False, "--no-model", help="Evaluate only the --baseline methods, not a checkpoint of ours."),
     benchmark: Benchmark = typer.Option(Benchmark.custom, "--benchmark", help="Sets radius / distance factor (ETH: 0.1 m, x3)."),
     keypoints: Optional[int] = typer.Option(None, "--keypoints", min=1, help="First N of each keypoint file, or N sampled (default 5000)."),
     rotated: bool = typer.Option(False, "--rotated", help="Rotated variant: every fragment gets its own random rotation."),
@@ -331,8 +334,12 @@ def evaluate_cmd(
     cache_dir: Optional[Path] = typer.Option(None, "--cache-dir", help="Descriptor cache root (default --out); share it between benchmarks."),
     jobs: int = typer.Option(1, "--jobs", min=1, help="Worker processes for matching and RANSAC (results do not depend on it)."),
 ) -> None:
-    """Evaluate descriptors on the 3DMatch protocol: FMR, inlier ratio, registration recall, timing."""
-    from .evaluation import PROFILES, EvalConfig, FPFHDescriber, MVDescDescriber, Variant, evaluate, lmvcnn_describer
+    """Evaluate descriptors on the 3DMatch protocol: FMR, inlier ratio, registration recall, timing.
+
+    The model evaluated is --checkpoint, else $MVDESC_CHECKPOINT, else the bundled default, beside
+    any --baseline; --no-model evaluates the baselines alone."""
+    from .evaluation import PROFILES, EvalConfig, Variant, evaluate
+    from .evaluation.methods import make_describers, needs_model
     from .evaluation.plots import make_plots
     from .evaluation.report import markdown
 
@@ -344,20 +351,18 @@ def evaluate_cmd(
     profile = PROFILES[benchmark.value]
     options = _options(radius=profile.radius, dist_factor=profile.dist_factor, voxel_size=voxel_size,
                        precision=precision.value, device=device.value, engine=engine.value, exact=exact)
-    describers = []
-    lm = None
-    from .checkpoint import default_checkpoint
-
-    if (checkpoint is not None or os.environ.get(CHECKPOINT_ENV) or Baseline.lmvcnn in baseline
-            or (not baseline and default_checkpoint() is not None)):
-        lm = _load(checkpoint, device.value)
-        describers.append(MVDescDescriber(lm, options))
-    if Baseline.lmvcnn in baseline:
-        describers.append(lmvcnn_describer(lm, options))
-    if Baseline.fpfh in baseline:
-        describers.append(FPFHDescriber(voxel=profile.fpfh_voxel, radius=profile.fpfh_radius))
-    if not describers:
-        _fail("nothing to evaluate: give --checkpoint and/or --baseline fpfh")
+    baselines = [b.value for b in baseline]
+    if no_model and checkpoint is not None:
+        _fail("give --checkpoint or --no-model, not both")
+    if no_model and not baselines:
+        _fail("nothing to evaluate: --no-model needs --baseline fpfh and/or --baseline lmvcnn")
+    lm = _load(checkpoint, device.value) if needs_model(baselines, with_model=not no_model) else None
+    describers = make_describers(lm, baselines, options, profile, with_model=not no_model)
+    if no_model:
+        typer.echo("model: none (--no-model)" + (f"; the LMVCNN rule uses the CNN of {lm.model_id} ({lm.path})" if lm else ""),
+                   err=True)
+    else:
+        typer.echo(f"model: {lm.model_id} ({lm.path})", err=True)
     cfg = EvalConfig(benchmark=benchmark.value, keypoints=keypoints, variant=variant, ransac_iterations=ransac_iterations,
                      ransac_seed=seed, keypoint_seed=seed, gt_root=str(gt_root) if gt_root else None,
                      scenes=scenes.split(",") if scenes else None,
@@ -389,21 +394,13 @@ def train_cmd(
 ) -> None:
     """Train (or fine-tune) a model; interrupting it (Ctrl-C, SIGTERM) saves a resumable state."""
     from .checkpoint import CheckpointError
-    from .cloud import InputError
-    from .training import config as C
-    from .training.loop import STATE_FILE, train
-    from .training.state import read_train_state
+    from .errors import InputError
+    from .training.loop import run_config, train
 
+    if resume and init is not None:
+        _fail("--resume continues the saved run: drop --init")
     try:
-        base = None
-        if resume:
-            if init is not None:
-                _fail("--resume continues the saved run: drop --init")
-            saved, _ = read_train_state(out / STATE_FILE)
-            base = saved["config"]
-        cfg = C.load_config(config, overrides or [], base=base)
-        if base is not None and cfg.model.to_dict() != C.TrainConfig.from_dict(base).model.to_dict():
-            _fail("bad_config: the model settings of a resumed run cannot change")
+        cfg = run_config(out, config, overrides or [], resume=resume)
         summary = train(data, out, cfg, init=init, resume=resume)
     except InputError as exc:
         _fail(f"{exc.code}: {exc.message}")
@@ -443,24 +440,18 @@ def synth(
         "kitchen, lab, living_room, office, store_room).")),
 ) -> None:
     """Simulated scans: generated rooms scanned by a simulated Kinect, fused like `mvdesc fuse` into 3DMatch-layout fragments."""
-    from dataclasses import replace
-
     import numpy as np
 
-    from .cloud import InputError
+    from .errors import InputError
     from .fusion import FusionParams
     from .synth import DepthCamera, SynthConfig, generate
 
     if not 0.05 <= scale <= 2.0:
         _fail("bad_parameter: --image-scale must be in [0.05, 2]")
-    if not 0.002 <= voxel_size <= 0.1:
-        _fail("bad_parameter: --voxel-size must be in [0.002, 0.1] metres")
-    base = FusionParams()
-    n = int(round(base.grid[0] * base.voxel_size / voxel_size))
-    trunc = 5 * voxel_size if truncation is None else truncation
-    if not 2 * voxel_size <= trunc <= 0.5:
-        _fail("bad_parameter: --truncation must be at least 2 voxels and at most 0.5 m")
-    params = replace(base, voxel_size=voxel_size, truncation=trunc, grid=(n, n, n))
+    try:
+        params = FusionParams.for_voxel(voxel_size, truncation)
+    except InputError as exc:
+        _fail(f"{exc.code}: {exc.message}")
     cfg = SynthConfig(scenes=scenes, seed=seed, fragments_per_scene=fragments_per_scene, frames_per_fragment=frames_per_fragment,
                       min_overlap=min_overlap, bounds=bounds.value, first_scene=first_scene, device=device.value,
                       kinds=tuple(k.strip() for k in kinds.split(",") if k.strip()) if kinds else ())
@@ -490,14 +481,13 @@ def _numbers(value: str, count: int, what: str, cast=float) -> tuple:
 
 
 def _fragment_list(value: Optional[str]) -> Optional[list[int]]:
-    """'4,5' or '0-5' or '0-3,7' -> [indices]."""
+    """'4,5' or '0-5' or '0-3,7' -> [indices] (:func:`mvdesc.threedmatch.parse_fragments`)."""
+    from .threedmatch import parse_fragments
+
     if value is None:
         return None
-    out = []
     try:
-        for part in value.split(","):
-            a, _, b = part.strip().partition("-")
-            out += list(range(int(a), int(b) + 1)) if b else [int(a)]
+        out = parse_fragments(value)
     except ValueError:
         _fail(f"--fragments takes numbers and ranges like '4,5' or '0-18', got {value!r}")
     if not out or min(out) < 0:
@@ -523,8 +513,9 @@ def fuse(
     """Fuse RGB-D frames into 3DMatch fragments with the benchmark's recipe (resumable)."""
     from tqdm import tqdm
 
-    from .cloud import InputError
-    from .fusion import FusionParams, fuse_scene, plan_fragments
+    from .errors import InputError
+    from .fusion import FusionParams, fuse_scene
+    from .io.rgbd import plan_fragments
 
     params = FusionParams(voxel_size=voxel_size, truncation=truncation, grid=_numbers(grid, 3, "--grid", int),
                           origin=_numbers(origin, 3, "--origin"), max_depth=max_depth, depth_scale=depth_scale)

@@ -14,21 +14,16 @@ import numpy as np
 import torch
 
 from .checkpoint import LoadedModel
-from .cloud import (
-    DEFAULT_KNN,
-    CloudLike,
-    InputError,
-    PointCloud,
-    as_cloud,
-    check_keypoints,
-    normals_near,
-    point_radii,
-    with_normals,
-)
 from .devices import resolve_device
 from .engines import ENGINES, PRECISIONS, TorchEngine, inference_model, network_engine
+from .errors import InputError
+from .io import as_cloud
 from .network import MVDescModel
+from .ops.keypoints import check_keypoints
+from .ops.normals import DEFAULT_KNN, normals_near, with_normals
+from .ops.radii import point_radii
 from .ops.sampling import voxel_centroids
+from .pointcloud import CloudLike, PointCloud
 from .render.rasterize import BACKENDS, resolve_backend
 
 __all__ = ["DescribeOptions", "DescribeStats", "DeadlineExceeded", "ViewInput", "describe", "view_input",
@@ -152,7 +147,7 @@ def view_input(cloud: PointCloud, keypoints: np.ndarray, *, voxel_size: float, r
     ``voxel_size`` (0: the points as given). Each keypoint is drawn at its own position. Its
     normal is the cloud's own when the cloud has normals; else the PCA normal of the ``knn``
     drawn points nearest to it, facing ``sensor_origin`` (with no sampling, exactly the normal
-    :func:`~mvdesc.cloud.estimate_normals` gives that point). ``whole_cloud_normals`` estimates
+    :func:`~mvdesc.ops.normals.estimate_normals` gives that point). ``whole_cloud_normals`` estimates
     every point's normal first (the reference path; needs ``voxel_size`` 0)."""
     kp = np.asarray(keypoints, dtype=np.int64)
     centres = np.ascontiguousarray(cloud.points[kp], dtype=np.float32)
@@ -184,7 +179,7 @@ def describe(
 
     ``cloud``: a path (PLY/PCD/XYZ/PTS), an (N, 3) array in metres or a :class:`PointCloud`.
     ``keypoints``: (K,) distinct 0-based indices, at least one
-    (:func:`~mvdesc.cloud.check_keypoints`). ``options``: a :class:`DescribeOptions` (default:
+    (:func:`~mvdesc.ops.keypoints.check_keypoints`). ``options``: a :class:`DescribeOptions` (default:
     the model's input scale, default path); keyword ``overrides`` replace its fields
     (``describe(c, kp, m, radius=0.05)``).
 

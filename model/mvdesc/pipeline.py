@@ -12,9 +12,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .checkpoint import LoadedModel
-from .cloud import CloudLike, PointCloud, as_cloud, check_keypoints, sample_keypoints, sample_warning
 from .inference import DescribeOptions, DescribeStats, describe
+from .io import as_cloud
 from .network import MVDescModel
+from .ops.keypoints import check_keypoints, sample_keypoints, sample_warning
+from .pointcloud import CloudLike, PointCloud
 from .registration import IcpOptions, RansacOptions, Registration, register
 
 DEFAULT_NUM_KEYPOINTS = 1000
@@ -35,7 +37,7 @@ def prepare(
     default_keypoints: int = DEFAULT_NUM_KEYPOINTS,
 ) -> PreparedCloud:
     """Read/validate a cloud and fix its keypoints: given (checked by
-    :func:`~mvdesc.cloud.check_keypoints`), or ``num_keypoints`` sampled with ``seed``
+    :func:`~mvdesc.ops.keypoints.check_keypoints`), or ``num_keypoints`` sampled with ``seed``
     (``default_keypoints`` when None, silently capped at the cloud's size; an explicit count
     larger than the cloud is capped with a warning). Normals are left to :func:`describe`."""
     pc = as_cloud(cloud)

@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from .cloud import InputError
+from .errors import InputError
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from mvdesc.cloud import InputError
+from mvdesc.errors import InputError
 from mvdesc.inference import DeadlineExceeded
 
 log = logging.getLogger("mvdesc_service")

@@ -1,7 +1,7 @@
 """Turning uploaded bytes and form fields into validated inputs.
 
-Clouds go through the library's one reader (:func:`mvdesc.cloud.read_cloud_bytes`: the same
-formats and checks as the CLI), keypoints through its one rule (:func:`mvdesc.cloud.check_keypoints`);
+Clouds go through the library's one reader (:func:`mvdesc.io.read_cloud_bytes`: the same
+formats and checks as the CLI), keypoints through its one rule (:func:`mvdesc.ops.keypoints.check_keypoints`);
 this module only adds what is specific to HTTP: JSON fields and the server's limits.
 """
 
@@ -12,7 +12,9 @@ import math
 
 import numpy as np
 
-from mvdesc.cloud import PointCloud, check_keypoints, read_cloud_bytes
+from mvdesc.io import read_cloud_bytes
+from mvdesc.ops.keypoints import check_keypoints
+from mvdesc.pointcloud import PointCloud
 
 from .errors import ApiError
 

@@ -11,15 +11,17 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
-from typing import Protocol
+from typing import Protocol, Sequence
 
 import numpy as np
 
 from ..baselines import fpfh
 from ..checkpoint import LoadedModel, state_sha256
-from ..cloud import PointCloud, with_normals
 from ..inference import DescribeOptions, DescribeStats, describe
 from ..network import MVDescModel
+from ..ops.normals import with_normals
+from ..pointcloud import PointCloud
+from .layout import Profile
 
 
 class Describer(Protocol):
@@ -93,3 +95,24 @@ class FPFHDescriber:
         stats.keypoints = len(keypoints)
         return out
 
+
+
+def needs_model(baselines: Sequence[str], with_model: bool = True) -> bool:
+    """Whether an evaluation loads a checkpoint: to evaluate it (``with_model``), or for the
+    LMVCNN rule, which borrows its CNN and embedding."""
+    return with_model or "lmvcnn" in baselines
+
+
+def make_describers(model: LoadedModel | None, baselines: Sequence[str], options: DescribeOptions, profile: Profile,
+                    with_model: bool = True) -> list[Describer]:
+    """The methods an evaluation compares, in table order: ``model`` (unless ``with_model`` is
+    false), then the LMVCNN rule and FPFH when ``baselines`` name them (``"lmvcnn"``, ``"fpfh"``),
+    all at ``profile``'s scale. ``model`` must be given when :func:`needs_model` says so."""
+    describers: list[Describer] = []
+    if with_model:
+        describers.append(MVDescDescriber(model, options))
+    if "lmvcnn" in baselines:
+        describers.append(lmvcnn_describer(model, options))
+    if "fpfh" in baselines:
+        describers.append(FPFHDescriber(voxel=profile.fpfh_voxel, radius=profile.fpfh_radius))
+    return describers

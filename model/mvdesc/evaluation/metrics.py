@@ -1,82 +1,101 @@
-"""3DMatch-protocol metrics (see shared/docs/3dmatch-protocol.md). Pure functions, metres.
-
-Conventions: for a pair ``(i, j)`` of ``gt.log``, ``T`` maps fragment j into fragment i's
-frame (``p_i = T p_j``); matches are rows ``(row in j's keypoints, row in i's keypoints)``,
-i.e. source = j, target = i, as in :mod:`mvdesc.registration`.
+"""3DMatch-protocol metrics: those of one pair (:mod:`mvdesc.protocol`, re-exported here) and
+their aggregation over pairs and scenes into the figures results.json reports. Pure functions.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..registration import residuals, rotation_error_deg, translation_error
+from ..protocol import (
+    CURVE_TAU2,
+    RR_THRESHOLD,
+    RRE_MAX_DEG,
+    RTE_MAX_M,
+    TAU1,
+    TAU2,
+    feature_match_recall,
+    inlier_ratio,
+    is_registration_pair,
+    match_inliers,
+    recall_curve,
+    registration_success,
+    rotation_error_deg,
+    rotation_to_quaternion,
+    transformation_error,
+    translation_error,
+)
 
 __all__ = [
-    "CURVE_TAU2", "TAU1", "TAU2", "feature_match_recall", "inlier_ratio", "is_registration_pair", "match_inliers",
-    "recall_curve", "registration_success", "rotation_error_deg", "rotation_to_quaternion", "transformation_error",
-    "translation_error",
+    "CURVE_PAIR_KEYS", "CURVE_TAU2", "RRE_MAX_DEG", "RR_THRESHOLD", "RTE_MAX_M", "TAU1", "TAU2", "compute_ms_per_keypoint",
+    "compute_sample_size", "compute_scene_mean", "compute_summary",
+    "feature_match_recall", "inlier_ratio", "is_registration_pair", "match_inliers", "recall_curve",
+    "registration_success", "rotation_error_deg", "rotation_to_quaternion", "transformation_error", "translation_error",
 ]
 
-TAU1 = 0.10  # metres: a match is an inlier when |p_i - T p_j| < tau1
-TAU2 = (0.05, 0.2)
-CURVE_TAU2 = tuple(float(t) for t in np.linspace(0.0, 0.2, 21))
-RR_THRESHOLD = 0.2 ** 2  # transformation error eps <= 0.04 (about an RMSE of 0.2 m)
-RRE_MAX_DEG = 15.0  # simple success rule: rotation error < 15 deg ...
-RTE_MAX_M = 0.30  # ... and translation error < 0.3 m
+
+# ---------------------------------------------------------------------------- aggregation
+
+# what a sample-size curve keeps of each pair row
+CURVE_PAIR_KEYS = ("scene", "i", "j", "matches", "correct", "inlier_ratio", "registration_pair", "success",
+                   "error_value", "rotation_error_deg", "translation_error_m")
 
 
-def match_inliers(src: np.ndarray, tgt: np.ndarray, matches: np.ndarray, transform: np.ndarray,
-                  tau1: float = TAU1) -> np.ndarray:
-    """Boolean (C,): ``|T src[s] - tgt[t]| < tau1`` for every match row ``(s, t)``."""
-    return residuals(src, tgt, matches, transform) < tau1
+def compute_summary(pairs: list[dict]) -> dict:
+    """The aggregate of pair results (rows of :func:`mvdesc.evaluation.pairs.evaluate_pair`):
+    feature-match recall at both tau2, mean inlier ratio, correct and match counts, registration
+    recall over the registration pairs with gt.info, rotation / translation errors, the recall
+    curve. Empty inputs give NaN (means) or None (registration figures)."""
+    ratios = [p["inlier_ratio"] for p in pairs]
+    reg_pairs = [p for p in pairs if p["registration_pair"] and p["success_rule"] == "gt.info"]
+    good = [p for p in reg_pairs if p["success"]]
+    return {
+        # rotation / translation errors of the registration pairs: mean over the successful ones
+        # (as Predator / GeoTransformer report RRE / RTE) and median over all of them
+        "rre_deg_successful": float(np.mean([p["rotation_error_deg"] for p in good])) if good else None,
+        "rte_m_successful": float(np.mean([p["translation_error_m"] for p in good])) if good else None,
+        "rre_deg_median": float(np.median([p["rotation_error_deg"] for p in reg_pairs])) if reg_pairs else None,
+        "rte_m_median": float(np.median([p["translation_error_m"] for p in reg_pairs])) if reg_pairs else None,
+        "pairs": len(pairs),
+        "fmr_0.05": feature_match_recall(ratios, 0.05),
+        "fmr_0.2": feature_match_recall(ratios, 0.2),
+        "inlier_ratio": float(np.mean(ratios)) if ratios else float("nan"),
+        "correct": float(np.mean([p["correct"] for p in pairs])) if pairs else float("nan"),
+        "matches": float(np.mean([p["matches"] for p in pairs])) if pairs else float("nan"),
+        "registration_recall": float(np.mean([p["success"] for p in reg_pairs])) if reg_pairs else None,
+        "registration_pairs": len(reg_pairs),
+        "success_all_pairs": float(np.mean([p["success"] for p in pairs])) if pairs else float("nan"),
+        "success_rules": sorted({p["success_rule"] for p in pairs}),
+        "curve": recall_curve(ratios),
+    }
 
 
-def inlier_ratio(inliers: np.ndarray) -> float:
-    """Inliers / matches (0 for no matches)."""
-    return float(np.mean(inliers)) if len(inliers) else 0.0
+def compute_scene_mean(per_scene: dict[str, dict]) -> dict:
+    """The benchmark's average: each figure of :func:`compute_summary` averaged over the scenes
+    (registration figures over the scenes that have them), pair counts summed."""
+    keys = ("fmr_0.05", "fmr_0.2", "inlier_ratio", "correct", "matches", "success_all_pairs")
+    out = {k: float(np.nanmean([s[k] for s in per_scene.values()])) for k in keys}
+    rr = [s["registration_recall"] for s in per_scene.values() if s["registration_recall"] is not None]
+    out["registration_recall"] = float(np.mean(rr)) if rr else None
+    for key in ("rre_deg_successful", "rte_m_successful", "rre_deg_median", "rte_m_median"):
+        vals = [s[key] for s in per_scene.values() if s.get(key) is not None]
+        out[key] = float(np.mean(vals)) if vals else None
+    out["registration_pairs"] = int(sum(s["registration_pairs"] for s in per_scene.values()))
+    out["pairs"] = int(sum(s["pairs"] for s in per_scene.values()))
+    out["curve"] = [float(v) for v in np.nanmean([s["curve"] for s in per_scene.values()], axis=0)]
+    return out
 
 
-def feature_match_recall(ratios, tau2: float, strict: bool = True) -> float:
-    """Share of pairs whose inlier ratio exceeds ``tau2`` (MVDesc: strict ``>``; FCGF: ``>=``)."""
-    r = np.asarray(ratios, dtype=np.float64)
-    if r.size == 0:
-        return float("nan")
-    return float(np.mean(r > tau2) if strict else np.mean(r >= tau2))
+def compute_ms_per_keypoint(timing: dict) -> dict:
+    """Milliseconds per described keypoint of a method's summed ``timing`` (``prepare_s``,
+    ``render_s``, ``network_s`` seconds over ``keypoints`` keypoints): each part and the total."""
+    n = max(timing["keypoints"], 1)
+    return {"prepare": 1000 * timing["prepare_s"] / n, "render": 1000 * timing["render_s"] / n,
+            "network": 1000 * timing["network_s"] / n,
+            "total": 1000 * sum(timing[k] for k in ("prepare_s", "render_s", "network_s")) / n}
 
 
-def recall_curve(ratios, taus=CURVE_TAU2, strict: bool = True) -> list[float]:
-    """Feature-match recall for each ``tau2`` (default 0..0.2 in 21 steps)."""
-    return [feature_match_recall(ratios, t, strict) for t in taus]
-
-
-def rotation_to_quaternion(r: np.ndarray) -> np.ndarray:
-    """Unit quaternion ``(w, x, y, z)`` with ``w >= 0`` of a 3x3 rotation."""
-    from scipy.spatial.transform import Rotation
-
-    x, y, z, w = Rotation.from_matrix(r).as_quat()
-    q = np.array([w, x, y, z])
-    return -q if q[0] < 0 else q
-
-
-def transformation_error(estimate: np.ndarray, truth: np.ndarray, info: np.ndarray) -> float:
-    """The benchmark's error ``eps = e^T Sigma e / Sigma_00`` with ``dT = T_gt^-1 T_est`` and
-    ``e = [t(dT); q_xyz(dT)]`` (quaternion with w >= 0)."""
-    delta = np.linalg.inv(truth) @ estimate
-    e = np.concatenate([delta[:3, 3], rotation_to_quaternion(delta[:3, :3])[1:]])
-    return float(e @ info @ e / info[0, 0])
-
-
-def registration_success(estimate: np.ndarray, truth: np.ndarray, info: np.ndarray | None) -> tuple[bool, str, float]:
-    """(success, rule, value). With an information matrix: the benchmark rule ``eps <= 0.04``;
-    without one: rotation error < 15 deg and translation error < 0.3 m (value: rotation error)."""
-    if info is not None:
-        eps = transformation_error(estimate, truth, info)
-        return eps <= RR_THRESHOLD, "gt.info", eps
-    rre = rotation_error_deg(estimate, truth)
-    ok = rre < RRE_MAX_DEG and translation_error(estimate, truth) < RTE_MAX_M
-    return ok, "rre_rte", rre
-
-
-def is_registration_pair(i: int, j: int) -> bool:
-    """Registration recall counts only non-consecutive fragments (``j > i + 1``)."""
-    return j > i + 1
+def compute_sample_size(per_scene: dict[str, dict], pairs: list[dict]) -> dict:
+    """One point of the sample-size curve: the scene average, the per-scene summaries and the
+    pair rows (their :data:`CURVE_PAIR_KEYS`)."""
+    return {"average": compute_scene_mean(per_scene), "scenes": per_scene,
+            "pairs": [{k: r[k] for k in CURVE_PAIR_KEYS} for r in pairs]}

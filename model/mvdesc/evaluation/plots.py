@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..cloud import read_cloud
 from ..inference import view_input
-from .layout import find_scenes
+from ..io import read_cloud
+from ..threedmatch import find_scenes
+from .config import EvalConfig
 from .methods import MVDescDescriber
 from .report import plot_recall_curves, plot_registration, plot_views
-from .runner import EvalConfig
 
 
 def make_plots(results: dict, root: str | Path, describers: list, cfg: EvalConfig, out: Path) -> list[Path]:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..cloud import PointCloud
+from ..pointcloud import PointCloud
 
 
 @dataclass(frozen=True)

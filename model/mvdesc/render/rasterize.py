@@ -267,10 +267,6 @@ def render_numba(
     return _zbuf_to_image(torch.from_numpy(zbuf), znear, zfar).to(mvp.device)
 
 
-def numba_available() -> bool:
-    return numba is not None
-
-
 def rasterize_numba(proj: ProjectedPoints, image_size: int, znear: float, zfar: float) -> torch.Tensor:
     """Compiled CPU rasteriser (parallel over images)."""
     if numba is None:  # pragma: no cover

@@ -6,9 +6,9 @@ runs. The renderer and the network never import this package.
 """
 
 from .fragments import SynthConfig, generate, pair_overlaps, scene_name
-from .scenes import Scene, generate_scene
+from .scenes import Room, generate_room
 from .sensor import DepthCamera, render_depth
 from .trajectories import hand_held
 
-__all__ = ["DepthCamera", "Scene", "SynthConfig", "generate", "generate_scene", "hand_held", "pair_overlaps",
+__all__ = ["DepthCamera", "Room", "SynthConfig", "generate", "generate_room", "hand_held", "pair_overlaps",
            "render_depth", "scene_name"]

@@ -6,7 +6,7 @@ ray cast by the simulated Kinect (:mod:`.sensor`), and every run of ``frames_per
 frames fused by :func:`mvdesc.fusion.fuse_fragment` (the code of ``mvdesc fuse``) in the base frame
 of the run's first frame, exactly as the 3DMatch recipe does. Output::
 
-    OUT/<scene>/cloud_bin_k.ply, .info.txt, .fusion.json  (mvdesc.fusion.write_fragment; the info's
+    OUT/<scene>/cloud_bin_k.ply, .info.txt, .fusion.json  (mvdesc.threedmatch.write_fragment; the info's
                                                            base pose = fragment -> world, exact)
     OUT/<scene>/gt.log          pairs (i, j) with overlap >= min_overlap, T = inv(P_i) P_j (p_i = T p_j)
     OUT/<scene>/gt_overlap.log  the same pairs' overlap, "i,j,overlap"
@@ -32,10 +32,11 @@ from typing import Callable
 
 import numpy as np
 
-from ..cloud import InputError
-from ..fusion import RECIPE, FusionParams, fuse_fragment, relative_poses, settings_hash, write_fragment
-from ..threedmatch import write_gt_log
-from .scenes import ROOM_KINDS, Scene, generate_scene
+from ..errors import InputError
+from ..fusion import RECIPE, FusionParams, fuse_fragment, settings_hash
+from ..ops.poses import relative_poses
+from ..threedmatch import write_fragment, write_gt_log
+from .scenes import ROOM_KINDS, Room, generate_room
 from .sensor import DepthCamera, render_depth
 from .trajectories import FPS, hand_held
 
@@ -232,10 +233,10 @@ def synth_scene(out: Path, index: int, cfg: SynthConfig, camera: DepthCamera = D
     ss = np.random.SeedSequence([cfg.seed, index])
     s_scene, s_traj, s_sensor, s_overlap = ss.spawn(4)
     name = scene_name(cfg.seed, index)
-    scene: Scene = generate_scene(s_scene, name, cfg.kind_of(index))
-    rs = scene.raycasting_scene()
+    room: Room = generate_room(s_scene, name, cfg.kind_of(index))
+    rs = room.raycasting_scene()
     n_frames = cfg.fragments_per_scene * cfg.frames_per_fragment
-    poses = hand_held(scene, n_frames, np.random.default_rng(s_traj))
+    poses = hand_held(room, n_frames, np.random.default_rng(s_traj))
     sensor_rng = np.random.default_rng(s_sensor)
     folder = Path(out) / name
     folder.mkdir(parents=True, exist_ok=True)
@@ -282,8 +283,8 @@ def synth_scene(out: Path, index: int, cfg: SynthConfig, camera: DepthCamera = D
         for (i, j), v in sorted(pairs.items()):
             f.write(f"{i},{j},{v:.4f}\n")
     summary = {
-        "scene": name, "seed": cfg.seed, "index": index, "kind": scene.kind, "room_size_m": [round(v, 3) for v in scene.size],
-        "contents": scene.counts, "frames": n_frames, "fps": FPS, "fragments": frags,
+        "scene": name, "seed": cfg.seed, "index": index, "kind": room.kind, "room_size_m": [round(v, 3) for v in room.size],
+        "contents": room.counts, "frames": n_frames, "fps": FPS, "fragments": frags,
         "pairs": len(pairs), "pairs_with_any_overlap": len(overlaps), "min_overlap": cfg.min_overlap,
         "camera": asdict(camera), "fusion": params.to_dict(), "bounds": cfg.bounds,
         "timing_s": {"render": round(t_render, 2), "fuse": round(t_fuse, 2), "overlap": round(time.perf_counter() - t3, 2),

@@ -10,7 +10,7 @@ furniture's surfaces and on the floor.
 
 Every furniture item has a floor footprint (an oriented rectangle) kept inside the room and
 clear of the other footprints, of the door swing areas and of the alcoves; the footprints also
-tell the trajectory generator where a person can walk (``Scene.is_free``).
+tell the trajectory generator where a person can walk (``Room.is_free``).
 """
 
 from __future__ import annotations
@@ -158,7 +158,7 @@ class Opening:
 
 
 @dataclass
-class Scene:
+class Room:
     """A generated room. ``mesh``: legacy Open3D TriangleMesh (metres, world frame, z up);
     ``size``: (width, depth, height) of the room's inside; ``footprints``: furniture floor
     footprints (obstacles for walking); ``openings``: doors, windows, alcoves; ``kind``: which
@@ -1199,7 +1199,7 @@ ROOM_KINDS: dict[str, RoomKind] = {
 }
 
 
-def generate_scene(seed: int | np.random.SeedSequence, name: str = "scene", kind: str | None = None) -> Scene:
+def generate_room(seed: int | np.random.SeedSequence, name: str = "scene", kind: str | None = None) -> Room:
     """One random room of ``kind`` (one of :data:`ROOM_KINDS`; None: drawn from the seed),
     reproducible from ``seed``. Room sizes, furniture, clutter and openings follow the kind
     (e.g. a bathroom is 1.8-3.2 m square with a tub, a toilet and basins; a corridor 1.4-2.2 m
@@ -1230,4 +1230,4 @@ def generate_scene(seed: int | np.random.SeedSequence, name: str = "scene", kind
     counts.update({"clutter": clutter, "floor_items": floor_items, "wall_items": wall_items,
                    "doors": sum(o.kind == "door" for o in openings), "windows": sum(o.kind == "window" for o in openings),
                    "alcoves": sum(o.kind == "alcove" for o in openings), "triangles": int(len(mesh.triangles))})
-    return Scene(name, mesh, (float(w), float(d), float(h)), footprints, openings, counts, kind)
+    return Room(name, mesh, (float(w), float(d), float(h)), footprints, openings, counts, kind)

@@ -1,6 +1,6 @@
 """Hand-held-like smooth camera trajectories inside a generated room.
 
-A person walks slowly through the free floor (``Scene.is_free``) holding the camera at chest to
+A person walks slowly through the free floor (``Room.is_free``) holding the camera at chest to
 eye height and sweeps it over the room. Key poses one second apart come from a random walk:
 position steps of 0.15-0.45 m with a persistent heading (turning by N(0, 20 deg)), camera height 1.2-1.7 m (drifting by a few
 cm); the camera mostly looks at a piece of furniture 1-4 m away (turning at most 45 deg per
@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .scenes import Scene
+from .scenes import Room
 
 FPS = 30.0
 
@@ -43,9 +43,9 @@ def look_rotation(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray) -> np.nd
     return np.stack([x, y, f], -1)
 
 
-def _view_room(scene: Scene, xy: np.ndarray, yaw: float) -> float:
+def _view_room(room: Room, xy: np.ndarray, yaw: float) -> float:
     """Horizontal distance from xy to the room's walls along yaw (metres)."""
-    w, d, _ = scene.size
+    w, d, _ = room.size
     dx, dy = np.cos(yaw), np.sin(yaw)
     ts = []
     for lim, p, q in ((w, xy[0], dx), (d, xy[1], dy)):
@@ -54,28 +54,28 @@ def _view_room(scene: Scene, xy: np.ndarray, yaw: float) -> float:
     return float(min(ts))
 
 
-def hand_held(scene: Scene, n_frames: int, rng: np.random.Generator, fps: float = FPS, min_view: float = 1.5,
+def hand_held(room: Room, n_frames: int, rng: np.random.Generator, fps: float = FPS, min_view: float = 1.5,
               margin: float = 0.35) -> np.ndarray:
-    """(n_frames, 4, 4) camera-to-world poses of one continuous hand-held sweep of ``scene``;
+    """(n_frames, 4, 4) camera-to-world poses of one continuous hand-held sweep of ``room``;
     every frame's position is at least ``margin`` / 2 from the walls and the furniture."""
     for _attempt in range(20):
-        poses = _sweep(scene, n_frames, rng, fps, min_view, margin)
-        if scene.is_free(poses[:, :2, 3], margin / 2).all():
+        poses = _sweep(room, n_frames, rng, fps, min_view, margin)
+        if room.is_free(poses[:, :2, 3], margin / 2).all():
             return poses
-    raise RuntimeError(f"{scene.name}: could not fit a trajectory into the free floor")
+    raise RuntimeError(f"{room.name}: could not fit a trajectory into the free floor")
 
 
-def _sweep(scene: Scene, n_frames: int, rng: np.random.Generator, fps: float, min_view: float, margin: float) -> np.ndarray:
+def _sweep(room: Room, n_frames: int, rng: np.random.Generator, fps: float, min_view: float, margin: float) -> np.ndarray:
     per = int(round(fps))  # key poses one second apart
     n_keys = int(np.ceil(n_frames / per)) + 3
-    w, d, _ = scene.size
+    w, d, _ = room.size
     for _attempt in range(200):
         cand = rng.uniform([margin, margin], [w - margin, d - margin], size=(64, 2))
-        free = cand[scene.is_free(cand, margin)]
+        free = cand[room.is_free(cand, margin)]
         if len(free):
             break
     else:
-        raise RuntimeError(f"{scene.name}: no free floor to stand on")
+        raise RuntimeError(f"{room.name}: no free floor to stand on")
     pos = [free[0]]
     heading = float(rng.uniform(0, 2 * np.pi))
     for _k in range(n_keys - 1):
@@ -84,7 +84,7 @@ def _sweep(scene: Scene, n_frames: int, rng: np.random.Generator, fps: float, mi
             step = rng.uniform(0.15, 0.45)
             p = pos[-1] + step * np.array([np.cos(h), np.sin(h)])
             line = pos[-1] + np.linspace(0, 1, 8)[:, None] * (p - pos[-1])
-            if scene.is_free(line, margin).all():
+            if room.is_free(line, margin).all():
                 heading = h
                 break
         else:
@@ -93,8 +93,8 @@ def _sweep(scene: Scene, n_frames: int, rng: np.random.Generator, fps: float, mi
     pos = np.array(pos)
     base_h = rng.uniform(1.2, 1.7)
     z = base_h + np.cumsum(rng.normal(0, 0.03, n_keys))
-    z = np.clip(z, 1.1, min(1.8, scene.size[2] - 0.3))
-    targets = np.array([[fp.cx, fp.cy] for fp in scene.footprints]).reshape(-1, 2)
+    z = np.clip(z, 1.1, min(1.8, room.size[2] - 0.3))
+    targets = np.array([[fp.cx, fp.cy] for fp in room.footprints]).reshape(-1, 2)
     yaw = np.empty(n_keys)
     pitch = np.empty(n_keys)
     prev = float(rng.uniform(0, 2 * np.pi))
@@ -113,7 +113,7 @@ def _sweep(scene: Scene, n_frames: int, rng: np.random.Generator, fps: float, mi
             choice, tilt = prev, rng.normal(np.deg2rad(-20), np.deg2rad(10))
             for _try in range(12):
                 cand = prev + rng.normal(0, 0.4 if _try < 6 else 1.2)
-                if _view_room(scene, pos[k], cand) >= min_view:
+                if _view_room(room, pos[k], cand) >= min_view:
                     choice = cand
                     break
         yaw[k], pitch[k] = choice, np.clip(tilt, np.deg2rad(-50), np.deg2rad(5))

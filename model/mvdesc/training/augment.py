@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..cloud import PointCloud
 from ..ops.sampling import voxel_centroids
+from ..pointcloud import PointCloud
 
 
 @dataclass(frozen=True)

@@ -20,8 +20,8 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, get_args, get_origin, get_type_hints
 
-from ..cloud import InputError
 from ..config import ModelConfig
+from ..errors import InputError
 from ..losses import METRIC_LOSSES
 from .augment import AugmentSettings
 

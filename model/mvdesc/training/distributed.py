@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import torch
 import torch.distributed as dist
 
-from ..cloud import InputError
+from ..errors import InputError
 
 
 @dataclass(frozen=True)

@@ -20,10 +20,6 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import os
-import platform
-import signal
-import threading
 import time
 import warnings
 import weakref
@@ -34,23 +30,25 @@ from typing import Callable
 import numpy as np
 import torch
 import torch.nn.functional as F
+from torch.optim.lr_scheduler import LambdaLR
 
 from ..checkpoint import load_model, save_checkpoint
-from ..cloud import InputError
 from ..config import ModelConfig
+from ..devices import host_info
+from ..errors import InputError
 from ..inference import view_input
 from ..losses import descriptor_loss, pairwise_distances, viewpoint_range_loss
 from ..network import MVDescModel
 from . import distributed as D
 from .augment import Augmentation, augment_fragment, draw_augmentation
-from .config import TrainConfig
+from .config import TrainConfig, load_config
 from .pairs import Fragment, FragmentStore, PairRecord, TrainingData, load_training_data, sample_point_pairs
 from .plots import plot_curves, plot_viewpoints, read_metrics
+from .runlog import RunLog, StopRequest
 from .state import read_train_state, restore_train_state, save_train_state
 from .validate import choose_val_pairs, validate
 
 STATE_FILE = "state.safetensors"
-METRICS_FILE = "metrics.jsonl"
 
 
 # ---------------------------------------------------------------------------- pure helpers
@@ -197,13 +195,13 @@ def batch_loss(model: MVDescModel, batch: Batch, cfg: TrainConfig, device,
     desc = embed(model, torch.cat((img_i, img_j), 0), cfg, device)  # instance norm: per view, so one call is exact
     d_i, d_j = desc[:len(img_i)], desc[len(img_i):]
     metric = descriptor_loss(loss_name or cfg.loss, d_i, d_j, cfg.margin, cfg.temperature)
-    rng_loss = viewpoint_range_loss(model.renderer) if renderer_grad else metric.new_zeros(())
-    loss = metric + cfg.range_weight * rng_loss
+    range_loss = viewpoint_range_loss(model.renderer) if renderer_grad else metric.new_zeros(())
+    loss = metric + cfg.range_weight * range_loss
     with torch.no_grad():
         dist = pairwise_distances(d_i, d_j)
         pos = dist.diagonal()
         neg = dist.masked_fill(torch.eye(len(pos), dtype=torch.bool, device=dist.device), float("inf")).min(1).values
-    stats = {"loss": float(loss.detach()), "metric": float(metric.detach()), "range": float(rng_loss.detach()),
+    stats = {"loss": float(loss.detach()), "metric": float(metric.detach()), "range": float(range_loss.detach()),
              "pos_dist": float(pos.mean()), "neg_dist": float(neg.mean()), "batch_acc": float((pos < neg).float().mean())}
     return loss, stats
 
@@ -239,72 +237,14 @@ def viewpoints(model: MVDescModel) -> dict:
 
 
 def hardware(ctx: D.DistContext) -> dict:
-    out = {"platform": platform.platform(), "machine": platform.machine(), "cpus": os.cpu_count(),
-           "torch_threads": torch.get_num_threads(), "torch": torch.__version__, "device": str(ctx.device),
-           "processes": ctx.world}
+    """What a checkpoint records of the machine: the host, the device and the processes."""
+    out = {**host_info(), "device": str(ctx.device), "processes": ctx.world}
     if ctx.device.type == "cuda":
         out["gpu"] = torch.cuda.get_device_name(ctx.device)
     return out
 
 
 # ---------------------------------------------------------------------------- run bookkeeping
-
-class StopRequest:
-    """Set by SIGINT/SIGTERM (installed only in the main thread); restored on close."""
-
-    def __init__(self):
-        self.requested = False
-        self._old = {}
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                self._old[sig] = signal.signal(sig, self._handle)
-
-    def _handle(self, signum, frame):  # noqa: ARG002
-        if self.requested and signum == signal.SIGINT:
-            raise KeyboardInterrupt
-        self.requested = True
-
-    def close(self):
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-
-
-class RunLog:
-    """Metrics as JSON lines (``metrics.jsonl``) and TensorBoard scalars when it is installed."""
-
-    def __init__(self, out: Path, enabled: bool, tensorboard: bool, resume_step: int | None):
-        self.path = out / METRICS_FILE
-        self.enabled = enabled
-        self.writer = None
-        if not enabled:
-            return
-        if resume_step is not None and self.path.is_file():  # drop rows written after the saved state
-            rows = [r for r in read_metrics(self.path) if r.get("step", 0) <= resume_step]
-            self.path.write_text("".join(json.dumps(r) + "\n" for r in rows))
-        elif resume_step is None and self.path.exists():
-            self.path.unlink()
-        if tensorboard:
-            try:
-                from torch.utils.tensorboard import SummaryWriter
-
-                self.writer = SummaryWriter(str(out / "tensorboard"))
-            except ImportError:
-                self.writer = None
-
-    def write(self, row: dict) -> None:
-        if not self.enabled:
-            return
-        with open(self.path, "a") as f:
-            f.write(json.dumps(row) + "\n")
-        if self.writer is not None:
-            for k, v in row.items():
-                if isinstance(v, (int, float)) and k not in ("step", "epoch"):
-                    self.writer.add_scalar(f"{row.get('kind', 'train')}/{k}", v, row["step"])
-
-    def close(self) -> None:
-        if self.writer is not None:
-            self.writer.close()
-
 
 def checkpoint_meta(cfg: TrainConfig, data: TrainingData, step: int, steps_per_epoch: int, elapsed: float,
                     ctx: D.DistContext, metrics: dict, init: dict) -> dict:
@@ -317,6 +257,101 @@ def checkpoint_meta(cfg: TrainConfig, data: TrainingData, step: int, steps_per_e
     }
 
 
+def run_config(out: str | Path, config: str | Path | None, overrides: list[str], *, resume: bool = False) -> TrainConfig:
+    """The configuration of a run in ``out``: defaults <- ``config`` file <- ``overrides``; when
+    resuming, the saved run's configuration instead of the defaults, whose model settings must
+    stay as they were (``InputError("bad_config")``; a longer schedule is fine)."""
+    if not resume:
+        return load_config(config, overrides)
+    saved, _ = read_train_state(Path(out) / STATE_FILE)
+    cfg = load_config(config, overrides, base=saved["config"])
+    if cfg.model.to_dict() != TrainConfig.from_dict(saved["config"]).model.to_dict():
+        raise InputError("bad_config", "the model settings of a resumed run cannot change")
+    return cfg
+
+
+def make_schedulers(opts: dict[str, torch.optim.Optimizer], cfg: TrainConfig, steps_per_epoch: int,
+                    step: int) -> list[LambdaLR]:
+    """One :class:`LambdaLR` per optimizer on :func:`lr_at`'s step decay of its base rate
+    (``cfg.lr``, ``cfg.renderer_lr``), set to the rate of 0-based ``step``. The position is
+    recomputed from the step rather than restored, so a resumed run (whatever its saved
+    optimizer groups hold) continues with exactly the rates of the uninterrupted one."""
+    def factor(s: int) -> float:  # 1.0 * decay ** k: the same float as lr_at(s, base) / base would be
+        return lr_at(s, 1.0, steps_per_epoch, cfg.lr_decay, cfg.lr_decay_epochs)
+
+    schedulers = []
+    for name, opt in opts.items():
+        for g in opt.param_groups:
+            g["initial_lr"] = cfg.lr if name == "net" else cfg.renderer_lr
+        schedulers.append(LambdaLR(opt, factor, last_epoch=step - 1))
+    return schedulers
+
+
+def advance(schedulers: list[LambdaLR]) -> None:
+    """Every scheduler to the next step. The renderer's optimizer steps only every
+    ``renderer_every``-th iteration while its rate follows the step count: torch's warning
+    about a scheduler stepping before its optimizer does not apply."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r"Detected call of `lr_scheduler.step\(\)` before `optimizer.step\(\)`")
+        for sched in schedulers:
+            sched.step()
+
+
+@dataclass
+class Run:
+    """What stays fixed while a run trains: its folder, settings, data, processes, model and
+    optimizers, schedule and log."""
+
+    out: Path
+    cfg: TrainConfig
+    data: TrainingData
+    ctx: D.DistContext
+    model: MVDescModel
+    opts: dict[str, torch.optim.Optimizer]
+    init_info: dict
+    steps_per_epoch: int
+    total: int
+    runlog: RunLog
+
+
+@dataclass
+class Progress:
+    """What a run has done: steps taken, training seconds, the last validation, recent losses."""
+
+    step: int = 0
+    elapsed: float = 0.0
+    last_val: dict = field(default_factory=dict)
+    recent: list[float] = field(default_factory=list)
+
+    def recent_loss(self) -> float | None:
+        """Mean of the last 50 training losses (None before the first step)."""
+        return float(np.mean(self.recent[-50:])) if self.recent else None
+
+
+def save_run(run: Run, progress: Progress, tag: str | None) -> None:
+    """Checkpoint ``checkpoints/<tag>.safetensors`` (when tagged) and ``last.safetensors``, the
+    training state and the plots. Rank 0 writes; all ranks hold the same weights."""
+    if not run.ctx.main:
+        return
+    cfg, data, step = run.cfg, run.data, progress.step
+    metrics = dict(progress.last_val, train_loss_recent=progress.recent_loss())
+    meta = checkpoint_meta(cfg, data, step, run.steps_per_epoch, progress.elapsed, run.ctx, metrics, run.init_info)
+    ckpt_dir = run.out / "checkpoints"
+    if tag:
+        save_checkpoint(run.model, ckpt_dir / f"{tag}.safetensors", meta)
+    save_checkpoint(run.model, ckpt_dir / "last.safetensors", meta)
+    order = epoch_order(len(data.train), epoch_of(min(step, run.total - 1), run.steps_per_epoch), cfg.seed)
+    info = {"step": step, "elapsed_s": progress.elapsed, "world": run.ctx.world, "config": cfg.to_dict(),
+            "data_digest": data.digest(), "data": data.summary(), "init": run.init_info, "last_val": progress.last_val,
+            "steps_per_epoch": run.steps_per_epoch, "total_steps": run.total, "recent_losses": progress.recent[-50:]}
+    save_train_state(run.out / STATE_FILE, run.model, run.opts, info, torch.from_numpy(order))
+    if cfg.plots:
+        rows = read_metrics(run.runlog.path)
+        plot_curves(rows, run.out / "curves.png")
+        plot_viewpoints([r for r in rows if r.get("kind") == "train" and "viewpoints" in r][::max(1, step // 200)]
+                        + [{"step": step, "viewpoints": viewpoints(run.model)}], run.out / "viewpoints.png")
+
+
 # ---------------------------------------------------------------------------- the loop
 
 def train(data_root: str | Path, out: str | Path, cfg: TrainConfig, *, init: str | Path | None = None,
@@ -324,8 +359,8 @@ def train(data_root: str | Path, out: str | Path, cfg: TrainConfig, *, init: str
     """Train on the scenes under ``data_root``; everything goes to ``out``. Returns a summary.
 
     ``resume``: continue from ``out/state.safetensors`` (``cfg`` must be that run's config,
-    possibly with a longer schedule). ``should_stop(step)``: asked after every step (tests,
-    callers); SIGINT/SIGTERM do the same. A stop saves a checkpoint and the state.
+    possibly with a longer schedule: :func:`run_config`). ``should_stop(step)``: asked after
+    every step (tests, callers); SIGINT/SIGTERM do the same. A stop saves a checkpoint and the state.
     """
     out = Path(out)
     ctx = D.setup(cfg.device)
@@ -352,7 +387,7 @@ def train(data_root: str | Path, out: str | Path, cfg: TrainConfig, *, init: str
     steps_per_epoch = cfg.steps_per_epoch or max(1, len(data.train) // ctx.world)
     total = cfg.max_steps or cfg.epochs * steps_per_epoch
     opts = make_optimizers(model, cfg)
-    step, elapsed, last_val, recent = 0, 0.0, {}, []
+    progress = Progress()
     if saved is not None:
         info, tensors = saved
         if info["data_digest"] != data.digest():
@@ -362,12 +397,13 @@ def train(data_root: str | Path, out: str | Path, cfg: TrainConfig, *, init: str
             raise InputError("bad_config", f"the run was saved with {info['world']} processes, resumed with {ctx.world}")
         restore_train_state(info, tensors, model, opts)
         model.to(ctx.device)
-        step, elapsed, last_val = info["step"], info["elapsed_s"], info.get("last_val", {})
-        recent = list(info.get("recent_losses", []))
+        progress = Progress(info["step"], info["elapsed_s"], info.get("last_val", {}), list(info.get("recent_losses", [])))
     else:
         D.broadcast_parameters(model, ctx)
+    schedulers = make_schedulers(opts, cfg, steps_per_epoch, progress.step)
     val_pairs = choose_val_pairs(data.val, cfg.val_pairs, cfg.seed)
-    runlog = RunLog(out, ctx.main, cfg.tensorboard, step if saved is not None else None)
+    runlog = RunLog(out, ctx.main, cfg.tensorboard, progress.step if saved is not None else None)
+    run = Run(out, cfg, data, ctx, model, opts, init_info, steps_per_epoch, total, runlog)
     if ctx.main:
         (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
     stop = StopRequest()
@@ -378,38 +414,13 @@ def train(data_root: str | Path, out: str | Path, cfg: TrainConfig, *, init: str
     if cfg.progress and ctx.main:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=total, initial=step, unit="step", dynamic_ncols=True, desc="train")
-
-    def save(tag: str | None) -> None:
-        """Checkpoint(s) + training state (rank 0 writes; all ranks hold the same weights)."""
-        if not ctx.main:
-            return
-        metrics = dict(last_val, train_loss_recent=float(np.mean(recent[-50:])) if recent else None)
-        meta = checkpoint_meta(cfg, data, step, steps_per_epoch, elapsed, ctx, metrics, init_info)
-        ckpt_dir = out / "checkpoints"
-        if tag:
-            save_checkpoint(model, ckpt_dir / f"{tag}.safetensors", meta)
-        save_checkpoint(model, ckpt_dir / "last.safetensors", meta)
-        order = epoch_order(len(data.train), epoch_of(min(step, total - 1), steps_per_epoch), cfg.seed)
-        info = {"step": step, "elapsed_s": elapsed, "world": ctx.world, "config": cfg.to_dict(),
-                "data_digest": data.digest(), "data": data.summary(), "init": init_info, "last_val": last_val,
-                "steps_per_epoch": steps_per_epoch, "total_steps": total, "recent_losses": recent[-50:]}
-        save_train_state(state_path, model, opts, info, torch.from_numpy(order))
-        if cfg.plots:
-            rows = read_metrics(runlog.path)
-            plot_curves(rows, out / "curves.png")
-            plot_viewpoints([r for r in rows if r.get("kind") == "train" and "viewpoints" in r][::max(1, step // 200)]
-                            + [{"step": step, "viewpoints": viewpoints(model)}], out / "viewpoints.png")
-
+        bar = tqdm(total=total, initial=progress.step, unit="step", dynamic_ncols=True, desc="train")
     try:
-        while step < total:
+        while progress.step < total:
+            step = progress.step
             t0 = time.perf_counter()
             epoch = epoch_of(step, steps_per_epoch)
             order = epoch_order(len(data.train), epoch, cfg.seed)
-            for name, opt in opts.items():
-                base = cfg.lr if name == "net" else cfg.renderer_lr
-                for g in opt.param_groups:
-                    g["lr"] = lr_at(step, base, steps_per_epoch, cfg.lr_decay, cfg.lr_decay_epochs)
             pair = data.train[pair_index(step, ctx.rank, ctx.world, steps_per_epoch, order)]
             batch = make_batch(data, store, pair, cfg, step_rng(cfg.seed, step, ctx.rank))
             t1 = time.perf_counter()
@@ -426,45 +437,47 @@ def train(data_root: str | Path, out: str | Path, cfg: TrainConfig, *, init: str
                 if cfg.renderer_clip > 0:
                     torch.nn.utils.clip_grad_value_(rend_params, cfg.renderer_clip)
                 opts["renderer"].step()
-            step += 1
+            step = progress.step = step + 1
             dt = time.perf_counter() - t0
-            elapsed += dt
-            recent.append(stats["loss"])
+            progress.elapsed += dt
+            progress.recent.append(stats["loss"])
             if step % cfg.log_every == 0 or step == total:
                 runlog.write({"kind": "train", "step": step, "epoch": epoch, **stats, "renderer_step": with_renderer,
                               "loss_name": loss_name,
                               "lr": opts["net"].param_groups[0]["lr"], "step_s": round(dt, 4),
                               "data_s": round(t1 - t0, 4), "pairs_per_s": round(cfg.point_pairs * ctx.world / dt, 3),
-                              "elapsed_s": round(elapsed, 2), "pair": pair.name, "viewpoints": viewpoints(model)})
+                              "elapsed_s": round(progress.elapsed, 2), "pair": pair.name, "viewpoints": viewpoints(model)})
             if bar is not None:
                 bar.update(1)
-                bar.set_postfix(loss=f"{np.mean(recent[-20:]):.3f}", pairs_s=f"{cfg.point_pairs * ctx.world / dt:.1f}",
-                                epoch=epoch)
+                bar.set_postfix(loss=f"{np.mean(progress.recent[-20:]):.3f}",
+                                pairs_s=f"{cfg.point_pairs * ctx.world / dt:.1f}", epoch=epoch)
             epoch_end = step % steps_per_epoch == 0
             due_val = (step % cfg.val_every == 0) if cfg.val_every else epoch_end
             if val_pairs and (due_val or step == total) and not want_stop:
                 if ctx.main:
-                    last_val = validate(model, data, store, val_pairs, cfg, ctx.device)
+                    progress.last_val = validate(model, data, store, val_pairs, cfg, ctx.device)
                     model.train()
-                    runlog.write({"kind": "val", "step": step, "epoch": epoch, **last_val})
+                    runlog.write({"kind": "val", "step": step, "epoch": epoch, **progress.last_val})
                 D.barrier(ctx)
             if want_stop:
                 interrupted = True
-                save(f"step_{step:07d}")
+                save_run(run, progress, f"step_{step:07d}")
                 break
             if epoch_end or step == total:
-                save(f"epoch_{epoch + 1:03d}" if epoch_end else f"step_{step:07d}")
+                save_run(run, progress, f"epoch_{epoch + 1:03d}" if epoch_end else f"step_{step:07d}")
             elif cfg.checkpoint_every and step % cfg.checkpoint_every == 0:
-                save(f"step_{step:07d}")
+                save_run(run, progress, f"step_{step:07d}")
+            advance(schedulers)  # after logging and saving: both record the rate this step used
         digests = D.replica_digests(model, ctx)
     finally:
         stop.close()
         runlog.close()
         if bar is not None:
             bar.close()
-    summary = {"step": step, "total_steps": total, "steps_per_epoch": steps_per_epoch, "interrupted": interrupted,
-               "elapsed_s": round(elapsed, 2), "train_loss_recent": float(np.mean(recent[-50:])) if recent else None,
-               "validation": last_val, "replica_digests": digests, "processes": ctx.world,
+    summary = {"step": progress.step, "total_steps": total, "steps_per_epoch": steps_per_epoch,
+               "interrupted": interrupted, "elapsed_s": round(progress.elapsed, 2),
+               "train_loss_recent": progress.recent_loss(), "validation": progress.last_val,
+               "replica_digests": digests, "processes": ctx.world,
                "checkpoint": str(out / "checkpoints" / "last.safetensors"), "data": data.summary()}
     if ctx.main:
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

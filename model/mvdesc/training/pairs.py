@@ -25,8 +25,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import sys
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,54 +32,19 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..cloud import InputError, estimate_normals, read_cloud
-from ..evaluation.layout import Scene, fragments_in
-from ..fusion import read_info
-from ..threedmatch import read_gt_log, read_gt_overlap
+from ..errors import InputError
+from ..io import read_cloud
+from ..io.atomic import save_npy, save_npz
+from ..log import log
+from ..ops.normals import estimate_normals
+from ..threedmatch import Scene, discover_scenes, read_gt_overlap
 from .config import TrainConfig
 
 CACHE_VERSION = 1
 
 
-def log(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
 
-
-# ---------------------------------------------------------------------------- ground truth
-
-def load_scene(folder: Path) -> Scene:
-    """One scene of the evaluation layout (:class:`~mvdesc.evaluation.layout.Scene`) whose
-    ``gt`` holds the pairs with both fragments present and ``gt_source`` says where they came
-    from: ``"gt.log"`` or ``"info.txt"`` (every pair i < j of the base poses)."""
-    frags = fragments_in(folder)
-    if (folder / "gt.log").is_file():
-        try:
-            gt = read_gt_log(folder / "gt.log")
-        except ValueError as exc:
-            raise InputError("gt_malformed", str(exc)) from None
-        truth = {p: t for p, t in gt.items() if p[0] in frags and p[1] in frags}
-        return Scene(folder.name, folder, frags, truth, gt_source="gt.log")
-    infos = {k: folder / f"cloud_bin_{k}.info.txt" for k in frags}
-    missing = [k for k, p in infos.items() if not p.is_file()]
-    if missing:
-        raise InputError("no_ground_truth", f"{folder}: no gt.log and no cloud_bin_<k>.info.txt for fragments {missing[:5]}")
-    poses = {k: read_info(p)["base_pose"] for k, p in infos.items()}
-    keys = sorted(frags)
-    truth = {(i, j): np.linalg.inv(poses[i]) @ poses[j] for a, i in enumerate(keys) for j in keys[a + 1:]}
-    return Scene(folder.name, folder, frags, truth, gt_source="info.txt")
-
-
-def discover_scenes(root: str | Path) -> list[Scene]:
-    """Every scene under ``root`` (or ``root`` itself when it holds fragments)."""
-    root = Path(root)
-    if not root.is_dir():
-        raise InputError("data_not_found", f"{root}: no such folder")
-    folders = [root] if fragments_in(root) else sorted(p for p in root.iterdir() if p.is_dir())
-    scenes = [load_scene(f) for f in folders if fragments_in(f)]
-    if not scenes:
-        raise InputError("data_empty", f"{root}: no scene folder with cloud_bin_<k>.ply fragments")
-    return scenes
-
+# ---------------------------------------------------------------------------- scenes
 
 def split_scenes(names: list[str], cfg: TrainConfig) -> tuple[list[str], list[str]]:
     """(training scenes, validation scenes): ``cfg.val_scenes`` by name, else a seeded
@@ -219,9 +182,7 @@ class FragmentStore:
             else:
                 normals = estimate_normals(cloud.points, self.knn)
                 cache.parent.mkdir(parents=True, exist_ok=True)
-                tmp = cache.with_name(f"{cache.stem}.{os.getpid()}.tmp.npy")  # processes may race: own temp, atomic rename
-                np.save(tmp, normals)
-                tmp.replace(cache)
+                save_npy(cache, normals)  # processes may race: each writes its own temporary file
         frag = Fragment(cloud.points.astype(np.float32), None if normals is None else normals.astype(np.float32))
         self._recent[key] = frag
         while len(self._recent) > self.keep:
@@ -271,9 +232,7 @@ def scene_pairs(scene: Scene, cfg: TrainConfig, cache_dir: Path) -> list[PairRec
         records = _compute_scene_pairs(scene, cfg)
         cache.parent.mkdir(parents=True, exist_ok=True)
         index = [{"i": r.i, "j": r.j, "transform": r.transform.tolist(), "overlap": r.overlap} for r in records]
-        tmp = cache.with_name(f"{cache.stem}.{os.getpid()}.tmp.npz")
-        np.savez(tmp, index=np.array(json.dumps(index)), **{f"c{r.i}_{r.j}": r.candidates for r in records})
-        tmp.replace(cache)
+        save_npz(cache, index=np.array(json.dumps(index)), **{f"c{r.i}_{r.j}": r.candidates for r in records})
     return [r for r in records if r.overlap >= cfg.min_overlap and len(r.candidates) >= cfg.point_pairs]
 
 

@@ -18,7 +18,8 @@ import torch
 from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 
-from ..cloud import InputError
+from ..errors import InputError
+from ..io.atomic import atomic_write, write_text
 
 FORMAT = "mvdesc-train-state"
 VERSION = 1
@@ -73,13 +74,9 @@ def save_train_state(path: str | Path, model: torch.nn.Module, optimizers: dict[
     header = dict(info, optimizers=opt_info)
     text = json.dumps(header)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    save_file(tensors, str(tmp), metadata={"format": FORMAT, "version": str(VERSION), "state": text})
-    tmp.replace(path)
-    readable = path.with_suffix(".json")
-    tmp_json = readable.with_name(readable.name + ".tmp")
-    tmp_json.write_text(json.dumps(header, indent=2) + "\n")
-    tmp_json.replace(readable)
+    atomic_write(path, lambda tmp: save_file(tensors, str(tmp), metadata={"format": FORMAT, "version": str(VERSION),
+                                                                            "state": text}))
+    write_text(path.with_suffix(".json"), json.dumps(header, indent=2) + "\n")
 
 
 def read_train_state(path: str | Path) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:

@@ -3,7 +3,7 @@
 For each validation pair ``(i, j)`` (``p_i = T p_j``): ``val_keypoints`` random keypoints per
 fragment (seeded, the same at every validation), descriptors through the one inference path
 (:func:`mvdesc.inference.describe`), mutual matches, inlier ratio at tau1 = 0.10 m, and
-feature-match recall at tau2 = 0.05 / 0.2 over the pairs (:mod:`mvdesc.evaluation.metrics`);
+feature-match recall at tau2 = 0.05 / 0.2 over the pairs (:mod:`mvdesc.protocol`);
 plus RANSAC registration on the keypoints (success: rotation < 15 deg, translation < 0.3 m).
 """
 
@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..cloud import PointCloud, sample_keypoints
-from ..evaluation import metrics as M
+from .. import protocol as M
 from ..inference import describe
 from ..network import MVDescModel
+from ..ops.keypoints import sample_keypoints
+from ..pointcloud import PointCloud
 from ..registration import RansacOptions, mutual_matches, register
 from .config import TrainConfig
 from .pairs import FragmentStore, PairRecord, TrainingData

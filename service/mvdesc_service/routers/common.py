@@ -10,7 +10,7 @@ import numpy as np
 from fastapi import Request, UploadFile
 from fastapi.responses import Response
 
-from mvdesc.cloud import scale_warning
+from mvdesc.ops.radii import scale_warning
 
 from ..deps import ServiceState
 from ..errors import ApiError
