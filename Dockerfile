@@ -7,7 +7,7 @@
 #       -e MVDESC_CHECKPOINT=/models/mvdesc.safetensors mvdesc:cpu
 # BASE_IMAGE: any Debian-like image with python3 (>= 3.10) and python3-venv. SYSTEM_PACKAGES are
 # installed with apt-get only when the base lacks them. Wheels in deploy/wheelhouse/ make the
-# build offline (tests/test_image.py builds it so, with podman and --network none).
+# build offline (tests/deploy/test_image.py builds it so, with podman and --network none).
 ARG BASE_IMAGE=python:3.11-slim
 
 FROM ${BASE_IMAGE} AS build

@@ -20,7 +20,7 @@ This is the "search surface" definition (PCL's ``FPFHEstimation`` with ``setSear
 a keypoint's descriptor depends on that keypoint and ``S`` only, never on which other
 keypoints are asked for. Where a query is itself a point of ``S`` the result is the value
 Open3D's ``compute_fpfh_feature(S)`` gives that point (same pair features, bins, weights and
-hybrid search; ``tests/test_baselines.py`` checks it). Computing FPFH with Open3D on
+hybrid search; ``tests/evaluation/test_baselines.py`` checks it). Computing FPFH with Open3D on
 "keypoints + S" instead, as this module did before, lets other keypoints enter each other's
 neighbourhoods (up to ``2 * radius`` away), so the descriptors changed with the keypoint set.
 

@@ -15,7 +15,7 @@ AVX-512 CPU without it OpenVINO emulates bf16 and was measured about 3x slower t
 ``engine="auto"`` picks OpenVINO on CPU when the ``openvino`` package imports, torch otherwise
 and on CUDA; ``precision="auto"`` is fp32. OpenVINO bf16 (``precision="bf16"``) is about 3x
 faster again but misses issue 9's fidelity bar on the shared redkitchen pair by one correct
-match (inlier ratio 0.255 vs 0.266 exact, bar 0.01; tests/test_published.py, slow), so it is
+match (inlier ratio 0.255 vs 0.266 exact, bar 0.01; tests/inference/test_published.py, slow), so it is
 opt-in. There is no int8: NNCF post-training quantisation was measured far below that bar
 (median cosine 0.81-0.91 to fp32, ``benchmarks/int8_fidelity.py``).
 

@@ -6,7 +6,7 @@ z test against a coarse tile maximum of the z-buffer). Both tests are conservati
 with a margin far above float32 rounding), and the per-point arithmetic is
 :func:`~mvdesc.render.rasterize.render_numba`'s, operation for operation: since a pixel holds
 the minimum NDC z of the discs covering it, the visiting order cannot change it, and the
-images are bit-identical to the whole-cloud renderer (``tests/test_culling.py``).
+images are bit-identical to the whole-cloud renderer (``tests/render/test_culling.py``).
 
 Kept points (doc section 2): ``|clip_w| >= 1e-5`` and all of ``ndc_x, ndc_y, ndc_z`` in
 ``[0, 1]``, i.e. inside the six clip planes ``w +- x >= 0``, ``w +- y >= 0``, ``w +- z >= 0``;

@@ -13,7 +13,7 @@ from mvdesc.config import ModelConfig
 from mvdesc.network import MVDescModel
 from mvdesc_service import Settings, create_app
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 K8S = ROOT / "deploy" / "k8s"
 
 

@@ -25,7 +25,7 @@ from mvdesc_client import (
     array_to_ply,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 OK_DESCRIBE = {"descriptors": [[1.0, 0.0]], "keypoints": [4], "dim": 2, "model": {"id": "mvdesc-x", "sha256": "x"},
                "seed": None, "warnings": [], "timing_ms": {"total": 1.0}}
 

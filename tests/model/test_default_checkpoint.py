@@ -15,7 +15,7 @@ import torch
 
 from conftest import WEIGHTS, synthetic_scene
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def bundled() -> Path:

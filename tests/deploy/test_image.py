@@ -31,7 +31,7 @@ from test_deploy import copied_sources
 
 pytestmark = pytest.mark.slow
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CACHE = Path(os.environ.get("MVDESC_IMAGE_CACHE", Path.home() / ".cache" / "mvdesc-image-test"))
 BASE_TAG = "localhost/debian-py:bookworm"
 IMAGE_TAG = "localhost/mvdesc:test"

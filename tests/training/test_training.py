@@ -31,7 +31,7 @@ from mvdesc.training.pairs import (
     transform_points,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SPACING = 0.03
 
 

@@ -197,7 +197,7 @@ def test_bundled_default_is_package_data():
 
     from mvdesc.checkpoint import DEFAULT_CHECKPOINT
 
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     cfg = tomllib.loads((root / "pyproject.toml").read_text())
     patterns = cfg["tool"]["setuptools"]["package-data"]["mvdesc"]
     rel = DEFAULT_CHECKPOINT.relative_to(root / "model" / "mvdesc")

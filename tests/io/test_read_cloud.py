@@ -1,4 +1,4 @@
-"""Point cloud input: real Open3D I/O, validation, normals, radii, keypoint files."""
+"""Reading clouds and keypoint files (mvdesc.io): every format, the checks against each file's own header, warnings."""
 
 from __future__ import annotations
 
@@ -10,9 +10,8 @@ import pytest
 
 from mvdesc.errors import InputError
 from mvdesc.io import as_cloud, read_cloud, read_cloud_bytes, read_keypoints
-from mvdesc.ops.keypoints import check_keypoints, sample_keypoints, sample_warning, unique_keypoints
+from mvdesc.ops.keypoints import check_keypoints, sample_keypoints
 from mvdesc.ops.normals import estimate_normals, with_normals
-from mvdesc.ops.radii import point_radii, scale_warning
 from plyfiles import header, malformed_corpus
 
 
@@ -81,37 +80,6 @@ def test_empty_missing_and_malformed(tmp_path):
         assert e.value.code == code
 
 
-def test_estimated_normals_face_the_sensor(scene):
-    nrm = estimate_normals(scene, knn=30)
-    np.testing.assert_allclose(np.linalg.norm(nrm, axis=1), 1.0, atol=1e-5)
-    assert ((-scene * nrm).sum(1) > 0).all()  # toward the origin
-    floor = np.isclose(scene[:, 1], 0.5, atol=0.005) & (np.abs(scene[:, 0]) < 0.4) & (scene[:, 2] < 1.25)
-    assert np.abs(nrm[floor, 1]).min() > 0.99  # PCA normal of the plane
-    origin = np.array([0.0, 5.0, 1.5])  # a sensor below the floor: floor normals flip
-    flipped = estimate_normals(scene, knn=30, sensor_origin=origin)
-    assert (((origin - scene) * flipped).sum(1) >= 0).all()
-    assert (flipped[floor, 1] > 0.99).all()
-
-
-def test_per_point_radius_matches_brute_force():
-    g = np.random.default_rng(0)
-    pts = g.uniform(0, 0.3, (700, 3)).astype(np.float32)
-    pts[10] = pts[11]  # a duplicate counts as a neighbour at distance 0
-    pts[699] = [5.0, 5.0, 5.0]  # isolated: radius 0
-    r = point_radii(pts, "per-point", chunk=128)
-    d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
-    for i in (0, 10, 11, 345, 699):
-        nb = d[i][(d[i] <= 0.075) & (np.arange(700) != i)]
-        expect = 0.5 * nb.mean() if len(nb) else 0.0
-        assert r[i] == pytest.approx(expect, rel=1e-5, abs=1e-7), i
-    assert r[699] == 0
-    assert (point_radii(pts, 0.025) == 0.025).all()
-    with pytest.raises(InputError):
-        point_radii(pts, -1.0)
-    with pytest.raises(InputError):
-        point_radii(pts, "auto")
-
-
 def test_keypoint_files_and_validation(tmp_path):
     (tmp_path / "k.txt").write_text("3\n0\n\n7\n")
     np.save(tmp_path / "k.npy", np.array([3, 0, 7], dtype=np.int32))
@@ -136,14 +104,6 @@ def test_keypoint_files_and_validation(tmp_path):
     kp = sample_keypoints(100, 30, seed=4)
     assert len(set(kp.tolist())) == 30 and np.array_equal(kp, sample_keypoints(100, 30, seed=4))
     assert len(sample_keypoints(10, 30)) == 10
-
-
-def test_scale_warning_for_millimetres(scene):
-    assert scale_warning(scene) is None
-    assert "millimetres" in scale_warning(scene * 1000.0)
-
-
-# --- issue 10: one reader, one validation path, one keypoint rule --------------------------------
 
 
 @pytest.mark.parametrize("case", list(malformed_corpus(np.zeros((100, 3), np.float32))))
@@ -201,43 +161,6 @@ def test_reader_warnings_are_returned_not_printed(tmp_path, scene):
     pc = with_normals(read_cloud(tmp_path / "i.ply"))  # kept through normal estimation
     assert any("intensity" in w for w in pc.warnings)
     assert read_cloud_bytes(data, name="target").warnings[0].startswith("target: ")
-
-
-def test_one_keypoint_rule():
-    """Issue 10.6: empty lists and repeated indices are refused by the library itself (before, only
-    the service refused them and describe() returned 0 rows or repeated rows)."""
-    for bad, code in (([], "keypoints_empty"), (np.zeros(0, np.int64), "keypoints_empty"), ([3, 1, 3], "keypoint_duplicate"),
-                      ([1, 10**30], "keypoint_out_of_range"), ([[1, 2]], "keypoints_bad_shape"), ([0.5], "keypoints_bad_dtype"),
-                      ([True], "keypoints_bad_dtype")):
-        with pytest.raises(InputError) as e:
-            check_keypoints(bad, 10, what="source_keypoints")
-        assert e.value.code == code and e.value.message.startswith("source_keypoints: "), (bad, e.value.message)
-    with pytest.raises(InputError, match=r"index 3 appears 2 times \(keypoints\[0\] and \[2\]\)"):
-        check_keypoints([3, 1, 3], 10)
-    np.testing.assert_array_equal(check_keypoints([2.0, 0.0], 10), [2, 0])
-    np.testing.assert_array_equal(unique_keypoints([5, 2, 5, 7, 2]), [5, 2, 7])
-
-
-def test_describe_refuses_empty_and_repeated_keypoints(scene, tiny_checkpoint):
-    from mvdesc.checkpoint import load_checkpoint
-    from mvdesc.inference import describe
-
-    model = load_checkpoint(tiny_checkpoint)
-    for kp, code in (([], "keypoints_empty"), ([4, 4], "keypoint_duplicate")):
-        with pytest.raises(InputError) as e:
-            describe(scene[::8], kp, model)
-        assert e.value.code == code
-
-
-def test_sampling_more_keypoints_than_points_warns(scene):
-    """Issue 10.7: the library returns the warning (a list on the prepared cloud), it does not print."""
-    from mvdesc.pipeline import prepare
-
-    prep = prepare(scene[:50], num_keypoints=200)
-    assert len(prep.keypoints) == 50
-    assert prep.warnings == [sample_warning(50, 200)] and "200 keypoints were requested" in prep.warnings[0]
-    assert prepare(scene[:50]).warnings == []  # the default count is documented as "or all points"
-    assert prepare(scene[:50], num_keypoints=50).warnings == []
 
 
 def test_mutated_files_give_a_cloud_or_an_input_error(tmp_path, scene):
