@@ -175,6 +175,7 @@ class Scene:
 
 
 def fragments_in(folder: Path) -> dict[int, Path]:
+    """``{k: path}`` of the ``cloud_bin_<k>.ply`` / ``.pcd`` fragments in ``folder``."""
     out = {}
     for p in sorted(folder.iterdir()):
         m = FRAGMENT_RE.match(p.name)
@@ -209,6 +210,7 @@ def find_scenes(root: str | Path, gt_root: str | Path | None = None, only: list[
 
 
 def keypoint_file(fragment: Path) -> Path | None:
+    """The fragment's own keypoint file (:data:`KEYPOINT_NAMES`, first found), or None."""
     k = FRAGMENT_RE.match(fragment.name).group(1)
     for name in KEYPOINT_NAMES:
         p = fragment.parent / name.format(k=k)

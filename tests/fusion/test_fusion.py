@@ -373,3 +373,24 @@ def test_redkitchen_fragment_1_matches_the_published_copy(tmp_path):
     assert ours.shape == theirs.shape == (268977, 3)
     r, t = rigid_fit(ours, theirs)
     assert np.linalg.norm(ours @ r.T + t - theirs, axis=1).max() <= 1e-5
+
+
+def test_params_for_voxel_keep_the_recipes_cube():
+    assert FusionParams.for_voxel(0.006) == FusionParams()
+    coarse = FusionParams.for_voxel(0.012)
+    assert coarse.grid == (250, 250, 250) and coarse.truncation == pytest.approx(0.06) and coarse.origin == FusionParams().origin
+    assert FusionParams.for_voxel(0.012, 0.03).truncation == 0.03
+    for voxel, trunc in ((0.001, None), (0.2, None), (0.01, 0.015), (0.01, 0.6)):
+        with pytest.raises(InputError) as err:
+            FusionParams.for_voxel(voxel, trunc)
+        assert err.value.code == "bad_parameter"
+
+
+def test_fragment_ranges():
+    from mvdesc.threedmatch import parse_fragments
+
+    assert parse_fragments("4,5") == [4, 5] and parse_fragments("0-3,7") == [0, 1, 2, 3, 7]
+    assert parse_fragments(" 2 - 3 ,2") == [2, 3, 2]
+    for bad in ("", "a", "1-x", "1,,2"):
+        with pytest.raises(ValueError):
+            parse_fragments(bad)

@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -376,3 +377,25 @@ def test_cli_train_writes_checkpoint_curves_and_fine_tunes(data_root, tmp_path):
     res = runner.invoke(app, ["train", str(data_root), "--out", str(tmp_path / "ft2"), "--init", str(init),
                               "model.net.fusion=max"])
     assert res.exit_code == 2 and "--init" in res.output
+
+
+def test_schedulers_give_lr_at_of_every_step_from_any_start():
+    """LambdaLR on lr_at, positioned from the step (fresh or resumed), equals lr_at to the bit."""
+    cfg = replace(TrainConfig(), lr=1e-3, renderer_lr=3e-2, lr_decay=0.1, lr_decay_epochs=2)
+    spe = 3
+    for start in (0, 4, 7):
+        model = L.MVDescModel(cfg.model)
+        opts = L.make_optimizers(model, cfg)
+        scheds = L.make_schedulers(opts, cfg, spe, start)
+        for step in range(start, start + 8):
+            assert opts["net"].param_groups[0]["lr"] == L.lr_at(step, cfg.lr, spe, cfg.lr_decay, cfg.lr_decay_epochs)
+            assert opts["renderer"].param_groups[0]["lr"] == L.lr_at(step, cfg.renderer_lr, spe, cfg.lr_decay,
+                                                                     cfg.lr_decay_epochs)
+            L.advance(scheds)
+
+
+def test_run_config_keeps_a_resumed_runs_model(tmp_path):
+    with pytest.raises(InputError) as err:
+        L.run_config(tmp_path, None, [], resume=True)
+    assert err.value.code == "state_not_found"
+    assert L.run_config(tmp_path, None, ["lr=0.5"]).lr == 0.5
