@@ -31,8 +31,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from common import print_table, write_json  # noqa: E402
-from mvdesc.cloud import read_cloud  # noqa: E402
-from mvdesc.evaluation.layout import find_scenes  # noqa: E402
+from mvdesc.io import read_cloud  # noqa: E402
+from mvdesc.threedmatch import find_scenes  # noqa: E402
 from mvdesc.evaluation.variants import Variant  # noqa: E402
 from mvdesc.registration import (  # noqa: E402
     IcpOptions,

@@ -7,7 +7,9 @@ hardware, config, validation) with machine-specific paths removed, plus:
 ``trained_on`` (how the data was made, from --data-recipe: the `mvdesc synth` commands), a
 ``license`` line and, with --results, the redkitchen benchmark's summary rows
 (`benchmarks/redkitchen_benchmark.py` results.json) so `mvdesc info` shows what it measured.
-It refuses a run that was initialised from another checkpoint (ours must be trained from scratch).
+It refuses a run whose lineage is not ours: a run may start (``mvdesc train --init``) from an
+earlier checkpoint of ours, but every checkpoint in the chain must come from ``mvdesc train`` and
+the chain must begin from scratch (never the published weights, nothing distilled from them).
 """
 
 from __future__ import annotations
@@ -21,13 +23,36 @@ from mvdesc.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, save_checkpoi
 
 
 def strip_paths(meta: dict) -> dict:
-    """The run's metadata without absolute paths of the machine it ran on."""
+    """The run's metadata (and that of the checkpoints it started from) without absolute paths
+    of the machine it ran on."""
     meta = json.loads(json.dumps(meta))
     data = meta.get("data", {})
     if "root" in data:
         data["root"] = Path(data["root"]).name
+    if isinstance(meta.get("trained_on"), str) and meta["trained_on"].startswith("/"):
+        meta["trained_on"] = Path(meta["trained_on"].split(" ", 1)[0]).name + " " + meta["trained_on"].split(" ", 1)[-1]
     meta.get("hardware", {}).pop("platform", None)
+    init = meta.get("init") or {}
+    if "path" in init:
+        init["path"] = Path(init["path"]).name
+    if isinstance(init.get("meta"), dict):
+        init["meta"] = strip_paths(init["meta"])
     return meta
+
+
+def lineage(meta: dict) -> list[dict]:
+    """The checkpoint's metadata, then that of the checkpoint it was initialised from, and so on."""
+    chain = [meta]
+    while (meta.get("init") or {}).get("meta"):
+        meta = meta["init"]["meta"]
+        chain.append(meta)
+    return chain
+
+
+def ours(meta: dict) -> bool:
+    """Every checkpoint in the lineage made by ``mvdesc train``, the first from scratch."""
+    chain = lineage(meta)
+    return all(m.get("source") == "mvdesc train" for m in chain) and not chain[-1].get("init")
 
 
 def benchmark_summary(path: Path) -> dict:
@@ -49,8 +74,10 @@ def main() -> int:
 
     lm = load_checkpoint(args.run / "checkpoints" / args.checkpoint)
     meta = strip_paths(lm.meta)
-    if meta.get("source") != "mvdesc train" or meta.get("init"):
-        print("error: the bundled default must be trained from scratch by mvdesc train", file=sys.stderr)
+    if not ours(meta):
+        print("error: the bundled default must come from mvdesc train, from scratch or from earlier checkpoints of "
+              "ours that did (lineage: " + " <- ".join(str(m.get("source")) for m in lineage(meta)) + ")",
+              file=sys.stderr)
         return 2
     meta["trained_on"] = args.data_recipe
     meta["license"] = "same as the mvdesc code; trained only on procedurally generated scans"

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..cloud import PointCloud
 from ..ops.sampling import voxel_means
+from ..pointcloud import PointCloud
 
 
 @dataclass(frozen=True)

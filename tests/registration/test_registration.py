@@ -1,0 +1,269 @@
+"""Registration: mutual matching, RANSAC on keypoints, direction, repeatability, ICP."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from mvdesc.errors import InputError
+from mvdesc.registration import (
+    IcpOptions,
+    RansacOptions,
+    SuccessRule,
+    mutual_matches,
+    register,
+    residuals,
+    rotation_error_deg,
+    translation_error,
+)
+
+
+def rigid(seed: int) -> np.ndarray:
+    t = np.eye(4)
+    t[:3, :3] = Rotation.random(random_state=seed).as_matrix()
+    t[:3, 3] = np.random.default_rng(seed).uniform(-1, 1, 3)
+    return t
+
+
+def apply(t: np.ndarray, p: np.ndarray) -> np.ndarray:
+    return p @ t[:3, :3].T + t[:3, 3]
+
+
+def test_mutual_matches():
+    a = np.eye(4, dtype=np.float32)
+    b = np.array([[0, 1, 0, 0], [1, 0, 0, 0], [0, 0, 0.9, 0.1], [0, 0, 0.8, 0.2]], dtype=np.float32)
+    m = mutual_matches(a, b)
+    # 0<->1, 1<->0, 2<->2 mutual; 3 -> 3 but 3's NN in a is 2 (not mutual)
+    np.testing.assert_array_equal(m, [[0, 1], [1, 0], [2, 2]])
+    assert mutual_matches(a[:0], b).shape == (0, 2)
+
+
+def synthetic_problem(seed=0, n=300, outliers=0.6, noise=0.003):
+    g = np.random.default_rng(seed)
+    src = g.uniform(-1, 1, (n, 3))
+    truth = rigid(seed)
+    tgt = apply(truth, src) + g.normal(scale=noise, size=src.shape)
+    # descriptors: random codes; a share of source rows get a wrong partner's code
+    codes = g.normal(size=(n, 16)).astype(np.float32)
+    perm = np.arange(n)
+    bad = g.random(n) < outliers
+    perm[bad] = g.permutation(np.nonzero(bad)[0])
+    return src, tgt, codes[perm], codes, truth
+
+
+def test_recovers_a_known_transform_source_to_target():
+    src, tgt, dsrc, dtgt, truth = synthetic_problem()
+    r = register(src, tgt, dsrc, dtgt, RansacOptions(seed=3))
+    assert rotation_error_deg(r.transformation, truth) < 0.5
+    assert translation_error(r.transformation, truth) < 0.01
+    assert np.allclose(r.transformation[3], [0, 0, 0, 1])
+    det = np.linalg.det(r.transformation[:3, :3])
+    assert det == pytest.approx(1.0, abs=1e-6)  # rigid: no scaling, no reflection
+    assert r.num_correspondences == len(mutual_matches(dsrc, dtgt))
+    res = residuals(src, tgt, r.correspondences, r.transformation)
+    np.testing.assert_array_equal(r.inliers, np.nonzero(res < 0.05)[0])
+    assert r.fitness == pytest.approx(r.num_inliers / r.num_correspondences)
+    assert 0 < r.inlier_rmse < 0.01
+    # swapping roles gives the inverse
+    back = register(tgt, src, dtgt, dsrc, RansacOptions(seed=3))
+    assert rotation_error_deg(back.transformation, np.linalg.inv(truth)) < 0.5
+
+
+def test_same_seed_same_answer_and_seed_reported():
+    src, tgt, dsrc, dtgt, _ = synthetic_problem(seed=1, outliers=0.8)
+    a = register(src, tgt, dsrc, dtgt, RansacOptions(seed=11))
+    b = register(src, tgt, dsrc, dtgt, RansacOptions(seed=11))
+    assert np.array_equal(a.transformation, b.transformation)
+    assert np.array_equal(a.inliers, b.inliers) and a.seed == 11
+    assert a.summary()["seed"] == 11 and a.summary()["ransac"]["max_iterations"] == 50_000
+
+
+def test_ransac_is_reproducible_call_after_call():
+    """Exact correspondences make every minimal sample a near-tie, where Open3D's multi-threaded
+    loop picks a winner by thread timing (2 distinct answers in 300 calls were measured with 2
+    threads). The default (one thread) gives one answer, and Open3D's thread limit is restored."""
+    import open3d as o3d
+
+    from mvdesc.registration import ransac
+
+    g = np.random.default_rng(0)
+    src = g.uniform(-1, 1, (150, 3))
+    tgt = apply(rigid(4), src)
+    corr = np.stack([np.arange(150), np.arange(150)], 1)
+    limit = o3d.utility.get_max_threads()
+    answers = {ransac(src, tgt, corr, RansacOptions()).tobytes() for _ in range(200)}
+    assert len(answers) == 1
+    assert o3d.utility.get_max_threads() == limit
+
+
+def test_too_few_matches_is_a_reported_failure():
+    """Issue 10 item 2: fewer than 3 mutual matches used to give the identity with no flag."""
+    src, tgt, dsrc, dtgt, _ = synthetic_problem(n=2, outliers=0.0)
+    r = register(src, tgt, dsrc, dtgt)
+    assert r.success is False and r.reason == "too_few_correspondences" and "2 mutual" in r.message
+    assert np.array_equal(r.transformation, np.eye(4)) and r.transform_source == "none"
+    s = r.summary()
+    assert s["success"] is False and s["reason"] == "too_few_correspondences"
+    assert s["stages"] == {"ransac": None, "icp": None} and s["num_inliers"] == 0
+
+
+def test_no_consensus_is_a_reported_failure():
+    """Descriptors that match nothing real: RANSAC's best transform is the minimal sample only."""
+    src, tgt, dsrc, dtgt, _ = synthetic_problem(seed=2, outliers=1.0)
+    r = register(src, tgt, dsrc, dtgt)
+    assert r.num_correspondences >= 3
+    assert r.success is False and r.reason == "ransac_no_consensus", (r.ransac_fit, r.message)
+    assert r.ransac_fit is not None and r.ransac_fit.num_inliers < RansacOptions().min_inliers
+    assert np.array_equal(r.transformation, np.eye(4)) and r.num_inliers == 0
+    good = register(*synthetic_problem(seed=2, outliers=0.6)[:4])
+    assert good.success and good.reason is None and good.transform_source == "ransac"
+
+
+def test_icp_refines_on_full_clouds(scene):
+    truth = rigid(5)
+    truth[:3, 3] *= 0.2
+    src_cloud = scene[::2].astype(np.float64)
+    tgt_cloud = apply(truth, src_cloud)
+    rough = truth.copy()
+    rough[:3, 3] += [0.01, -0.008, 0.006]  # a RANSAC-grade estimate, 1.4 cm off
+    from mvdesc.registration import icp_refine
+
+    refined, info = icp_refine(src_cloud, tgt_cloud, None, rough, IcpOptions(voxel=0.01))
+    assert translation_error(refined, truth) < 0.002 < translation_error(rough, truth)
+    assert info["after"]["fitness"] > 0.9
+    assert info["after"]["inlier_rmse"] < info["before"]["inlier_rmse"]
+
+
+def keypoint_problem(scene, seed=5, n=200):
+    """The synthetic scene moved by a known transform, ``n`` keypoints with true descriptors."""
+    truth = rigid(seed)
+    truth[:3, 3] *= 0.2
+    cloud = scene[::2].astype(np.float64)
+    moved = apply(truth, cloud)
+    kp = np.random.default_rng(seed).choice(len(cloud), n, replace=False)
+    codes = np.random.default_rng(seed + 1).normal(size=(n, 16)).astype(np.float32)
+    return cloud, moved, kp, codes, truth
+
+
+def test_icp_kept_and_both_stages_reported(scene):
+    cloud, moved, kp, codes, truth = keypoint_problem(scene)
+    r = register(cloud[kp], moved[kp], codes, codes, RansacOptions(seed=0), IcpOptions(voxel=0.01),
+                 source_cloud=cloud, target_cloud=moved)
+    assert r.success and r.transform_source == "icp" and r.icp["accepted"] and r.icp["reason"] is None
+    st = r.summary()["stages"]
+    assert st["ransac"]["num_inliers"] == 200 and st["icp"]["keypoints"]["num_inliers"] == 200
+    assert st["icp"]["cloud"]["after"]["fitness"] >= st["icp"]["cloud"]["before"]["fitness"]
+    # the top-level numbers are the returned transform's, on the keypoint correspondences
+    assert np.array_equal(r.transformation, np.array(st["icp"]["keypoints"]["transformation"]))
+    assert r.fitness == st["icp"]["keypoints"]["fitness"] and r.num_inliers == 200
+    assert translation_error(r.transformation, truth) < 0.002
+
+
+def test_icp_that_makes_the_fit_worse_is_rejected(scene, monkeypatch):
+    """Issue 10 item 2: ICP's transform used to replace RANSAC's unchecked. An ICP that lands
+    10 cm off (here: Open3D's ICP stopped after a wrong start) must not be returned."""
+    import mvdesc.registration as R
+
+    cloud, moved, kp, codes, truth = keypoint_problem(scene)
+    real_icp = R.icp_refine
+
+    def icp_from_a_wrong_start(source, target, normals, init, opts):
+        off = init.copy()
+        off[:3, 3] += [0.1, 0.0, 0.0]
+        t, info = real_icp(source, target, normals, off, IcpOptions(distance=opts.distance, voxel=opts.voxel,
+                                                                  max_iterations=1))
+        info["before"] = real_icp(source, target, normals, init, IcpOptions(opts.distance, opts.voxel, 0))[1]["before"]
+        return t, info
+
+    monkeypatch.setattr(R, "icp_refine", icp_from_a_wrong_start)
+    r = register(cloud[kp], moved[kp], codes, codes, RansacOptions(seed=0), IcpOptions(voxel=0.01),
+                 source_cloud=cloud, target_cloud=moved)
+    assert r.success and r.transform_source == "ransac"
+    assert r.icp["accepted"] is False and r.icp["reason"] == "icp_worse"
+    assert np.array_equal(r.transformation, r.ransac_fit.transformation)
+    assert translation_error(r.transformation, truth) < 0.01
+
+
+def test_icp_verdict_rules():
+    from mvdesc.registration import icp_verdict
+
+    good = {"before": {"fitness": 0.5, "inlier_rmse": 0.02}, "after": {"fitness": 0.6, "inlier_rmse": 0.03}}
+    assert icp_verdict(np.eye(4), good) is None
+    worse = {"before": {"fitness": 0.6, "inlier_rmse": 0.02}, "after": {"fitness": 0.5, "inlier_rmse": 0.01}}
+    assert icp_verdict(np.eye(4), worse) == "icp_worse"
+    tie = {"before": {"fitness": 0.5, "inlier_rmse": 0.02}, "after": {"fitness": 0.5, "inlier_rmse": 0.03}}
+    assert icp_verdict(np.eye(4), tie) == "icp_worse"
+    lost = {"before": {"fitness": 0.5, "inlier_rmse": 0.02}, "after": {"fitness": 0.0, "inlier_rmse": 0.0}}
+    assert icp_verdict(np.eye(4), lost) == "icp_diverged"
+    assert icp_verdict(np.full((4, 4), np.nan), good) == "icp_diverged"
+    assert icp_verdict(2 * np.eye(4), good) == "icp_diverged"
+
+
+def test_bad_options_rejected():
+    for kwargs in ({"distance": 0}, {"ransac_n": 2}, {"max_iterations": 0}, {"confidence": 1.5}, {"seed": -1},
+                   {"min_inliers": 0}, {"threads": -1}):
+        with pytest.raises(InputError):
+            RansacOptions(**kwargs)
+
+
+def planted_wrong_consensus(scene, planted: int, seed: int = 3):
+    """A source cloud, its target copy moved by ``truth``, 60 keypoints each (about the issue's
+    44 matches) whose descriptors match at random, except ``planted`` matches that agree with one
+    wrong transform (their target points added to the target cloud where that transform puts
+    their source points)."""
+    g = np.random.default_rng(seed)
+    truth = rigid(seed)
+    truth[:3, 3] *= 0.2
+    cloud = scene[::2].astype(np.float64)
+    target = apply(truth, cloud)
+    wrong = truth @ rigid(seed + 1)  # far from the truth: another rotation and a shift
+    src_kp = g.choice(len(cloud), 60, replace=False)
+    tgt_kp = g.choice(len(target), 60 - planted, replace=False)
+    planted_src = src_kp[:planted]
+    target = np.concatenate([target, apply(wrong, cloud[planted_src]) + g.normal(scale=0.003, size=(planted, 3))])
+    tgt_kp = np.concatenate([np.arange(len(target) - planted, len(target)), tgt_kp])
+    codes = g.normal(size=(60, 16)).astype(np.float32)
+    return cloud, target, src_kp, tgt_kp, codes, codes, truth, wrong
+
+
+@pytest.mark.parametrize("planted", [5, 8, 12])
+def test_a_planted_wrong_consensus_is_not_a_success(scene, planted):
+    """A minimal sample plus a few agreeing points is not evidence: a handful of mutually
+    consistent wrong matches among many random ones make RANSAC's best transform, and the
+    registration must say it found nothing (the issue's case: 4 inliers of 44, 54 degrees off)."""
+    cloud, target, skp, tkp, ds, dt, truth, wrong = planted_wrong_consensus(scene, planted)
+    r = register(cloud[skp], target[tkp], ds, dt, RansacOptions(seed=0), IcpOptions(), source_cloud=cloud,
+                 target_cloud=target)
+    assert r.ransac_fit is not None and r.ransac_fit.num_inliers >= planted  # RANSAC found the planted transform
+    assert rotation_error_deg(r.ransac_fit.transformation, wrong) < 2.0
+    assert r.success is False and r.reason == "insufficient_evidence", (r.evidence, r.message)
+    assert np.array_equal(r.transformation, np.eye(4)) and r.transform_source == "none"
+    assert r.evidence["overlap"] < 0.1 and r.summary()["stages"]["ransac"] is not None
+    if planted < SuccessRule().min_inliers:  # without the clouds, the keypoint evidence alone refuses it
+        alone = register(cloud[skp], target[tkp], ds, dt, RansacOptions(seed=0))
+        assert alone.success is False and alone.reason == "insufficient_evidence"
+
+
+def test_evidence_of_a_real_registration(scene):
+    cloud, moved, kp, codes, truth = keypoint_problem(scene)
+    r = register(cloud[kp], moved[kp], codes, codes, RansacOptions(seed=0), IcpOptions(), source_cloud=cloud,
+                 target_cloud=moved)
+    assert r.success and r.confidence > 0.999 and r.evidence["overlap"] > 0.99
+    assert r.evidence["inliers"] == 200 and r.evidence["chance_inliers"] < 20
+    assert translation_error(r.transformation, truth) < 0.002
+
+
+def test_chance_inliers_and_confidence():
+    from mvdesc.registration import chance_inliers, support_confidence
+
+    g = np.random.default_rng(0)
+    pts = g.uniform(0, 1, (1000, 3))
+    corr = np.stack([np.arange(1000), g.permutation(1000)], 1)
+    # random matches under the identity: as many inliers as chance_inliers says, on average
+    lam = chance_inliers(pts, pts, corr, np.eye(4), 0.1)
+    actual = np.mean([np.sum(np.linalg.norm(pts - pts[g.permutation(1000)], axis=1) < 0.1) for _ in range(200)])
+    assert lam == pytest.approx(actual, rel=0.15)
+    assert support_confidence(3, 0.5, 3, 50_000) == 0.0  # the minimal sample alone
+    assert support_confidence(6, 0.5, 3, 50_000) < 0.5 < support_confidence(14, 0.5, 3, 50_000)
+    assert support_confidence(30, 0.5, 3, 50_000) == pytest.approx(1.0)
