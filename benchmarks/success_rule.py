@@ -95,6 +95,7 @@ def main() -> None:
     ap.add_argument("--cache", required=True, help="the evaluation's output folder (holds cache/<key>/...)")
     ap.add_argument("--key", required=True, help="the describer's cache key (a folder name under CACHE/cache)")
     ap.add_argument("--variants", default="plain,rotated")
+    ap.add_argument("--scenes", default=None, help="comma-separated scene names (default: every scene with a cache)")
     ap.add_argument("--sizes", default="100,250,1000")
     ap.add_argument("--seed", type=int, default=0, help="the evaluation's seed (variants)")
     ap.add_argument("--out", default="benchmarks/results/success_rule.json")
@@ -108,7 +109,10 @@ def main() -> None:
         variant = Variant(kind, seed=args.seed) if kind != "plain" else Variant()
         for gt_root in gt_roots:
             bench = gt_root.name if gt_root else "custom"
-            for scene in find_scenes(args.root, str(gt_root) if gt_root else None):
+            for scene in find_scenes(args.root, str(gt_root) if gt_root else None,
+                                     args.scenes.split(",") if args.scenes else None):
+                if not (cache / variant.key / scene.name).is_dir():
+                    continue
                 pairs, _ = scene.pairs()
                 needed = sorted({k for p in pairs for k in p})
                 clouds = {}

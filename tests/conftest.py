@@ -64,6 +64,17 @@ def synthetic_scene(seed: int = 0, spacing: float = 0.01) -> np.ndarray:
     return pts.astype(np.float32)
 
 
+def assert_registered(success: bool, transformation, truth, max_deg: float, max_m: float) -> None:
+    """A real-data registration test's verdict: ``success`` agrees with the pose being right
+    (within 15 degrees and 30 cm of the truth), and the pose is within ``max_deg`` / ``max_m`` of
+    it, thresholds set near the error measured for that test."""
+    from mvdesc.registration import rotation_error_deg, translation_error
+
+    deg, m = rotation_error_deg(np.asarray(transformation), truth), translation_error(np.asarray(transformation), truth)
+    assert success == (deg < 15.0 and m < 0.30), (success, deg, m)
+    assert deg < max_deg and m < max_m, (deg, m)
+
+
 def redkitchen_counterparts(count: int, max_dist: float = 0.01):
     """The first ``count`` keypoints of redkitchen fragment 0 that have a point of fragment 1
     within ``max_dist`` of their true position, and those points: (kp0, kp1, T) with gt.log's

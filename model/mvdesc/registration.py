@@ -79,21 +79,22 @@ class IcpOptions:
 class SuccessRule:
     """When a registration counts as found (``success``): RANSAC's consensus of at least
     ``RansacOptions.min_inliers`` keypoint matches is a candidate, not evidence, since a minimal
-    sample always agrees with itself and a few wrong matches can agree by chance. The returned
-    transform must also have
+    sample always agrees with itself and a few wrong matches can agree by chance. The transform
+    finally returned (after ICP) must also have
 
-    * at least ``min_inliers`` keypoint correspondences within the RANSAC distance, and at least
-      ``min_excess`` times the number that random matches would give under the same transform
-      (``chance``: :func:`chance_inliers`) beyond RANSAC's own minimal sample;
+    * at least ``min_inliers`` keypoint correspondences within the RANSAC distance (a wrong
+      consensus rarely survives ICP: the clouds pull the pose away from the chance agreement), and
+      more than ``min_excess`` times what random matches would give under it beyond RANSAC's own
+      minimal sample (``chance``: :func:`chance_inliers`; 0: not asked);
     * where the clouds are given, an overlap (share of the source's canonical sample with a
       target point within the RANSAC distance) of at least ``min_overlap``.
 
-    Calibrated on the Kitchen benchmark pairs (``benchmarks/success_rule.py``,
-    ``docs/evaluation.md``)."""
+    Set on held-out simulated pairs (never the benchmark's): ``benchmarks/success_rule.py`` and
+    ``docs/evaluation.md`` give the wrong poses it stops and the correct ones it costs."""
 
-    min_inliers: int = 6
-    min_excess: float = 3.0
-    min_overlap: float = 0.1
+    min_inliers: int = 3
+    min_excess: float = 0.0
+    min_overlap: float = 0.2
 
     def __post_init__(self) -> None:
         if self.min_inliers < 1 or self.min_excess < 0 or not 0 <= self.min_overlap <= 1:
@@ -471,7 +472,7 @@ def rule_failure(rule: SuccessRule, evidence: dict) -> str | None:
     if n < rule.min_inliers:
         return f"the transform is supported by {n} keypoint matches; at least {rule.min_inliers} are needed"
     sample = evidence["sample"]
-    if n - sample < rule.min_excess * chance:
+    if rule.min_excess > 0 and n - sample < rule.min_excess * chance:
         return (f"{n} supporting matches of {evidence['correspondences']}: random matches would give about "
                 f"{chance:.1f} beyond RANSAC's sample of {sample}, and {rule.min_excess:g}x that is needed")
     if overlap is not None and overlap < rule.min_overlap:

@@ -12,9 +12,8 @@ import open3d as o3d
 import pytest
 from typer.testing import CliRunner
 
-from conftest import FRAGMENTS, WEIGHTS, need, redkitchen_counterparts, synthetic_scene
+from conftest import FRAGMENTS, WEIGHTS, assert_registered, need, redkitchen_counterparts, synthetic_scene
 from mvdesc.cli import app
-from mvdesc.registration import rotation_error_deg, translation_error
 from mvdesc.threedmatch import read_gt_log
 from plyfiles import binary_ply, malformed_corpus
 
@@ -187,8 +186,10 @@ def test_register_real_pair_through_console_script(tmp_path):
     ]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
-    t = np.array(json.loads(proc.stdout)["transformation"])
-    assert rotation_error_deg(t, truth) < 5.0 and translation_error(t, truth) < 0.10
+    out = json.loads(proc.stdout)
+    # RANSAC + ICP (the default): measured 0.018 deg / 0.38 cm on these 64 keypoints
+    assert out["transform_source"] == "icp"
+    assert_registered(out["success"], out["transformation"], truth, 0.1, 0.01)
 
 
 @pytest.mark.slow
@@ -205,8 +206,8 @@ def test_register_acceptance_500_keypoints(tmp_path):
     ])
     assert res.exit_code == 0, res.output
     truth = read_gt_log(FRAGMENTS / "gt.log")[(0, 1)]
-    t = np.array(json.loads(res.stdout)["transformation"])
-    assert rotation_error_deg(t, truth) < 5.0 and translation_error(t, truth) < 0.10
+    out = json.loads(res.stdout)
+    assert_registered(out["success"], out["transformation"], truth, 0.1, 0.01)  # measured 0.018 deg / 0.38 cm
 
 
 def test_import_weights_and_info(tmp_path):

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import FRAGMENTS, GOLDEN, need, redkitchen_counterparts
+from conftest import FRAGMENTS, GOLDEN, assert_registered, need, redkitchen_counterparts
 from mvdesc.inference import describe
 from mvdesc.io import read_cloud, read_keypoints
 from mvdesc.ops.keypoints import unique_keypoints
 from mvdesc.ops.normals import with_normals
 from mvdesc.pointcloud import PointCloud
-from mvdesc.registration import RansacOptions, mutual_matches, register, residuals, rotation_error_deg, translation_error
+from mvdesc.registration import RansacOptions, mutual_matches, register, residuals
 from mvdesc.threedmatch import read_gt_log
 
 TAU1 = 0.10  # metres: a match is correct when |p - T q| < tau1
@@ -86,8 +86,7 @@ def test_reduced_real_pair_matches_and_registers(published_model, fragments):
     correct = int((res < TAU1).sum())
     assert len(corr) >= 24 and correct >= 15 and correct / len(corr) >= 0.45, (len(corr), correct)
     reg = register(clouds[1].points[kp1], clouds[0].points[kp0], d1, d0, RansacOptions(seed=0))
-    assert rotation_error_deg(reg.transformation, truth) < 5.0
-    assert translation_error(reg.transformation, truth) < 0.10
+    assert_registered(reg.success, reg.transformation, truth, 1.0, 0.025)  # RANSAC alone: 0.42 deg / 1.06 cm
 
 
 @pytest.mark.slow
@@ -104,8 +103,7 @@ def test_full_acceptance_500_keypoints(published_model, fragments, tmp_path):
     print(json.dumps({"mutual": len(corr), "correct": int((res < TAU1).sum()), "inlier_ratio": ratio}))
     assert ratio >= 0.24
     reg = register(clouds[1].points[kp1], clouds[0].points[kp0], d1, d0, RansacOptions(seed=0))
-    assert rotation_error_deg(reg.transformation, truth) < 5.0
-    assert translation_error(reg.transformation, truth) < 0.10
+    assert_registered(reg.success, reg.transformation, truth, 2.5, 0.08)  # RANSAC alone: measured 1.64 deg / 5.7 cm
 
 
 @pytest.mark.slow

@@ -239,10 +239,10 @@ def test_a_planted_wrong_consensus_is_not_a_success(scene, planted):
     assert rotation_error_deg(r.ransac_fit.transformation, wrong) < 2.0
     assert r.success is False and r.reason == "insufficient_evidence", (r.evidence, r.message)
     assert np.array_equal(r.transformation, np.eye(4)) and r.transform_source == "none"
-    assert r.evidence["overlap"] < 0.1 and r.summary()["stages"]["ransac"] is not None
-    if planted < SuccessRule().min_inliers:  # without the clouds, the keypoint evidence alone refuses it
-        alone = register(cloud[skp], target[tkp], ds, dt, RansacOptions(seed=0))
-        assert alone.success is False and alone.reason == "insufficient_evidence"
+    assert r.evidence["overlap"] < SuccessRule().min_overlap and r.summary()["stages"]["ransac"] is not None
+    strict = SuccessRule(min_inliers=planted + 1, min_overlap=0.0)  # without the clouds only the keypoint evidence
+    alone = register(cloud[skp], target[tkp], ds, dt, RansacOptions(seed=0), rule=strict)
+    assert alone.success is False and alone.reason == "insufficient_evidence" and alone.evidence["overlap"] is None
 
 
 def test_evidence_of_a_real_registration(scene):
@@ -252,6 +252,17 @@ def test_evidence_of_a_real_registration(scene):
     assert r.success and r.confidence > 0.999 and r.evidence["overlap"] > 0.99
     assert r.evidence["inliers"] == 200 and r.evidence["chance_inliers"] < 20
     assert translation_error(r.transformation, truth) < 0.002
+
+
+def test_the_rule_weighs_each_piece_of_evidence():
+    from mvdesc.registration import rule_failure
+
+    good = {"inliers": 12, "correspondences": 80, "sample": 3, "chance_inliers": 0.4, "overlap": 0.6}
+    assert rule_failure(SuccessRule(), good) is None
+    assert "keypoint matches" in rule_failure(SuccessRule(), {**good, "inliers": 2})
+    assert "overlap" in rule_failure(SuccessRule(), {**good, "overlap": 0.05})
+    assert rule_failure(SuccessRule(), {**good, "overlap": None}) is None  # no clouds: keypoints alone
+    assert "random matches" in rule_failure(SuccessRule(min_excess=30.0), good)
 
 
 def test_chance_inliers_and_confidence():

@@ -10,13 +10,12 @@ import httpx
 import numpy as np
 import pytest
 
-from conftest import FRAGMENTS, WEIGHTS, need, redkitchen_counterparts
+from conftest import FRAGMENTS, WEIGHTS, assert_registered, need, redkitchen_counterparts
 from mvdesc.checkpoint import load_checkpoint, load_model
 from mvdesc.inference import describe
 from mvdesc.io import read_cloud, read_keypoints
 from mvdesc.ops.keypoints import unique_keypoints
 from mvdesc.ops.normals import with_normals
-from mvdesc.registration import rotation_error_deg, translation_error
 from mvdesc.threedmatch import read_gt_log
 from mvdesc_client import AsyncClient, Client, InvalidInput, Overloaded
 from mvdesc_service.testing import running_server
@@ -133,8 +132,8 @@ def test_published_describe_and_register_over_http(published_server):
         np.testing.assert_allclose(res.descriptors, lib, atol=1e-5)
         reg = c.register(FRAGMENTS / "cloud_bin_1.ply", FRAGMENTS / "cloud_bin_0.ply",
                          source_keypoints=kp1, target_keypoints=kp0, seed=0)
-    assert rotation_error_deg(reg.transformation, truth) < 5.0
-    assert translation_error(reg.transformation, truth) < 0.10
+    assert reg.transform_source == "icp" and reg.confidence > 0.99 and reg.evidence["overlap"] > 0.5
+    assert_registered(reg.success, reg.transformation, truth, 0.1, 0.01)  # RANSAC + ICP: measured 0.018 deg / 0.38 cm
     assert reg.num_inliers >= 10 and set(reg.correspondences[:, 0]) <= set(kp1.tolist())
 
 
@@ -149,5 +148,4 @@ def test_published_register_500_file_keypoints_over_http(published_server):
     with Client(published_server) as c:
         reg = c.register(FRAGMENTS / "cloud_bin_1.ply", FRAGMENTS / "cloud_bin_0.ply",
                          source_keypoints=kps[1], target_keypoints=kps[0], seed=0)
-    assert rotation_error_deg(reg.transformation, truth) < 5.0
-    assert translation_error(reg.transformation, truth) < 0.10
+    assert_registered(reg.success, reg.transformation, truth, 0.1, 0.01)  # RANSAC + ICP: measured 0.018 deg / 0.38 cm
