@@ -301,3 +301,22 @@ def test_more_keypoints_than_points_warns(tmp_path, scene, tiny_checkpoint):
     assert np.load(tmp_path / "d.npy").shape == (8, 32)
     assert "warning: cloud: 200 keypoints were requested but the cloud has only 8 points" in res.stderr
     assert res.stdout == ""
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_register_100_keypoints_reports_no_wrong_pose_as_success(tmp_path, seed):
+    """The issue's case: 100 sampled keypoints per cloud of the shared pair with the bundled default
+    gave a pose 54 degrees and 175 cm off as success (4 inliers of 44). Whatever the model finds,
+    success now agrees with the pose being right."""
+    need(FRAGMENTS / "cloud_bin_0.ply", FRAGMENTS / "cloud_bin_1.ply")
+    truth = read_gt_log(FRAGMENTS / "gt.log")[(0, 1)]
+    res = runner.invoke(app, ["register", str(FRAGMENTS / "cloud_bin_1.ply"), str(FRAGMENTS / "cloud_bin_0.ply"),
+                              "--num-keypoints", "100", "--seed", str(seed), "--json", str(tmp_path / "r.json")],
+                        env={"MVDESC_CHECKPOINT": ""})
+    out = json.loads((tmp_path / "r.json").read_text())
+    assert res.exit_code == (0 if out["success"] else 3), res.output
+    if out["success"]:
+        assert_registered(True, out["transformation"], truth, 2.0, 0.05)
+    else:  # the identity, and a reason
+        assert out["reason"] in ("too_few_correspondences", "ransac_no_consensus", "insufficient_evidence")
+        assert out["transformation"] == np.eye(4).tolist()
