@@ -115,3 +115,35 @@ def test_make_demo_runs_without_shared(tmp_path):
     assert "within 5 deg / 10 cm" in proc.stdout and "NOT within" not in proc.stdout
     result = json.loads((out / "synth_1_to_0.json").read_text())
     assert result["success"] and result["num_correspondences"] > 0
+
+
+def test_bundled_checkpoint_beats_a_random_model_of_its_config_on_a_held_out_simulated_pair(tmp_path):
+    """Training taught it something: on a room of a seed no checkpoint saw (generated here, small),
+    the bundled default's inlier ratio on the same keypoints is well above that of a randomly
+    initialised model of the same configuration (the same describe path, the same keypoints)."""
+    from mvdesc.checkpoint import LoadedModel, load_checkpoint
+    from mvdesc.fusion import FusionParams
+    from mvdesc.inference import describe
+    from mvdesc.io import read_cloud
+    from mvdesc.network import MVDescModel
+    from mvdesc.ops.keypoints import sample_keypoints
+    from mvdesc.protocol import inlier_ratio, match_inliers
+    from mvdesc.registration import mutual_matches
+    from mvdesc.synth import DepthCamera, SynthConfig, generate
+    from mvdesc.threedmatch import read_gt_log
+
+    lm = load_checkpoint(bundled())
+    torch.manual_seed(5)
+    random_model = LoadedModel(MVDescModel(lm.model.cfg).eval(), "random")
+    cfg = SynthConfig(scenes=1, seed=9002, fragments_per_scene=2, frames_per_fragment=20, kinds=("office",))
+    generate(tmp_path, cfg, DepthCamera().scaled(0.5), FusionParams.for_voxel(0.01, 0.03))
+    scene = tmp_path / "synth-s9002-0000"
+    truth = read_gt_log(scene / "gt.log")[(0, 1)]
+    c0, c1 = read_cloud(scene / "cloud_bin_0.ply"), read_cloud(scene / "cloud_bin_1.ply")
+    k0, k1 = sample_keypoints(len(c0), 300, 0), sample_keypoints(len(c1), 300, 1)
+    ratios = {}
+    for name, model in (("bundled", lm), ("random", random_model)):
+        d0, d1 = describe(c0, k0, model, progress=False), describe(c1, k1, model, progress=False)
+        m = mutual_matches(d1, d0)  # source = fragment 1, target = fragment 0
+        ratios[name] = inlier_ratio(match_inliers(c1.points[k1], c0.points[k0], m, truth))
+    assert ratios["bundled"] >= 2 * ratios["random"] and ratios["bundled"] >= ratios["random"] + 0.05, ratios
