@@ -291,6 +291,67 @@ def test_resume_reproduces_the_uninterrupted_run_bit_for_bit(data_root, tmp_path
     assert ckpt.meta["steps"] == 3 and ckpt.meta["config"]["renderer_every"] == 3 and ckpt.meta["hardware"]["cpus"]
 
 
+def _comparable_rows(run: Path) -> list[dict]:
+    """metrics.jsonl without its timings (wall clock differs between runs, nothing else may)."""
+    rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
+    return [{k: v for k, v in r.items() if not (k.endswith("_s") or k.endswith("per_s"))} for r in rows]
+
+
+def test_resume_across_an_epoch_boundary_a_decay_and_validation_is_bit_for_bit(data_root, tmp_path):
+    # 2-step epochs, the learning rate x0.1 after the first, validation every 2 steps, augmentations on:
+    # stopped at step 3 (after the boundary, the decay and a validation), resumed to step 6
+    cfg = tiny(steps_per_epoch=2, epochs=3, lr_decay_epochs=1, renderer_every=2, val_pairs=1, val_every=2,
+               aug_so3=0.5, aug_voxel=0.5, aug_keep=0.5, aug_noise_max=0.002)
+    whole = train(data_root, tmp_path / "whole", cfg)
+    assert whole["step"] == 6 and not whole["interrupted"]
+    part = train(data_root, tmp_path / "part", cfg, should_stop=lambda step: step == 3)
+    assert part["interrupted"] and part["step"] == 3
+    rest = train(data_root, tmp_path / "part", cfg, resume=True)
+    assert rest["step"] == 6
+    a, b = _final_state(tmp_path / "whole"), _final_state(tmp_path / "part")
+    assert sorted(a) == sorted(b) and not [k for k in a if not torch.equal(a[k], b[k])]
+    ref, rows = _comparable_rows(tmp_path / "whole"), _comparable_rows(tmp_path / "part")
+    assert rows == ref
+    lrs = [r["lr"] for r in ref if r["kind"] == "train"]
+    assert lrs[0] == pytest.approx(10 * lrs[2]) and lrs[2] == pytest.approx(10 * lrs[4])  # two decays crossed
+    assert [r["step"] for r in ref if r["kind"] == "val"] == [2, 4, 6]
+
+
+def test_sigterm_then_resume_is_bit_for_bit(data_root, tmp_path):
+    import signal
+    import time
+
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "model"))
+    overrides = tiny_overrides(max_steps=8, steps_per_epoch=3, lr_decay_epochs=1, renderer_every=2, val_pairs=0,
+                               val_scenes=["scene-c"], threads=1)
+
+    def cmd(run: Path, *extra: str) -> list[str]:
+        return [sys.executable, "-m", "mvdesc.cli", "train", str(data_root), "--out", str(run), *overrides, *extra]
+
+    whole = subprocess.run(cmd(tmp_path / "whole"), env=env, capture_output=True, text=True, timeout=600)
+    assert whole.returncode == 0, whole.stderr[-2000:]
+    run = tmp_path / "sig"
+    proc = subprocess.Popen(cmd(run), env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 300
+        while not ((run / "metrics.jsonl").is_file() and (run / "metrics.jsonl").read_text().strip()):
+            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read() if proc.poll() is not None else "timeout"
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err[-2000:]  # stopped after its first step or few, before step 8
+    stopped = json.loads((run / "state.json").read_text())["step"]
+    assert 1 <= stopped < 8
+    rest = subprocess.run(cmd(run, "--resume"), env=env, capture_output=True, text=True, timeout=600)
+    assert rest.returncode == 0, rest.stderr[-2000:]
+    a, b = _final_state(tmp_path / "whole"), _final_state(run)
+    assert sorted(a) == sorted(b) and not [k for k in a if not torch.equal(a[k], b[k])]
+    assert _comparable_rows(run) == _comparable_rows(tmp_path / "whole")
+
+
 def test_two_processes_keep_identical_replicas(data_root, tmp_path):
     run = tmp_path / "ddp"
     env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(ROOT / "model"))
