@@ -10,7 +10,7 @@ PUBLISHED  ?= $(SHARED)/weights/mvdesc-3dmatch
 PAIR       := $(SHARED)/data/3dmatch/fragments/7-scenes-redkitchen
 OUT        ?= out
 CKPT_ARG   := $(if $(CHECKPOINT),--checkpoint $(CHECKPOINT),)
-# the simulated demo pair: a held-out seed (the bundled checkpoint was trained on seed 1)
+# the simulated demo pair: a held-out seed (the bundled checkpoint was trained on seeds 1 and 20, validated on 31)
 DEMO_SEED  ?= 9001
 DEMO_SCENE := $(OUT)/demo-synth/synth-s$(DEMO_SEED)-0000
 
