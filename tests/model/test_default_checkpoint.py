@@ -41,10 +41,12 @@ def test_bundled_checkpoint_is_ours_and_says_how_it_was_made():
     assert chain[-1]["init"] == {}
     assert meta["steps"] > 0 and meta["train_time_s"] > 0 and meta["hardware"]["cpus"] >= 1
     assert ModelConfig.from_dict(meta["config"]["model"]) == lm.model.cfg
-    # the published architecture (8 learned views, 4 rotations, soft-view pooling, 32-d) at 32x32 views
-    published_like = ModelConfig.from_dict(dict(lm.model.cfg.to_dict(), render=dict(
+    # the published architecture (8 learned views, 4 rotations, soft-view pooling, 32-d) at 32x32 views,
+    # drawing a 2.5 cm canonical sample of its input
+    published_like = ModelConfig.from_dict(dict(lm.model.cfg.to_dict(), voxel_size=ModelConfig().voxel_size, render=dict(
         lm.model.cfg.to_dict()["render"], image_size=ModelConfig().render.image_size)))
     assert published_like == ModelConfig() and lm.model.cfg.render.image_size == 32
+    assert lm.model.cfg.voxel_size == 0.025
     assert "/work/" not in json.dumps(meta) and "/home/" not in json.dumps(meta)  # no machine paths
     assert bundled().stat().st_size < 20e6
 
