@@ -31,9 +31,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from common import print_table, write_json  # noqa: E402
-from mvdesc.io import read_cloud  # noqa: E402
-from mvdesc.threedmatch import find_scenes  # noqa: E402
 from mvdesc.evaluation.variants import Variant  # noqa: E402
+from mvdesc.io import read_cloud  # noqa: E402
 from mvdesc.registration import (  # noqa: E402
     IcpOptions,
     RansacOptions,
@@ -43,6 +42,7 @@ from mvdesc.registration import (  # noqa: E402
     rule_failure,
     translation_error,
 )
+from mvdesc.threedmatch import find_scenes  # noqa: E402
 
 WRONG_DEG, WRONG_M = 15.0, 0.30
 
@@ -102,6 +102,10 @@ def main() -> None:
     args = ap.parse_args()
     sizes = [int(v) for v in args.sizes.split(",")]
     cache = Path(args.cache) / "cache" / args.key
+    if not cache.is_dir():  # a wrong key would otherwise give an empty table
+        keys = sorted(p.name for p in (Path(args.cache) / "cache").glob("*")) if (Path(args.cache) / "cache").is_dir() else []
+        print(f"error: no descriptor cache {args.key!r} under --cache; there: {', '.join(keys) or 'none'}", file=sys.stderr)
+        sys.exit(2)
     t0 = time.perf_counter()
     rows: list[dict] = []
     gt_roots = [Path(args.gt_root) / b for b in args.benchmarks.split(",")] if args.gt_root else [None]

@@ -320,12 +320,21 @@ def icp_refine(
     return current.copy(), info
 
 
+# Largest fitness drop (share of the source's canonical sample within the distance) an ICP result
+# may have and still be kept, when it also tightens the fit (icp_verdict).
+ICP_FITNESS_SLACK = 0.005
+
+
 def icp_verdict(transform: np.ndarray, cloud: dict) -> str | None:
     """Keep-or-reject rule for an ICP result: None (keep), ``icp_diverged`` or ``icp_worse``.
 
     ``cloud`` is :func:`icp_refine`'s info. Diverged: a non-finite or non-rigid transform, or no
-    point pair left within the distance. Worse: a lower fitness than RANSAC's transform on the
-    same clouds at the same distance, or the same fitness with a larger inlier RMSE.
+    point pair left within the distance. Worse, against RANSAC's transform on the same clouds at
+    the same distance: a fitness lower by more than :data:`ICP_FITNESS_SLACK`; a lower fitness
+    within it without a smaller inlier RMSE; or the same fitness with a larger inlier RMSE. The
+    slack is there because the last ICP scale pulls the surfaces together at a quarter of that
+    distance: a right pose can keep a few fewer points within 5 cm than a pose 1° off (the
+    redkitchen demo pair: fitness 0.8188 -> 0.8166, RMSE 19.8 -> 16.3 mm, 1.34° -> 0.02°).
     """
     rot = transform[:3, :3]
     rigid = np.allclose(rot.T @ rot, np.eye(3), atol=1e-6) and np.allclose(transform[3], [0, 0, 0, 1])
@@ -333,7 +342,10 @@ def icp_verdict(transform: np.ndarray, cloud: dict) -> str | None:
     if not np.isfinite(transform).all() or not rigid or after["fitness"] <= 0:
         return "icp_diverged"
     tol = 1e-9
-    if after["fitness"] < before["fitness"] - tol:
+    drop = before["fitness"] - after["fitness"]
+    if drop > ICP_FITNESS_SLACK + tol:
+        return "icp_worse"
+    if drop > tol and after["inlier_rmse"] >= before["inlier_rmse"]:
         return "icp_worse"
     if abs(after["fitness"] - before["fitness"]) <= tol and after["inlier_rmse"] > before["inlier_rmse"] + tol:
         return "icp_worse"

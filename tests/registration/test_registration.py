@@ -192,6 +192,13 @@ def test_icp_verdict_rules():
     assert icp_verdict(np.eye(4), good) is None
     worse = {"before": {"fitness": 0.6, "inlier_rmse": 0.02}, "after": {"fitness": 0.5, "inlier_rmse": 0.01}}
     assert icp_verdict(np.eye(4), worse) == "icp_worse"
+    # the redkitchen demo pair: a few fewer points within the distance but a tighter fit (1.34 -> 0.02 deg)
+    tighter = {"before": {"fitness": 0.8188, "inlier_rmse": 0.0198}, "after": {"fitness": 0.8166, "inlier_rmse": 0.0163}}
+    assert icp_verdict(np.eye(4), tighter) is None
+    looser = {"before": {"fitness": 0.8188, "inlier_rmse": 0.0198}, "after": {"fitness": 0.8166, "inlier_rmse": 0.0199}}
+    assert icp_verdict(np.eye(4), looser) == "icp_worse"
+    beyond = {"before": {"fitness": 0.8188, "inlier_rmse": 0.0198}, "after": {"fitness": 0.8130, "inlier_rmse": 0.0100}}
+    assert icp_verdict(np.eye(4), beyond) == "icp_worse"
     tie = {"before": {"fitness": 0.5, "inlier_rmse": 0.02}, "after": {"fitness": 0.5, "inlier_rmse": 0.03}}
     assert icp_verdict(np.eye(4), tie) == "icp_worse"
     lost = {"before": {"fitness": 0.5, "inlier_rmse": 0.02}, "after": {"fitness": 0.0, "inlier_rmse": 0.0}}
