@@ -103,7 +103,7 @@ def main() -> None:
     sizes = [int(v) for v in args.sizes.split(",")]
     cache = Path(args.cache) / "cache" / args.key
     if not cache.is_dir():  # a wrong key would otherwise give an empty table
-        keys = sorted(p.name for p in (Path(args.cache) / "cache").glob("*")) if (Path(args.cache) / "cache").is_dir() else []
+        keys = sorted(p.name for p in cache.parent.glob("*"))  # empty when the folder is missing
         print(f"error: no descriptor cache {args.key!r} under --cache; there: {', '.join(keys) or 'none'}", file=sys.stderr)
         sys.exit(2)
     t0 = time.perf_counter()

@@ -270,6 +270,34 @@ def _final_state(run: Path) -> dict[str, torch.Tensor]:
     return {k: v for k, v in load_file(str(run / "state.safetensors")).items() if not k.startswith("rng.")}
 
 
+def _assert_same_final_state(run_a: Path, run_b: Path) -> None:
+    """The two runs' saved training states (weights, optimisers, step, pair order) are bit-identical."""
+    a, b = _final_state(run_a), _final_state(run_b)
+    assert sorted(a) == sorted(b)
+    diff = [k for k in a if not torch.equal(a[k], b[k])]
+    assert not diff, diff
+
+
+def _sigterm_after_first_step(cmd: list[str], env: dict, run: Path) -> tuple[int, str]:
+    """Start the training command ``cmd`` (writing to ``run``), send SIGTERM once its first step is
+    logged, wait for it; returns (exit code, stderr)."""
+    import signal
+    import time
+
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 300
+        while not ((run / "metrics.jsonl").is_file() and (run / "metrics.jsonl").read_text().strip()):
+            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read() if proc.poll() is not None else "timeout"
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return proc.returncode, err
+
+
 def test_resume_reproduces_the_uninterrupted_run_bit_for_bit(data_root, tmp_path):
     cfg = tiny(max_steps=3, renderer_every=3, val_pairs=0)
     whole = train(data_root, tmp_path / "whole", cfg)
@@ -280,10 +308,7 @@ def test_resume_reproduces_the_uninterrupted_run_bit_for_bit(data_root, tmp_path
         train(data_root, tmp_path / "part", cfg)
     rest = train(data_root, tmp_path / "part", cfg, resume=True)  # step 3 is a renderer step
     assert rest["step"] == 3
-    a, b = _final_state(tmp_path / "whole"), _final_state(tmp_path / "part")
-    assert sorted(a) == sorted(b)
-    diff = [k for k in a if not torch.equal(a[k], b[k])]
-    assert not diff, diff
+    _assert_same_final_state(tmp_path / "whole", tmp_path / "part")
     rows = [json.loads(x) for x in (tmp_path / "part" / "metrics.jsonl").read_text().splitlines()]
     ref = [json.loads(x) for x in (tmp_path / "whole" / "metrics.jsonl").read_text().splitlines()]
     assert [r["loss"] for r in rows] == [r["loss"] for r in ref]
@@ -308,8 +333,7 @@ def test_resume_across_an_epoch_boundary_a_decay_and_validation_is_bit_for_bit(d
     assert part["interrupted"] and part["step"] == 3
     rest = train(data_root, tmp_path / "part", cfg, resume=True)
     assert rest["step"] == 6
-    a, b = _final_state(tmp_path / "whole"), _final_state(tmp_path / "part")
-    assert sorted(a) == sorted(b) and not [k for k in a if not torch.equal(a[k], b[k])]
+    _assert_same_final_state(tmp_path / "whole", tmp_path / "part")
     ref, rows = _comparable_rows(tmp_path / "whole"), _comparable_rows(tmp_path / "part")
     assert rows == ref
     lrs = [r["lr"] for r in ref if r["kind"] == "train"]
@@ -318,9 +342,6 @@ def test_resume_across_an_epoch_boundary_a_decay_and_validation_is_bit_for_bit(d
 
 
 def test_sigterm_then_resume_is_bit_for_bit(data_root, tmp_path):
-    import signal
-    import time
-
     env = dict(os.environ, PYTHONPATH=str(ROOT / "model"))
     overrides = tiny_overrides(max_steps=8, steps_per_epoch=3, lr_decay_epochs=1, renderer_every=2, val_pairs=0,
                                val_scenes=["scene-c"], threads=1)
@@ -331,24 +352,13 @@ def test_sigterm_then_resume_is_bit_for_bit(data_root, tmp_path):
     whole = subprocess.run(cmd(tmp_path / "whole"), env=env, capture_output=True, text=True, timeout=600)
     assert whole.returncode == 0, whole.stderr[-2000:]
     run = tmp_path / "sig"
-    proc = subprocess.Popen(cmd(run), env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 300
-        while not ((run / "metrics.jsonl").is_file() and (run / "metrics.jsonl").read_text().strip()):
-            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read() if proc.poll() is not None else "timeout"
-            time.sleep(0.05)
-        proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=300)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 130, err[-2000:]  # stopped after its first step or few, before step 8
+    returncode, err = _sigterm_after_first_step(cmd(run), env, run)
+    assert returncode == 130, err[-2000:]  # stopped after its first step or few, before step 8
     stopped = json.loads((run / "state.json").read_text())["step"]
     assert 1 <= stopped < 8
     rest = subprocess.run(cmd(run, "--resume"), env=env, capture_output=True, text=True, timeout=600)
     assert rest.returncode == 0, rest.stderr[-2000:]
-    a, b = _final_state(tmp_path / "whole"), _final_state(run)
-    assert sorted(a) == sorted(b) and not [k for k in a if not torch.equal(a[k], b[k])]
+    _assert_same_final_state(tmp_path / "whole", run)
     assert _comparable_rows(run) == _comparable_rows(tmp_path / "whole")
 
 
@@ -375,25 +385,12 @@ def test_two_processes_keep_identical_replicas(data_root, tmp_path):
 
 
 def test_sigterm_saves_a_checkpoint_and_a_resumable_state(data_root, tmp_path):
-    import signal
-    import time
-
     run = tmp_path / "sig"
     env = dict(os.environ, PYTHONPATH=str(ROOT / "model"))
     cmd = [sys.executable, "-m", "mvdesc.cli", "train", str(data_root), "--out", str(run),
            *tiny_overrides(max_steps=10_000, val_pairs=0, val_scenes=["scene-c"])]
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 300
-        while not ((run / "metrics.jsonl").is_file() and (run / "metrics.jsonl").read_text().strip()):
-            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read() if proc.poll() is not None else "timeout"
-            time.sleep(0.2)
-        proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=300)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 130, err[-2000:]
+    returncode, err = _sigterm_after_first_step(cmd, env, run)
+    assert returncode == 130, err[-2000:]
     info = json.loads((run / "state.json").read_text())
     assert 1 <= info["step"] < 10_000 and "--resume" in err
     ckpt = load_checkpoint(run / "checkpoints" / "last.safetensors")
