@@ -5,13 +5,22 @@ describe requests for K keypoints of one cloud (default: the shared 3DMatch frag
 cloud_bin_0, 258k points). Prints a table and writes JSON.
 
 usage: python benchmarks/load_test.py --checkpoint ../shared/weights/mvdesc-3dmatch \
-           [--cloud PLY] [--clients 1,4] [--requests 4] [--keypoints 16] [--workers 1]
+           [--cloud PLY] [--clients 1,4] [--requests 4] [--keypoints 16] [--workers 1] [--cold]
+
+``--cold`` first measures what a fresh deployment's first request costs: each scenario starts a
+server on an empty cache folder (``MVDESC_CACHE_DIR`` and ``NUMBA_CACHE_DIR``: no compiled kernels,
+no exported network) and times /readyz, the first describe and the second (same size, other
+keypoints). Scenarios: ``empty cache`` (a bare install's first start) and ``image`` (the
+Dockerfile's build step, the warm-up in a separate process, run first, as ``podman build`` does).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
 import sys
+import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -23,6 +32,41 @@ from common import print_table, write_json  # noqa: E402
 from mvdesc_client import Client  # noqa: E402
 from mvdesc_service.testing import running_server  # noqa: E402
 
+# The Dockerfile's build-time step (the image ships the compiled kernels and the exported network)
+IMAGE_WARM_UP = ("from mvdesc.checkpoint import load_model; from mvdesc.inference import warm_up; import sys; "
+                 "print(round(warm_up(load_model(sys.argv[1])), 2))")
+
+
+def cold_start(checkpoint: str, data: bytes, keypoints: int, image: bool) -> dict:
+    """Ready time, first and second describe of ``keypoints`` on a server started on an empty
+    cache folder (``image``: after the Dockerfile's warm-up step filled it in another process)."""
+    with tempfile.TemporaryDirectory(prefix="mvdesc-cold-") as tmp:
+        saved = {k: os.environ.get(k) for k in ("MVDESC_CACHE_DIR", "NUMBA_CACHE_DIR")}
+        os.environ.update(MVDESC_CACHE_DIR=tmp, NUMBA_CACHE_DIR=str(Path(tmp) / "numba"))
+        try:
+            row: dict = {"scenario": "image (build-time warm-up)" if image else "empty cache"}
+            if image:
+                t = time.perf_counter()
+                subprocess.run([sys.executable, "-c", IMAGE_WARM_UP, checkpoint], check=True, capture_output=True)
+                row["build_warm_up_s"] = round(time.perf_counter() - t, 2)
+            t = time.perf_counter()
+            with running_server(checkpoint, timeout=600) as url:
+                row["ready_s"] = round(time.perf_counter() - t, 2)
+                for name, seed in (("first_request_s", 0), ("second_request_s", 1)):
+                    with Client(url, timeout=3600) as c:
+                        t = time.perf_counter()
+                        res = c.describe(data, num_keypoints=keypoints, seed=seed)
+                        row[name] = round(time.perf_counter() - t, 2)
+                        assert res.descriptors.shape == (keypoints, res.dim)
+            row["first_over_second"] = round(row["first_request_s"] / row["second_request_s"], 2)
+            return row
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -33,11 +77,13 @@ def main() -> None:
     ap.add_argument("--requests", type=int, default=4, help="requests per client")
     ap.add_argument("--keypoints", type=int, default=16)
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--cold", action="store_true", help="also measure first requests on empty caches (see above)")
     ap.add_argument("--out", default="benchmarks/results/load_test.json")
     args = ap.parse_args()
 
     cloud = Path(args.cloud or Path(args.shared) / "data/3dmatch/fragments/7-scenes-redkitchen/cloud_bin_0.ply")
     data = cloud.read_bytes()
+    cold = [cold_start(args.checkpoint, data, args.keypoints, image) for image in (False, True)] if args.cold else []
     rows = []
     with running_server(args.checkpoint, workers=args.workers, queue_size=64) as url:
         with Client(url) as c:  # warm-up (numba kernel, first-touch allocations)
@@ -68,7 +114,10 @@ def main() -> None:
             })
     print(f"cloud {cloud} ({len(data)} bytes)")
     print_table(rows, list(rows[0]))
-    write_json(args.out, {"benchmark": "load_test", "args": vars(args), "rows": rows})
+    if cold:
+        print_table(cold, ["scenario", "build_warm_up_s", "ready_s", "first_request_s", "second_request_s",
+                           "first_over_second"])
+    write_json(args.out, {"benchmark": "load_test", "args": vars(args), "rows": rows, "cold_start": cold})
 
 
 if __name__ == "__main__":
