@@ -398,6 +398,22 @@ def plot(rows: list[dict], path: Path) -> None:
     print(f"wrote {path}")
 
 
+def batch_rows(net, repeats: int) -> list[dict]:
+    """The network engine describe() uses, per keypoint, at batch sizes 1 to 128: whether
+    gathering concurrent requests into one network call would pay (timing only, so the view
+    stacks are random images of the model's own shape)."""
+    eng = engines.network_engine(net, "auto", "auto")
+    cfg = net.cfg.render
+    x = torch.rand(128, cfg.num_views, cfg.image_size, cfg.image_size, generator=torch.Generator().manual_seed(0))
+    rows = []
+    for bs in (1, 4, 16, 32, 64, 128):
+        eng(x[:bs])
+        n = max(2, 256 // bs)
+        secs = best_of(lambda b=bs, n=n: [eng(x[:b]) for _ in range(n)], repeats)
+        rows.append({"part": "batch", "what": f"{eng.name} {eng.precision}, batch {bs}", "ms_per_kp": round(1000 * secs / (n * bs), 2)})
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--checkpoint", default="", help="default: the bundled default checkpoint")
@@ -405,8 +421,8 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="small counts, one repeat, no torch.compile")
     ap.add_argument("--cli", action="store_true", help="also time whole mvdesc describe processes (50 and 550 keypoints)")
     ap.add_argument("--parts", default="startup,register,memory,fixed,render,network,describe",
-                    help="comma-separated parts to run: startup, register, memory, fixed, render, network, describe "
-                         "(and cli with --cli)")
+                    help="comma-separated parts to run: startup, register, memory, fixed, render, network, describe, "
+                         "batch (and cli with --cli)")
     ap.add_argument("--register-keypoints", type=int, default=1000)
     ap.add_argument("--memory-points", type=int, default=5_000_000)
     ap.add_argument("--repeats", type=int, default=None)
@@ -440,11 +456,13 @@ def main() -> None:
         rows += r_rows if "render" in parts else []
         if "network" in parts:
             rows += network_rows(net, images, repeats, threads, args.quick)
+    if "batch" in parts:
+        rows += batch_rows(net, repeats)
     if "describe" in parts:
         rows += describe_rows(model, pc, kp_all, counts, sizes, repeats)
     if args.cli:
         rows += cli_rows(args.checkpoint, path, kp_all, repeats)
-    for part in ("startup", "register", "memory", "fixed", "render", "network", "describe", "cloud size", "cli"):
+    for part in ("startup", "register", "memory", "fixed", "render", "network", "batch", "describe", "cloud size", "cli"):
         sub = [r for r in rows if r["part"] == part]
         if sub:
             cols = list(dict.fromkeys(c for r in sub for c in r))
