@@ -24,6 +24,7 @@ import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 
@@ -40,32 +41,24 @@ IMAGE_WARM_UP = ("from mvdesc.checkpoint import load_model; from mvdesc.inferenc
 def cold_start(checkpoint: str, data: bytes, keypoints: int, image: bool) -> dict:
     """Ready time, first and second describe of ``keypoints`` on a server started on an empty
     cache folder (``image``: after the Dockerfile's warm-up step filled it in another process)."""
-    with tempfile.TemporaryDirectory(prefix="mvdesc-cold-") as tmp:
-        saved = {k: os.environ.get(k) for k in ("MVDESC_CACHE_DIR", "NUMBA_CACHE_DIR")}
-        os.environ.update(MVDESC_CACHE_DIR=tmp, NUMBA_CACHE_DIR=str(Path(tmp) / "numba"))
-        try:
-            row: dict = {"scenario": "image (build-time warm-up)" if image else "empty cache"}
-            if image:
-                t = time.perf_counter()
-                subprocess.run([sys.executable, "-c", IMAGE_WARM_UP, checkpoint], check=True, capture_output=True)
-                row["build_warm_up_s"] = round(time.perf_counter() - t, 2)
+    with tempfile.TemporaryDirectory(prefix="mvdesc-cold-") as tmp, \
+            mock.patch.dict(os.environ, MVDESC_CACHE_DIR=tmp, NUMBA_CACHE_DIR=str(Path(tmp) / "numba")):
+        row: dict = {"scenario": "image (build-time warm-up)" if image else "empty cache"}
+        if image:
             t = time.perf_counter()
-            with running_server(checkpoint, timeout=600) as url:
-                row["ready_s"] = round(time.perf_counter() - t, 2)
-                for name, seed in (("first_request_s", 0), ("second_request_s", 1)):
-                    with Client(url, timeout=3600) as c:
-                        t = time.perf_counter()
-                        res = c.describe(data, num_keypoints=keypoints, seed=seed)
-                        row[name] = round(time.perf_counter() - t, 2)
-                        assert res.descriptors.shape == (keypoints, res.dim)
-            row["first_over_second"] = round(row["first_request_s"] / row["second_request_s"], 2)
-            return row
-        finally:
-            for k, v in saved.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
+            subprocess.run([sys.executable, "-c", IMAGE_WARM_UP, checkpoint], check=True, capture_output=True)
+            row["build_warm_up_s"] = round(time.perf_counter() - t, 2)
+        t = time.perf_counter()
+        with running_server(checkpoint, timeout=600) as url:
+            row["ready_s"] = round(time.perf_counter() - t, 2)
+            for name, seed in (("first_request_s", 0), ("second_request_s", 1)):
+                with Client(url, timeout=3600) as c:
+                    t = time.perf_counter()
+                    res = c.describe(data, num_keypoints=keypoints, seed=seed)
+                    row[name] = round(time.perf_counter() - t, 2)
+                    assert res.descriptors.shape == (keypoints, res.dim)
+        row["first_over_second"] = round(row["first_request_s"] / row["second_request_s"], 2)
+        return row
 
 
 def main() -> None:
