@@ -45,8 +45,9 @@ def check_points(points: np.ndarray, what: str = "cloud") -> np.ndarray:
         raise InputError("cloud_empty", f"{what}: the cloud has no points")
     if not np.issubdtype(arr.dtype, np.number):
         raise InputError("cloud_bad_dtype", f"{what}: points must be numeric, got {arr.dtype}")
-    bad = ~np.isfinite(arr).all(axis=1)
-    if bad.any():
+    finite = np.isfinite(arr)
+    if not finite.all():  # the whole-array test first: a per-row reduction over 3 columns is slow
+        bad = ~finite.all(axis=1)
         raise InputError(
             "cloud_nonfinite",
             f"{what}: {int(bad.sum())} of {arr.shape[0]} points have NaN or infinite coordinates "

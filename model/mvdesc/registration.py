@@ -373,12 +373,14 @@ def support_confidence(inliers: int, chance: float, sample: int, hypotheses: int
     its own ``sample`` (RANSAC's ransac_n) exactly, and beyond it random matches add a
     Poisson(``chance``) number of inliers; over ``hypotheses`` tries (RANSAC's iterations) the
     probability that one reaches ``inliers`` is at most ``hypotheses * P(X >= inliers - sample)``."""
-    from scipy.stats import poisson
+    # P(X >= extra) = P(X > extra - 1): scipy.special's complemented Poisson CDF, the function
+    # scipy.stats.poisson.sf calls (importing scipy.stats costs about 0.6 s per process)
+    from scipy.special import pdtrc
 
     extra = inliers - sample
     if extra <= 0:
         return 0.0
-    tail = float(poisson.sf(extra - 1, max(chance, 1e-12)))
+    tail = float(pdtrc(extra - 1, max(chance, 1e-12)))
     return float(max(0.0, 1.0 - min(1.0, hypotheses * tail)))
 
 

@@ -14,7 +14,13 @@ from mvdesc.errors import InputError
 from mvdesc.inference import DescribeOptions, DescribeStats, describe, view_input
 from mvdesc.network import MVDescModel
 from mvdesc.ops.normals import estimate_normals
-from mvdesc.ops.sampling import voxel_centroids, voxel_centroids_reference
+from mvdesc.ops.sampling import (
+    voxel_centroids,
+    voxel_centroids_reference,
+    voxel_keys,
+    voxel_keys_reference,
+    voxel_means,
+)
 from mvdesc.pointcloud import PointCloud
 
 
@@ -40,6 +46,39 @@ def test_voxel_centroids_match_the_reference(scene):
     # order-free: a permuted cloud gives the same cells and (to rounding) the same centroids
     perm = np.random.default_rng(0).permutation(len(pts))
     np.testing.assert_allclose(voxel_centroids(pts[perm], 0.025), voxel_centroids(pts, 0.025), atol=1e-6)
+
+
+def _numpy_voxel_means(points, voxel, values):
+    """The sort-based definition, written out: np.unique of the reference keys, bincount sums."""
+    _, inverse, counts = np.unique(voxel_keys_reference(points, voxel), return_inverse=True, return_counts=True)
+
+    def mean(a):
+        a64 = np.asarray(a, dtype=np.float64)
+        sums = np.stack([np.bincount(inverse, weights=a64[:, c], minlength=len(counts)) for c in range(a64.shape[1])], 1)
+        return (sums / counts[:, None]).astype(np.float32)
+
+    return mean(points), mean(values)
+
+
+@pytest.mark.parametrize("dense", [None, True, False])
+def test_compiled_sampling_gives_the_numpy_bits(scene, dense):
+    rng = np.random.default_rng(3)
+    clouds = [scene, scene.astype(np.float64) - 7.3, -scene[::5], scene[:1], np.zeros((9, 3), np.float32),
+              rng.normal(size=(3000, 3)).astype(np.float32)]
+    for pts in clouds:
+        values = np.asarray(pts, dtype=np.float32)[:, ::-1] * 3 + 1
+        for voxel in (0.01, 0.025, 0.2):
+            np.testing.assert_array_equal(voxel_keys(pts, voxel), voxel_keys_reference(pts, voxel))
+            got = voxel_means(pts, voxel, values, dense=dense)
+            want = _numpy_voxel_means(pts, voxel, values)
+            assert got[0].tobytes() == want[0].tobytes() and got[1].tobytes() == want[1].tobytes()
+
+
+def test_sampling_refuses_a_grid_it_cannot_index():
+    far = np.array([[0.0, 0.0, 0.0], [1e15, 1e15, 1e15]])
+    for fn in (voxel_keys, voxel_keys_reference, voxel_centroids):
+        with pytest.raises(ValueError, match="too many"):
+            fn(far, 0.01)
 
 
 def test_unsampled_view_input_is_the_old_path(scene):

@@ -18,7 +18,10 @@ def scale_warning(points: np.ndarray, sample: int = 2000, seed: int = 0) -> str 
         return None
     rng = np.random.default_rng(seed)
     idx = rng.choice(n, size=min(sample, n), replace=False)
-    dist, _ = cKDTree(points).query(points[idx], k=2)
+    # the tree answers 2000 queries and is thrown away: an unbalanced, uncompacted build is half
+    # the cost of the default one (about 45 vs 95 ms for 258k points) and the distances are the same
+    tree = cKDTree(points, leafsize=64, balanced_tree=False, compact_nodes=False)
+    dist, _ = tree.query(points[idx], k=2)
     spacing = float(np.median(dist[:, 1]))
     if spacing > 1.0:
         return (

@@ -7,22 +7,66 @@ keypoints stay indices into the user's cloud: each is rendered at its own positi
 own normal (the cloud's, or estimated on the sampled cloud), so sampling never changes which
 points are described or their order. Training draws its views through the same function
 (:func:`mvdesc.inference.view_input`), so what a model sees when trained is what it sees when used.
+
+Speed: every request and every registration samples its clouds (a 258k-point fragment costs
+about 40 ms in numpy, mostly the float64 cell arithmetic and the sort of the cell keys). The
+compiled path computes the keys in one pass and, when the grid's bounding box has at most
+:data:`DENSE_CELLS_PER_POINT` cells per point, numbers the occupied cells by walking the box in
+key order instead of sorting; the cells, their order and every sum are the numpy path's
+(``tests/ops/test_sampling.py`` checks the bits), so a model trained on one is used on the other.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+try:  # numba is a dependency; numpy does the same work where its import breaks
+    import numba
+except Exception:  # pragma: no cover - exercised only where numba is broken
+    numba = None
+
+MAX_KEY = 2.0 ** 62  # packed keys stay below this (int64 with room to spare)
+MAX_CELL = 2.0 ** 53  # |floor(p / voxel)| beyond this is not an exact integer in float64
+DENSE_CELLS_PER_POINT = 4  # grid boxes up to this many cells per point (plus DENSE_MIN_CELLS) skip the sort
+DENSE_MIN_CELLS = 1 << 22
+
+
+def _span_error(voxel: float) -> ValueError:
+    return ValueError(f"the cloud spans too many {voxel} m cells to index")
+
+
+def voxel_keys_reference(points: np.ndarray, voxel: float) -> np.ndarray:
+    """One int64 key per point naming its grid cell: ``floor(p / voxel)`` per axis, packed so
+    that key order is (x, y, z) lexicographic order of the cells. (N, 3) metres -> (N,).
+    The numpy definition; :func:`voxel_keys` computes the same keys."""
+    scaled = np.floor(np.asarray(points, dtype=np.float64) / voxel)
+    if len(scaled) and np.abs(scaled).max() >= MAX_CELL:
+        raise _span_error(voxel)
+    cell = scaled.astype(np.int64)
+    cell -= cell.min(axis=0)
+    span = cell.max(axis=0) + 1
+    if float(span[0]) * float(span[1]) * float(span[2]) >= MAX_KEY:
+        raise _span_error(voxel)
+    return (cell[:, 0] * span[1] + cell[:, 1]) * span[2] + cell[:, 2]
 
 
 def voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:
-    """One int64 key per point naming its grid cell: ``floor(p / voxel)`` per axis, packed so
-    that key order is (x, y, z) lexicographic order of the cells. (N, 3) metres -> (N,)."""
-    cell = np.floor(np.asarray(points, dtype=np.float64) / voxel).astype(np.int64)
-    cell -= cell.min(axis=0)
-    span = cell.max(axis=0) + 1
-    if float(span[0]) * float(span[1]) * float(span[2]) >= 2.0 ** 62:
-        raise ValueError(f"the cloud spans too many {voxel} m cells to index")
-    return (cell[:, 0] * span[1] + cell[:, 1]) * span[2] + cell[:, 2]
+    """:func:`voxel_keys_reference`'s keys (N,) int64, compiled: one pass over (N, 3) metres."""
+    return _keys_and_cells(points, voxel)[0]
+
+
+def _keys_and_cells(points: np.ndarray, voxel: float) -> tuple[np.ndarray, int]:
+    """The cell keys (N,) and the number of cells in the grid's bounding box."""
+    pts = np.asarray(points)
+    if numba is None or len(pts) == 0 or pts.dtype not in (np.float32, np.float64):
+        keys = voxel_keys_reference(pts, voxel)
+        return keys, (int(keys.max()) + 1 if len(keys) else 0)
+    keys, span = _keys_kernel(np.ascontiguousarray(pts), float(voxel))
+    if span[0] < 0 or float(span[0]) * float(span[1]) * float(span[2]) >= MAX_KEY:
+        raise _span_error(voxel)
+    return keys, int(span[0] * span[1] * span[2])
 
 
 def voxel_centroids(points: np.ndarray, voxel: float) -> np.ndarray:
@@ -32,23 +76,84 @@ def voxel_centroids(points: np.ndarray, voxel: float) -> np.ndarray:
     return voxel_means(points, voxel)[0]
 
 
-def voxel_means(points: np.ndarray, voxel: float, values: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+def voxel_means(points: np.ndarray, voxel: float, values: np.ndarray | None = None,
+                dense: bool | None = None) -> tuple[np.ndarray, np.ndarray | None]:
     """:func:`voxel_centroids` and, per cell, the mean of ``values`` (N, C) given with the points
-    (e.g. normals, to be renormalised by the caller): ((M, 3) float32, (M, C) float32 or None)."""
+    (e.g. normals, to be renormalised by the caller): ((M, 3) float32, (M, C) float32 or None).
+    ``dense`` forces (True) or forbids (False) numbering the cells without a sort (default:
+    when the grid's box is small enough, see the module docstring); the result is the same."""
     pts = np.asarray(points)
     if voxel <= 0 or len(pts) == 0:
         vals = None if values is None else np.ascontiguousarray(values, dtype=np.float32)
         return np.ascontiguousarray(pts, dtype=np.float32), vals
-    _, inverse, counts = np.unique(voxel_keys(pts, voxel), return_inverse=True, return_counts=True)
+    keys, cells = _keys_and_cells(pts, voxel)
+    if dense is None:
+        dense = cells <= DENSE_CELLS_PER_POINT * len(pts) + DENSE_MIN_CELLS
+    if dense and numba is not None:
+        inverse, counts = _dense_cells_kernel(keys, cells)
+    else:
+        _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    return _cell_means(pts, inverse, counts), None if values is None else _cell_means(values, inverse, counts)
 
-    def mean(a: np.ndarray) -> np.ndarray:
-        a64 = np.asarray(a, dtype=np.float64)
-        out = np.empty((len(counts), a64.shape[1]), dtype=np.float64)
-        for c in range(a64.shape[1]):
-            out[:, c] = np.bincount(inverse, weights=a64[:, c], minlength=len(counts))
-        return (out / counts[:, None]).astype(np.float32)
 
-    return mean(pts), None if values is None else mean(values)
+def _cell_means(a: np.ndarray, inverse: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """Per-cell means of the rows of ``a`` (N, C): float64 sums in point order, as float32."""
+    a64 = np.asarray(a, dtype=np.float64)
+    out = np.empty((len(counts), a64.shape[1]), dtype=np.float64)
+    for c in range(a64.shape[1]):
+        out[:, c] = np.bincount(inverse, weights=a64[:, c], minlength=len(counts))
+    return (out / counts[:, None]).astype(np.float32)
+
+
+if numba is not None:
+
+    @numba.njit(cache=True, nogil=True)
+    def _keys_kernel(pts, voxel):  # pragma: no cover - compiled
+        """:func:`voxel_keys_reference` in one pass: the same float64 ``floor(p / voxel)``.
+        Returns (keys (N,), span (3,)); span[0] = -1 when a cell index is out of range."""
+        n = pts.shape[0]
+        cell = np.empty((n, 3), np.int64)
+        lo = np.full(3, np.iinfo(np.int64).max, np.int64)
+        hi = np.full(3, np.iinfo(np.int64).min, np.int64)
+        span = np.zeros(3, np.int64)
+        keys = np.empty(n, np.int64)
+        for i in range(n):
+            for a in range(3):
+                f = math.floor(np.float64(pts[i, a]) / voxel)
+                if not abs(f) < MAX_CELL:  # also NaN
+                    span[0] = -1
+                    return keys, span
+                c = np.int64(f)
+                cell[i, a] = c
+                lo[a] = min(lo[a], c)
+                hi[a] = max(hi[a], c)
+        for a in range(3):
+            span[a] = hi[a] - lo[a] + 1
+        if float(span[0]) * float(span[1]) * float(span[2]) >= MAX_KEY:
+            return keys, span
+        for i in range(n):
+            keys[i] = ((cell[i, 0] - lo[0]) * span[1] + (cell[i, 1] - lo[1])) * span[2] + (cell[i, 2] - lo[2])
+        return keys, span
+
+    @numba.njit(cache=True, nogil=True)
+    def _dense_cells_kernel(keys, cells):  # pragma: no cover - compiled
+        """``np.unique(keys, return_inverse=True, return_counts=True)[1:]`` for keys in
+        ``[0, cells)``: mark the occupied keys, number them in key order, look each point up."""
+        slot = np.full(cells, -1, np.int32)
+        for k in keys:
+            slot[k] = 0
+        m = 0
+        for k in range(cells):
+            if slot[k] == 0:
+                slot[k] = m
+                m += 1
+        inverse = np.empty(keys.shape[0], np.int64)
+        counts = np.zeros(m, np.int64)
+        for i in range(keys.shape[0]):
+            j = slot[keys[i]]
+            inverse[i] = j
+            counts[j] += 1
+        return inverse, counts
 
 
 def voxel_centroids_reference(points: np.ndarray, voxel: float) -> np.ndarray:
