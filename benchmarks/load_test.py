@@ -79,8 +79,8 @@ def main() -> None:
     cold = [cold_start(args.checkpoint, data, args.keypoints, image) for image in (False, True)] if args.cold else []
     rows = []
     with running_server(args.checkpoint, workers=args.workers, queue_size=64) as url:
-        with Client(url) as c:  # warm-up (numba kernel, first-touch allocations)
-            c.describe(data, num_keypoints=2, seed=0)
+        with Client(url) as c:  # warm-up at the measured size: OpenVINO sets up each input shape on its first call
+            c.describe(data, num_keypoints=args.keypoints, seed=0)
         for level in (int(x) for x in args.clients.split(",")):
             latencies: list[float] = []
 
