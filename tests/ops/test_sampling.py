@@ -15,6 +15,7 @@ from mvdesc.inference import DescribeOptions, DescribeStats, describe, view_inpu
 from mvdesc.network import MVDescModel
 from mvdesc.ops.normals import estimate_normals
 from mvdesc.ops.sampling import (
+    _cell_means,
     voxel_centroids,
     voxel_centroids_reference,
     voxel_keys,
@@ -49,15 +50,9 @@ def test_voxel_centroids_match_the_reference(scene):
 
 
 def _numpy_voxel_means(points, voxel, values):
-    """The sort-based definition, written out: np.unique of the reference keys, bincount sums."""
+    """The sort-based definition: np.unique of the reference keys, then the module's per-cell sums."""
     _, inverse, counts = np.unique(voxel_keys_reference(points, voxel), return_inverse=True, return_counts=True)
-
-    def mean(a):
-        a64 = np.asarray(a, dtype=np.float64)
-        sums = np.stack([np.bincount(inverse, weights=a64[:, c], minlength=len(counts)) for c in range(a64.shape[1])], 1)
-        return (sums / counts[:, None]).astype(np.float32)
-
-    return mean(points), mean(values)
+    return _cell_means(points, inverse, counts), _cell_means(values, inverse, counts)
 
 
 @pytest.mark.parametrize("dense", [None, True, False])

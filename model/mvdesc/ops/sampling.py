@@ -64,7 +64,7 @@ def _keys_and_cells(points: np.ndarray, voxel: float) -> tuple[np.ndarray, int]:
         keys = voxel_keys_reference(pts, voxel)
         return keys, (int(keys.max()) + 1 if len(keys) else 0)
     keys, span = _keys_kernel(np.ascontiguousarray(pts), float(voxel))
-    if span[0] < 0 or float(span[0]) * float(span[1]) * float(span[2]) >= MAX_KEY:
+    if span[0] < 0:
         raise _span_error(voxel)
     return keys, int(span[0] * span[1] * span[2])
 
@@ -110,7 +110,8 @@ if numba is not None:
     @numba.njit(cache=True, nogil=True)
     def _keys_kernel(pts, voxel):  # pragma: no cover - compiled
         """:func:`voxel_keys_reference` in one pass: the same float64 ``floor(p / voxel)``.
-        Returns (keys (N,), span (3,)); span[0] = -1 when a cell index is out of range."""
+        Returns (keys (N,), span (3,)); span[0] = -1 when a cell index or the packed key would be
+        out of range."""
         n = pts.shape[0]
         cell = np.empty((n, 3), np.int64)
         lo = np.full(3, np.iinfo(np.int64).max, np.int64)
@@ -130,6 +131,7 @@ if numba is not None:
         for a in range(3):
             span[a] = hi[a] - lo[a] + 1
         if float(span[0]) * float(span[1]) * float(span[2]) >= MAX_KEY:
+            span[0] = -1
             return keys, span
         for i in range(n):
             keys[i] = ((cell[i, 0] - lo[0]) * span[1] + (cell[i, 1] - lo[1])) * span[2] + (cell[i, 2] - lo[2])
