@@ -8,7 +8,7 @@ import pytest
 from mvdesc.errors import InputError
 from mvdesc.ops.keypoints import check_keypoints, sample_warning, unique_keypoints
 from mvdesc.ops.normals import estimate_normals
-from mvdesc.ops.radii import point_radii, scale_warning
+from mvdesc.ops.radii import nearest_other_distance, nearest_other_distance_reference, point_radii, scale_warning
 
 
 def test_estimated_normals_face_the_sensor(scene):
@@ -45,6 +45,24 @@ def test_per_point_radius_matches_brute_force():
 def test_scale_warning_for_millimetres(scene):
     assert scale_warning(scene) is None
     assert "millimetres" in scale_warning(scene * 1000.0)
+
+
+def test_nearest_other_distance_is_the_kd_tree_s(scene):
+    """The units check's compiled nearest-neighbour scan gives scipy's KD-tree distances, bit for
+    bit, also where its sort axis is degenerate (a plane across it, a line, duplicates)."""
+    g = np.random.default_rng(3)
+    pts = g.uniform(-1, 1, (3000, 3)).astype(np.float32)
+    pts[5] = pts[6]  # a duplicate: distance 0 for both
+    plane = np.c_[np.zeros(2000), g.uniform(0, 1, (2000, 2))].astype(np.float32)
+    line = np.c_[g.uniform(0, 1, 2000), np.zeros((2000, 2))].astype(np.float32)
+    same = np.zeros((500, 3), np.float32)
+    for cloud in (scene, pts, pts.astype(np.float64), plane, line, same, pts[:2]):
+        q = g.choice(len(cloud), size=min(300, len(cloud)), replace=False)
+        q[0] = 5 if cloud is pts else q[0]
+        got = nearest_other_distance(cloud, q)
+        assert got.dtype == np.float64 and got.shape == (len(q),)
+        np.testing.assert_array_equal(got, nearest_other_distance_reference(cloud, q))
+    assert nearest_other_distance(pts, [5, 6]).tolist() == [0.0, 0.0]
 
 
 def test_one_keypoint_rule():
