@@ -87,6 +87,25 @@ def judge(rows: list[dict], rule: SuccessRule | None) -> dict:
     return {"wrong_success": wrong, "correct_success": right}
 
 
+def evidence_spread(rows: list[dict]) -> list[dict]:
+    """Per path, the spread of the free-space share and the overlap of correct and of wrong
+    candidate poses (those with a RANSAC consensus), to read a threshold from."""
+    out = []
+    for path in sorted({r["path"] for r in rows}):
+        for label, want in (("correct", True), ("wrong", False)):
+            ev = [r["evidence"] for r in rows if r["path"] == path and r["ransac_reason"] is None
+                  and r.get("correct") is want and r["evidence"].get("free_space") is not None]
+            if not ev:
+                continue
+            fs = np.array([e["free_space"] for e in ev])
+            ov = np.array([e["overlap"] for e in ev])
+            out.append({"path": path, "poses": label, "count": len(ev), "free space p50": round(float(np.median(fs)), 3),
+                        "p95": round(float(np.percentile(fs, 95)), 3), "max": round(float(fs.max()), 3),
+                        "min": round(float(fs.min()), 3), "overlap p5": round(float(np.percentile(ov, 5)), 3),
+                        "p50": round(float(np.median(ov)), 3)})
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--root", required=True, help="fragments root (one folder per scene)")
@@ -133,7 +152,8 @@ def main() -> None:
     groups = {}
     for r in rows:
         groups.setdefault((r["benchmark"], r["variant"], r["keypoints"], r["path"]), []).append(r)
-    settings = [SuccessRule(*v) for v in itertools.product((4, 5, 6, 8), (0.0, 2.0, 3.0, 5.0), (0.0, 0.05, 0.1, 0.2))]
+    settings = [SuccessRule(*v) for v in itertools.product((3, 4, 5, 6), (0.0, 2.0, 5.0), (0.0, 0.1, 0.2),
+                                                            (None, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3))]
     default = SuccessRule()
     table, grid = [], []
     for key, rs in sorted(groups.items()):
@@ -147,12 +167,14 @@ def main() -> None:
     for rule in settings:
         j = judge(every, rule)
         grid.append({"min_inliers": rule.min_inliers, "min_excess": rule.min_excess, "min_overlap": rule.min_overlap,
-                     "wrong as success": j["wrong_success"], "correct kept": j["correct_success"],
+                     "max_free_space": rule.max_free_space, "wrong as success": j["wrong_success"], "correct kept": j["correct_success"],
                      "correct lost %": round(100 * (1 - j["correct_success"] / max(1, base["correct_success"])), 2)})
     print_table(table, list(table[0]) if table else [])
     print()
     best = sorted(grid, key=lambda g: (g["wrong as success"], g["correct lost %"]))[:12]
     print_table(best, list(grid[0]))
+    print()
+    print_table(evidence_spread(every), ["path", "poses", "count", "free space p50", "p95", "max", "min", "overlap p5", "p50"])
     write_json(args.out, {"seconds": time.perf_counter() - t0, "default_rule": vars(default),
                           "table": table, "grid": grid, "rows": rows})
 

@@ -57,13 +57,14 @@ def _describe_request(cloud, keypoints, num_keypoints, seed, radius, dist_factor
 
 
 def _register_request(source, target, source_keypoints, target_keypoints, num_keypoints, distance, max_iterations,
-                      confidence, seed, icp, radius, dist_factor, sensor_origin):
+                      confidence, seed, icp, radius, dist_factor, sensor_origin, free_space_check=True):
     sname, sdata = encode_cloud(source)
     tname, tdata = encode_cloud(target)
     files = {"source": (sname, sdata, "application/octet-stream"), "target": (tname, tdata, "application/octet-stream")}
     form = _form(source_keypoints=_indices(source_keypoints), target_keypoints=_indices(target_keypoints),
                  num_keypoints=num_keypoints, distance=distance, max_iterations=max_iterations, confidence=confidence,
-                 seed=seed, icp=icp, radius=radius, dist_factor=dist_factor, sensor_origin=sensor_origin)
+                 seed=seed, icp=icp, radius=radius, dist_factor=dist_factor, sensor_origin=sensor_origin,
+                 free_space_check=free_space_check)
     return files, form
 
 
@@ -174,10 +175,14 @@ class Client(_Base):
                  num_keypoints: int | None = None, distance: float | None = None, max_iterations: int | None = None,
                  confidence: float | None = None, seed: int | None = None, icp: bool = True,
                  radius: float | str | None = None, dist_factor: float | None = None,
-                 sensor_origin: Sequence[float] | None = None) -> Registration:
-        """Register ``source`` onto ``target``; ``transformation`` maps source into target's frame."""
+                 sensor_origin: Sequence[float] | None = None, free_space_check: bool = True) -> Registration:
+        """Register ``source`` onto ``target``; ``transformation`` maps source into target's frame.
+        ``sensor_origin``: where each cloud's sensor was, in its own frame (normals face it, the
+        free-space check looks from it); ``free_space_check=False`` for clouds not in their sensor's
+        frame."""
         files, form = _register_request(source, target, source_keypoints, target_keypoints, num_keypoints, distance,
-                                        max_iterations, confidence, seed, icp, radius, dist_factor, sensor_origin)
+                                        max_iterations, confidence, seed, icp, radius, dist_factor, sensor_origin,
+                                        free_space_check)
         return Registration.from_json(self._request("POST", "/v1/register", files=files, data=form).json())
 
 
@@ -239,7 +244,8 @@ class AsyncClient(_Base):
                        num_keypoints: int | None = None, distance: float | None = None,
                        max_iterations: int | None = None, confidence: float | None = None, seed: int | None = None,
                        icp: bool = True, radius: float | str | None = None, dist_factor: float | None = None,
-                       sensor_origin: Sequence[float] | None = None) -> Registration:
+                       sensor_origin: Sequence[float] | None = None, free_space_check: bool = True) -> Registration:
         files, form = _register_request(source, target, source_keypoints, target_keypoints, num_keypoints, distance,
-                                        max_iterations, confidence, seed, icp, radius, dist_factor, sensor_origin)
+                                        max_iterations, confidence, seed, icp, radius, dist_factor, sensor_origin,
+                                        free_space_check)
         return Registration.from_json((await self._request("POST", "/v1/register", files=files, data=form)).json())

@@ -192,6 +192,12 @@ def register(
     radius: Optional[str] = typer.Option(None, "--radius"),
     dist_factor: Optional[float] = typer.Option(None, "--dist-factor"),
     voxel_size: Optional[float] = typer.Option(None, "--voxel-size", help=VOXEL_HELP),
+    sensor_origin: str = typer.Option("0,0,0", "--sensor-origin", help=(
+        "Where each cloud's sensor was, in that cloud's frame, 'x,y,z' metres: normals face it, and the free-space "
+        "check looks from it.")),
+    free_space: bool = typer.Option(True, "--free-space-check/--no-free-space-check", help=(
+        "Count a pose as found only if it puts at most 8 % of either cloud in space the other's sensor saw empty "
+        "(default). Turn it off for clouds that are not in their sensor's frame (e.g. already in a world frame).")),
 ) -> None:
     """Register SOURCE onto TARGET; prints the rigid transform (source -> target) as JSON.
 
@@ -208,10 +214,11 @@ def register(
         _fail(f"{exc.code}: {exc.message}")
     from .inference import DescribeStats
     from .pipeline import register_clouds
-    from .registration import RansacOptions
+    from .registration import RansacOptions, SuccessRule
 
     options = _options(radius=_radius(radius), dist_factor=dist_factor, voxel_size=voxel_size, device=device.value,
-                       precision=precision.value, engine=engine.value, exact=exact)
+                       sensor_origin=_origin(sensor_origin), precision=precision.value, engine=engine.value, exact=exact)
+    rule = SuccessRule() if free_space else SuccessRule(max_free_space=None)
     lm = _load(checkpoint, device.value)
     t0 = time.perf_counter()
     try:
@@ -219,7 +226,7 @@ def register(
         stats = DescribeStats()
         result, src, tgt = register_clouds(
             *clouds, lm, options, source_keypoints=skp, target_keypoints=tkp, num_keypoints=num_keypoints,
-            ransac=opts, icp=icp, stats=stats,
+            ransac=opts, icp=icp, rule=rule, stats=stats,
         )
     except InputError as exc:
         _fail(f"{exc.code}: {exc.message}")

@@ -107,7 +107,7 @@ def register_clouds(
     result = register(
         src.cloud.points[src.keypoints], tgt.cloud.points[tgt.keypoints], d_src, d_tgt, opts, icp or None,
         source_cloud=src.cloud.points, target_cloud=tgt.cloud.points, target_normals=tgt.cloud.normals, rule=rule,
-        voxel=voxel,
+        voxel=voxel, sensor_origin=options.sensor_origin if options is not None else (0.0, 0.0, 0.0),
     )
     return result, src, tgt
 

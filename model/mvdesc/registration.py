@@ -82,23 +82,36 @@ class SuccessRule:
     sample always agrees with itself and a few wrong matches can agree by chance. The transform
     finally returned (after ICP) must also have
 
-    * at least ``min_inliers`` keypoint correspondences within the RANSAC distance (a wrong
-      consensus rarely survives ICP: the clouds pull the pose away from the chance agreement), and
-      more than ``min_excess`` times what random matches would give under it beyond RANSAC's own
-      minimal sample (``chance``: :func:`chance_inliers`; 0: not asked);
+    * at least ``min_inliers`` keypoint correspondences within the RANSAC distance, and more
+      than ``min_excess`` times what random matches would give under it beyond RANSAC's own
+      minimal sample (``chance``: :func:`chance_inliers`; 0: not asked). Without the clouds this
+      is all the evidence there is; with them it is weak either way: at 100-250 keypoints a right
+      pose after ICP often keeps only 0-2 keypoint matches within 5 cm (its RANSAC "inliers" were
+      near-misses of a slightly wrong pose), so the default asks for one;
     * where the clouds are given, an overlap (share of the source's canonical sample with a
-      target point within the RANSAC distance) of at least ``min_overlap``.
+      target point within the RANSAC distance) of at least ``min_overlap``, and at most
+      ``max_free_space`` of either cloud put where the other's sensor saw empty space
+      (:func:`free_space_violation`; None: not asked). A wrong pose that slides one room's floor
+      or wall along the other's can overlap as much as a right one, but it puts the rest of the
+      cloud in front of surfaces the other sensor saw through; each cloud is taken to be in its
+      sensor's frame, with the sensor at :func:`register`'s ``sensor_origin`` (the normals'
+      assumption too; 3DMatch fragments are in their first camera's frame).
 
     Set on held-out simulated pairs (never the benchmark's): ``benchmarks/success_rule.py`` and
-    ``docs/evaluation.md`` give the wrong poses it stops and the correct ones it costs."""
+    ``docs/evaluation.md`` give the wrong poses it stops and the correct ones it costs. Right
+    poses put at most a few per cent of a cloud in free space (Kitchen's ground-truth poses: at
+    most 2.0 % on 3DMatch pairs, 6.4 % on 3DLoMatch ones), so ``max_free_space`` stays above that."""
 
-    min_inliers: int = 3
+    min_inliers: int = 1
     min_excess: float = 0.0
-    min_overlap: float = 0.2
+    min_overlap: float = 0.1
+    max_free_space: float | None = 0.08
 
     def __post_init__(self) -> None:
         if self.min_inliers < 1 or self.min_excess < 0 or not 0 <= self.min_overlap <= 1:
             raise InputError("bad_parameter", "success rule: min_inliers >= 1, min_excess >= 0, min_overlap in [0, 1]")
+        if self.max_free_space is not None and not 0 <= self.max_free_space <= 1:
+            raise InputError("bad_parameter", "success rule: max_free_space in [0, 1] or None")
 
 
 # Stable reason codes of a failed registration (``Registration.reason``) and of a rejected ICP
@@ -106,7 +119,8 @@ class SuccessRule:
 REASONS = {
     "too_few_correspondences": "fewer mutual descriptor matches than RANSAC's sample size (ransac_n)",
     "ransac_no_consensus": "RANSAC found no transform supported by at least min_inliers correspondences",
-    "insufficient_evidence": "the best transform's support is within what random matches give, or its overlap is too small",
+    "insufficient_evidence": "the best transform's support is within what random matches give, its overlap is too "
+                             "small, or it puts one cloud in space the other's sensor saw empty",
     "icp_diverged": "ICP returned a non-finite transform or lost every point pair (RANSAC's transform kept)",
     "icp_worse": "ICP lowered the fit on the clouds (RANSAC's transform kept)",
 }
@@ -394,6 +408,73 @@ def cloud_overlap(source: np.ndarray, target_tree, transformation: np.ndarray, d
     return float(np.mean(d < distance))
 
 
+# Free-space test: angular bins of the range images (degrees) and how far in front of the
+# other cloud's first surface a point must lie to count (metres). A 1-degree bin spans 3.5 cm at
+# 2 m, and a surface seen obliquely changes range across a bin by a few cm: 10 cm stays above
+# both, and well below the 30 cm a wrong pose is off by.
+FREE_SPACE_BIN_DEG = 1.0
+FREE_SPACE_MARGIN = 0.10
+
+
+def _range_bins(points: np.ndarray, origin: np.ndarray, bin_deg: float) -> tuple[np.ndarray, np.ndarray, int]:
+    """Range (N,) from ``origin`` and spherical bin index (N,) of ``points`` (N, 3) metres, and
+    the number of bins: azimuth about the y axis and elevation, ``bin_deg`` each."""
+    d = np.asarray(points, dtype=np.float64) - origin
+    r = np.linalg.norm(d, axis=1)
+    w, h = int(round(360.0 / bin_deg)), int(round(180.0 / bin_deg))
+    az = np.arctan2(d[:, 0], d[:, 2])
+    el = np.arcsin(np.clip(d[:, 1] / np.maximum(r, 1e-12), -1.0, 1.0))
+    i = np.clip(((el + np.pi / 2) / np.pi * h).astype(np.int64), 0, h - 1)
+    j = np.clip(((az + np.pi) / (2 * np.pi) * w).astype(np.int64), 0, w - 1)
+    return r, i * w + j, w * h
+
+
+def _in_free_space(moved: np.ndarray, seen: np.ndarray, origin: np.ndarray, bin_deg: float, margin: float) -> float:
+    """Share of ``moved`` (N, 3), among those in a direction where the sensor at ``origin`` saw
+    a point of ``seen`` (M, 3), that lie more than ``margin`` in front of the nearest such point
+    and more than ``margin`` from every point of ``seen`` (a surface seen at a grazing angle
+    moves far along the sensor's rays when a pose is a few cm off; it stays near itself)."""
+    from scipy.spatial import cKDTree
+
+    r_seen, b_seen, bins = _range_bins(seen, origin, bin_deg)
+    first = np.full(bins, np.inf)
+    np.minimum.at(first, b_seen, r_seen)
+    r, b, _ = _range_bins(moved, origin, bin_deg)
+    wall = first[b]
+    hit = np.isfinite(wall) & (r > 1e-9)
+    n = int(hit.sum())
+    if n == 0:
+        return 0.0
+    front = np.flatnonzero(hit & (r < wall - margin))
+    if len(front) == 0:
+        return 0.0
+    d, _ = cKDTree(seen).query(moved[front], k=1, distance_upper_bound=margin)
+    return float(np.sum(~(d <= margin)) / n)
+
+
+def free_space_violation(source: np.ndarray, target: np.ndarray, transformation: np.ndarray,
+                         sensor_origin=(0.0, 0.0, 0.0), bin_deg: float = FREE_SPACE_BIN_DEG,
+                         margin: float = FREE_SPACE_MARGIN) -> float:
+    """How much of one cloud ``transformation`` (source -> target, (4, 4)) puts in space the
+    other's sensor saw empty: the larger, over the two directions, of the share of one cloud's
+    points (moved into the other's frame) lying more than ``margin`` metres in front of the first
+    surface the other's sensor saw in their direction (bins of ``bin_deg`` degrees around the
+    sensor at ``sensor_origin``, each cloud in its own sensor's frame) and more than ``margin``
+    from any point of it. ``source`` (N, 3) and ``target`` (M, 3) metres, canonical samples. A
+    right pose leaves a few per cent (noise, and points a moving sensor saw from elsewhere); a
+    wrong one puts walls and furniture in front of surfaces the other sensor saw through."""
+    t = np.asarray(transformation, dtype=np.float64)
+    o = np.asarray(sensor_origin, dtype=np.float64).reshape(3)
+    src = np.asarray(source, dtype=np.float64)
+    tgt = np.asarray(target, dtype=np.float64)
+    if len(src) == 0 or len(tgt) == 0:
+        return 0.0
+    inv = np.linalg.inv(t)
+    into_target = src @ t[:3, :3].T + t[:3, 3]
+    into_source = tgt @ inv[:3, :3].T + inv[:3, 3]
+    return max(_in_free_space(into_target, tgt, o, bin_deg, margin), _in_free_space(into_source, src, o, bin_deg, margin))
+
+
 def _fit(src: np.ndarray, tgt: np.ndarray, corr: np.ndarray, transformation: np.ndarray, distance: float) -> tuple[StageFit, np.ndarray]:
     res = residuals(src, tgt, corr, transformation)
     inl = np.nonzero(res < distance)[0].astype(np.int64)
@@ -414,11 +495,14 @@ def register(
     target_normals: np.ndarray | None = None,
     rule: SuccessRule | None = SuccessRule(),
     voxel: float = 0.025,
+    sensor_origin=(0.0, 0.0, 0.0),
 ) -> Registration:
     """Register source onto target from keypoint coordinates (Ks, 3), (Kt, 3) and their
     descriptors (Ks, D), (Kt, D). ICP (when ``icp`` is given) needs the full clouds (N, 3); with
     the clouds, the success verdict also weighs the overlap of their canonical samples
-    (``voxel`` metres, or ``icp.voxel``).
+    (``voxel`` metres, or ``icp.voxel``) and the free space each one's sensor saw
+    (:func:`free_space_violation`; each cloud in its own sensor's frame, the sensor at
+    ``sensor_origin``, metres).
 
     Never fails silently: fewer than ``ransac_n`` mutual matches or a RANSAC consensus below
     ``min_inliers`` give ``success=False`` with the identity and a reason (ICP is then skipped);
@@ -459,14 +543,16 @@ def register(
                      "keypoints": icp_fit.to_dict() if icp_fit is not None else None}
         if verdict is None:
             chosen, source_name, inl = icp_fit, "icp", icp_inl
-    overlap = None
+    overlap = free_space = None
     if have_clouds:
         v = icp.voxel if icp is not None else voxel
-        target_tree = cKDTree(voxel_centroids(target_cloud, v).astype(np.float64))
-        overlap = cloud_overlap(voxel_centroids(source_cloud, v), target_tree, chosen.transformation, opts.distance)
+        tgt_v = voxel_centroids(target_cloud, v).astype(np.float64)
+        src_v = voxel_centroids(source_cloud, v)
+        overlap = cloud_overlap(src_v, cKDTree(tgt_v), chosen.transformation, opts.distance)
+        free_space = free_space_violation(src_v, tgt_v, chosen.transformation, sensor_origin)
     chance = chance_inliers(src, tgt, corr, chosen.transformation, opts.distance)
     evidence = {"inliers": chosen.num_inliers, "correspondences": int(len(corr)), "sample": opts.ransac_n,
-                "chance_inliers": chance, "overlap": overlap}
+                "chance_inliers": chance, "overlap": overlap, "free_space": free_space}
     confidence = support_confidence(chosen.num_inliers, chance, opts.ransac_n, opts.max_iterations)
     why = rule_failure(rule, evidence) if rule is not None else None
     if why is not None:
@@ -492,6 +578,10 @@ def rule_failure(rule: SuccessRule, evidence: dict) -> str | None:
     if overlap is not None and overlap < rule.min_overlap:
         return (f"the clouds overlap by {100 * overlap:.1f} % under the transform; at least "
                 f"{100 * rule.min_overlap:.0f} % is needed")
+    free = evidence.get("free_space")
+    if rule.max_free_space is not None and free is not None and free > rule.max_free_space:
+        return (f"the transform puts {100 * free:.1f} % of one cloud in space the other's sensor saw empty "
+                f"(in front of its surfaces); at most {100 * rule.max_free_space:.0f} % is allowed")
     return None
 
 

@@ -57,7 +57,7 @@ class RegisterResponse(BaseModel):
     confidence: float = Field(0.0, description="1 - the chance that random matches support a transform this well "
                                                "(0 when no transform was found)")
     evidence: dict[str, Any] | None = Field(None, description="what the success verdict weighed: inliers, "
-                                                              "correspondences, sample, chance_inliers, overlap")
+                                                              "correspondences, sample, chance_inliers, overlap, free_space")
     fitness: float = Field(description="num_inliers / num_correspondences, for the returned transformation")
     inlier_rmse: float = Field(description="RMSE of the inlier residuals, metres")
     correspondences: list[list[int]] = Field(description="pairs [source point index, target point index]")

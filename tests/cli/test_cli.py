@@ -101,6 +101,13 @@ def test_register_json_contract(tmp_path, scene_ply, tiny_checkpoint):
                               "--seed", "7", "--no-icp"])
     plain = json.loads(res.stdout)
     assert res.exit_code == 0 and plain["transform_source"] == "ransac" and plain["stages"]["icp"] is None
+    assert printed["evidence"]["free_space"] == 0.0  # the same cloud: nothing in front of what the sensor saw
+    args = ["register", str(scene_ply), str(scene_ply), "--source-keypoints", str(tmp_path / "k.txt"),
+            "--target-keypoints", str(tmp_path / "k.txt"), "--checkpoint", str(tiny_checkpoint), "--seed", "7"]
+    res = runner.invoke(app, [*args, "--no-free-space-check", "--sensor-origin", "0.1,0,0"])
+    assert res.exit_code == 0 and json.loads(res.stdout)["success"] is True, res.output
+    res = runner.invoke(app, [*args, "--sensor-origin", "0,0"])
+    assert res.exit_code == 2 and "--sensor-origin" in res.output
 
 
 def test_register_failure_exits_3_with_one_line(tmp_path, scene_ply, tiny_checkpoint):

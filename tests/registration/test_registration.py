@@ -266,10 +266,61 @@ def test_the_rule_weighs_each_piece_of_evidence():
 
     good = {"inliers": 12, "correspondences": 80, "sample": 3, "chance_inliers": 0.4, "overlap": 0.6}
     assert rule_failure(SuccessRule(), good) is None
-    assert "keypoint matches" in rule_failure(SuccessRule(), {**good, "inliers": 2})
+    assert rule_failure(SuccessRule(), {**good, "inliers": 1}) is None  # the clouds carry the evidence
+    assert "keypoint matches" in rule_failure(SuccessRule(min_inliers=3), {**good, "inliers": 2})
     assert "overlap" in rule_failure(SuccessRule(), {**good, "overlap": 0.05})
     assert rule_failure(SuccessRule(), {**good, "overlap": None}) is None  # no clouds: keypoints alone
     assert "random matches" in rule_failure(SuccessRule(min_excess=30.0), good)
+    assert rule_failure(SuccessRule(max_free_space=0.2), {**good, "free_space": 0.05}) is None
+    assert "saw empty" in rule_failure(SuccessRule(max_free_space=0.2), {**good, "free_space": 0.35})
+    assert rule_failure(SuccessRule(max_free_space=None), {**good, "free_space": 0.9}) is None  # not asked
+    assert rule_failure(SuccessRule(max_free_space=0.2), {**good, "free_space": None}) is None  # no clouds
+    with pytest.raises(InputError):
+        SuccessRule(max_free_space=1.5)
+
+
+def shifted(t: np.ndarray, dx=0.0, dy=0.0, dz=0.0, deg=0.0) -> np.ndarray:
+    """``t`` followed by a turn of ``deg`` about the y axis through (0, 0, 1.5) and a shift (metres)."""
+    turn = np.eye(4)
+    turn[:3, :3] = Rotation.from_euler("y", deg, degrees=True).as_matrix()
+    turn[:3, 3] = np.array([0.0, 0.0, 1.5]) - turn[:3, :3] @ np.array([0.0, 0.0, 1.5]) + [dx, dy, dz]
+    return turn @ t
+
+
+def test_free_space_tells_a_wrong_pose_from_the_right_one(scene):
+    """Two scans of the scene from sensors 30 cm apart, each in its own sensor's frame: under the
+    true pose neither puts points in front of what the other saw; a pose sliding the scene
+    sideways, toward or away from the sensor, or turning it, puts much of one cloud in space the
+    other's sensor saw through, in both directions of the test."""
+    from mvdesc.registration import free_space_violation
+
+    target = scene.astype(np.float64)
+    sensor = np.eye(4)  # the source's sensor: 30 cm to the right, turned 10 degrees
+    sensor[:3, :3] = Rotation.from_euler("y", 10, degrees=True).as_matrix()
+    sensor[:3, 3] = [0.3, 0.0, 0.0]
+    source = apply(np.linalg.inv(sensor), target)  # the same surfaces in the source sensor's frame
+    assert free_space_violation(source, target, sensor) == 0.0
+    # a few cm or degrees off: what a RANSAC pose counted right can be; grazing walls move far along
+    # the rays but stay near themselves
+    for near in (shifted(sensor, dx=0.05), shifted(sensor, dz=0.05), shifted(sensor, deg=3.0)):
+        assert free_space_violation(source, target, near) < 0.01
+    for wrong in (shifted(sensor, dx=0.2), shifted(sensor, dx=0.4), shifted(sensor, dz=-0.4), shifted(sensor, dz=0.4),
+                  shifted(sensor, dy=-0.35)):
+        assert free_space_violation(source, target, wrong) > 0.2, wrong
+    assert free_space_violation(source, target, shifted(sensor, deg=30.0)) > 0.1
+    # the measure is symmetric: the same pose seen from the target's side
+    w = shifted(sensor, dz=0.4)
+    assert free_space_violation(target, source, np.linalg.inv(w)) == pytest.approx(free_space_violation(source, target, w))
+    # a sensor elsewhere than the origin is given
+    moved = np.array([0.5, -0.2, 0.3])
+    assert free_space_violation(source + moved, target + moved, shifted(sensor, dz=0.4) @ _shift(-moved),
+                                sensor_origin=moved) > 0.2
+
+
+def _shift(v) -> np.ndarray:
+    t = np.eye(4)
+    t[:3, 3] = v
+    return t
 
 
 def test_chance_inliers_and_confidence():

@@ -128,6 +128,11 @@ def test_registration_result_carries_success_and_stages():
     r = c.register(np.zeros((5, 3)), np.zeros((5, 3)), num_keypoints=3)
     assert r.success is False and r.reason == "ransac_no_consensus" and r.message == "3 of 40"
     assert r.transform_source == "none" and r.stages == {"ransac": None, "icp": None}
+    sent = []
+    c = Client("http://x", transport=httpx.MockTransport(lambda r: sent.append(r.content) or httpx.Response(200, json=body)),
+               retries=0)
+    c.register(np.zeros((5, 3)), np.zeros((5, 3)), num_keypoints=3, sensor_origin=(0, 0.5, 0), free_space_check=False)
+    assert b'name="free_space_check"\r\n\r\nfalse' in sent[0] and b"[0.0, 0.5, 0.0]" in sent[0]
 
 
 def tree_entries(folder: Path) -> set[str]:

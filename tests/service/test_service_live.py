@@ -63,7 +63,10 @@ def test_async_client_and_register(tiny_server, points):
     assert r.transformation.shape == (4, 4) and r.seed == 2 and r.correspondences.shape[1] == 2
     with Client(tiny_server) as c:
         again = c.register(points, points, num_keypoints=30, seed=2)
+        unchecked = c.register(points, points, num_keypoints=30, seed=2, free_space_check=False)
     np.testing.assert_array_equal(again.transformation, r.transformation)  # same request, same answer
+    assert unchecked.evidence == r.evidence  # the check is a verdict on the same evidence
+    assert r.evidence is None or "free_space" in r.evidence
 
 
 def test_malformed_corpus_never_5xx_on_a_real_server(tiny_server, points):
@@ -133,6 +136,7 @@ def test_published_describe_and_register_over_http(published_server):
         reg = c.register(FRAGMENTS / "cloud_bin_1.ply", FRAGMENTS / "cloud_bin_0.ply",
                          source_keypoints=kp1, target_keypoints=kp0, seed=0)
     assert reg.transform_source == "icp" and reg.confidence > 0.99 and reg.evidence["overlap"] > 0.5
+    assert reg.evidence["free_space"] < 0.02  # a right pose: almost nothing where the other sensor saw through
     assert_registered(reg.success, reg.transformation, truth, 0.1, 0.01)  # RANSAC + ICP: measured 0.018 deg / 0.38 cm
     assert reg.num_inliers >= 10 and set(reg.correspondences[:, 0]) <= set(kp1.tolist())
 

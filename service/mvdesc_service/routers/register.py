@@ -10,7 +10,7 @@ from fastapi import APIRouter, Depends, File, Form, UploadFile
 from mvdesc.checkpoint import LoadedModel
 from mvdesc.inference import DescribeOptions, DescribeStats
 from mvdesc.pipeline import register_clouds
-from mvdesc.registration import RansacOptions
+from mvdesc.registration import RansacOptions, SuccessRule
 
 from ..deps import ServiceState, get_model, get_state
 from ..errors import ApiError
@@ -31,7 +31,8 @@ DOC = dict(
         "target's frame: for a 3DMatch pair (i, j), send fragment j as source and i as target. Same request and "
         "seed, same answer. A registration that found nothing still answers 200, with `success: false` and a "
         "`reason` (too_few_correspondences, ransac_no_consensus, insufficient_evidence: support within what random "
-        "matches give, or too little overlap); `confidence` and `evidence` say how well it is supported. RANSAC's "
+        "matches give, too little overlap, or one cloud put where the other's sensor saw empty space); "
+        "`confidence` and `evidence` say how well it is supported. RANSAC's "
         "transform is refined by ICP on the clouds' canonical samples unless `icp` is false, and ICP is kept only "
         "when it does not lower the fit (`stages` reports RANSAC and ICP, `transform_source` which one was returned)."
     ),
@@ -54,7 +55,11 @@ async def register_endpoint(
                                        "(kept only when it does not lower the fit); false: RANSAC only"),
     radius: str | None = Form(None),
     dist_factor: float | None = Form(None, gt=0),
-    sensor_origin: str | None = Form(None),
+    sensor_origin: str | None = Form(None, description="JSON [x, y, z]: where each cloud's sensor was, in that cloud's "
+                                                       "frame (normals face it; the free-space check looks from it)"),
+    free_space_check: bool = Form(True, description="count a pose as found only if it puts at most 8 % of either cloud "
+                                                    "in space the other's sensor saw empty; false for clouds not in "
+                                                    "their sensor's frame (e.g. already in a world frame)"),
     state: ServiceState = Depends(get_state),
     lm: LoadedModel = Depends(get_model),
 ):
@@ -80,7 +85,8 @@ async def register_endpoint(
                                   precision=s.precision, engine=s.engine)
         result, ps, pt = register_clouds(
             src, tgt, lm, options, source_keypoints=skp, target_keypoints=tkp, num_keypoints=num_keypoints, ransac=opts,
-            icp=icp, progress=False, stats=stats, deadline=deadline,
+            icp=icp, rule=SuccessRule() if free_space_check else SuccessRule(max_free_space=None),
+            progress=False, stats=stats, deadline=deadline,
             default_keypoints=default_count,
         )
         warnings = ps.warnings + pt.warnings
