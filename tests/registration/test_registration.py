@@ -336,3 +336,34 @@ def test_chance_inliers_and_confidence():
     assert support_confidence(3, 0.5, 3, 50_000) == 0.0  # the minimal sample alone
     assert support_confidence(6, 0.5, 3, 50_000) < 0.5 < support_confidence(14, 0.5, 3, 50_000)
     assert support_confidence(30, 0.5, 3, 50_000) == pytest.approx(1.0)
+
+
+def test_a_sliding_wrong_consensus_is_stopped_by_the_free_space_check(scene):
+    """The wrong pose a real scan pair offers: one scan slid 40 cm along the other's floor and back
+    wall. Matches that agree with it lie on real surfaces, the clouds overlap under it (the floor
+    and the wall), and only the free space tells it apart: the slid box and side wall stand where
+    the other sensor saw the floor and the walls behind them."""
+    from scipy.spatial import cKDTree
+
+    g = np.random.default_rng(4)
+    target = scene[::2].astype(np.float64)
+    sensor = np.eye(4)
+    sensor[:3, :3] = Rotation.from_euler("y", 10, degrees=True).as_matrix()
+    sensor[:3, 3] = [0.3, 0.0, 0.0]
+    source = apply(np.linalg.inv(sensor), target) + g.normal(scale=0.002, size=target.shape)
+    wrong = shifted(sensor, dx=0.4)
+    d, nearest = cKDTree(target).query(apply(wrong, source))
+    on_surface = np.flatnonzero(d < 0.01)  # floor and back wall slide onto themselves
+    planted = g.choice(on_surface, 12, replace=False)
+    skp = np.concatenate([planted, g.choice(len(source), 48, replace=False)])
+    tkp = np.concatenate([nearest[planted], g.choice(len(target), 48, replace=False)])
+    codes = g.normal(size=(60, 16)).astype(np.float32)
+    args = (source[skp], target[tkp], codes, codes, RansacOptions(seed=0), None)
+    r = register(*args, source_cloud=source, target_cloud=target)
+    # RANSAC found the slide (its matches are nearest points, up to 1 cm off): measured 1.1 deg / 6.9 cm from it
+    assert rotation_error_deg(r.ransac_fit.transformation, wrong) < 3 and translation_error(r.ransac_fit.transformation, wrong) < 0.1
+    assert r.evidence["overlap"] > 0.2 and r.evidence["inliers"] >= 12  # overlap and support let it through...
+    assert r.evidence["free_space"] > 2 * SuccessRule().max_free_space  # ...the free space does not (measured 0.21)
+    assert r.success is False and r.reason == "insufficient_evidence" and "saw empty" in r.message
+    unchecked = register(*args, source_cloud=source, target_cloud=target, rule=SuccessRule(max_free_space=None))
+    assert unchecked.success is True  # what the rule said before the check
