@@ -152,7 +152,7 @@ def main() -> None:
     groups = {}
     for r in rows:
         groups.setdefault((r["benchmark"], r["variant"], r["keypoints"], r["path"]), []).append(r)
-    settings = [SuccessRule(*v) for v in itertools.product((3, 4, 5, 6), (0.0, 2.0, 5.0), (0.0, 0.1, 0.2),
+    settings = [SuccessRule(*v) for v in itertools.product((1, 2, 3, 4, 6), (0.0, 2.0, 5.0), (0.0, 0.1, 0.2),
                                                             (None, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3))]
     default = SuccessRule()
     table, grid = [], []
