@@ -429,11 +429,13 @@ def _range_bins(points: np.ndarray, origin: np.ndarray, bin_deg: float) -> tuple
     return r, i * w + j, w * h
 
 
-def _in_free_space(moved: np.ndarray, seen: np.ndarray, origin: np.ndarray, bin_deg: float, margin: float) -> float:
+def _in_free_space(moved: np.ndarray, seen: np.ndarray, origin: np.ndarray, bin_deg: float, margin: float,
+                   seen_tree=None) -> float:
     """Share of ``moved`` (N, 3), among those in a direction where the sensor at ``origin`` saw
     a point of ``seen`` (M, 3), that lie more than ``margin`` in front of the nearest such point
     and more than ``margin`` from every point of ``seen`` (a surface seen at a grazing angle
-    moves far along the sensor's rays when a pose is a few cm off; it stays near itself)."""
+    moves far along the sensor's rays when a pose is a few cm off; it stays near itself).
+    ``seen_tree``: a cKDTree of ``seen`` when the caller has one (built here when needed)."""
     from scipy.spatial import cKDTree
 
     r_seen, b_seen, bins = _range_bins(seen, origin, bin_deg)
@@ -448,13 +450,14 @@ def _in_free_space(moved: np.ndarray, seen: np.ndarray, origin: np.ndarray, bin_
     front = np.flatnonzero(hit & (r < wall - margin))
     if len(front) == 0:
         return 0.0
-    d, _ = cKDTree(seen).query(moved[front], k=1, distance_upper_bound=margin)
+    tree = seen_tree if seen_tree is not None else cKDTree(seen)
+    d, _ = tree.query(moved[front], k=1, distance_upper_bound=margin)
     return float(np.sum(~(d <= margin)) / n)
 
 
 def free_space_violation(source: np.ndarray, target: np.ndarray, transformation: np.ndarray,
                          sensor_origin=(0.0, 0.0, 0.0), bin_deg: float = FREE_SPACE_BIN_DEG,
-                         margin: float = FREE_SPACE_MARGIN) -> float:
+                         margin: float = FREE_SPACE_MARGIN, target_tree=None) -> float:
     """How much of one cloud ``transformation`` (source -> target, (4, 4)) puts in space the
     other's sensor saw empty: the larger, over the two directions, of the share of one cloud's
     points (moved into the other's frame) lying more than ``margin`` metres in front of the first
@@ -462,7 +465,8 @@ def free_space_violation(source: np.ndarray, target: np.ndarray, transformation:
     sensor at ``sensor_origin``, each cloud in its own sensor's frame) and more than ``margin``
     from any point of it. ``source`` (N, 3) and ``target`` (M, 3) metres, canonical samples. A
     right pose leaves a few per cent (noise, and points a moving sensor saw from elsewhere); a
-    wrong one puts walls and furniture in front of surfaces the other sensor saw through."""
+    wrong one puts walls and furniture in front of surfaces the other sensor saw through.
+    ``target_tree``: a cKDTree of ``target`` the caller already built (register's overlap test)."""
     t = np.asarray(transformation, dtype=np.float64)
     o = np.asarray(sensor_origin, dtype=np.float64).reshape(3)
     src = np.asarray(source, dtype=np.float64)
@@ -472,7 +476,8 @@ def free_space_violation(source: np.ndarray, target: np.ndarray, transformation:
     inv = np.linalg.inv(t)
     into_target = src @ t[:3, :3].T + t[:3, 3]
     into_source = tgt @ inv[:3, :3].T + inv[:3, 3]
-    return max(_in_free_space(into_target, tgt, o, bin_deg, margin), _in_free_space(into_source, src, o, bin_deg, margin))
+    return max(_in_free_space(into_target, tgt, o, bin_deg, margin, target_tree),
+               _in_free_space(into_source, src, o, bin_deg, margin))
 
 
 def _fit(src: np.ndarray, tgt: np.ndarray, corr: np.ndarray, transformation: np.ndarray, distance: float) -> tuple[StageFit, np.ndarray]:
@@ -548,8 +553,9 @@ def register(
         v = icp.voxel if icp is not None else voxel
         tgt_v = voxel_centroids(target_cloud, v).astype(np.float64)
         src_v = voxel_centroids(source_cloud, v)
-        overlap = cloud_overlap(src_v, cKDTree(tgt_v), chosen.transformation, opts.distance)
-        free_space = free_space_violation(src_v, tgt_v, chosen.transformation, sensor_origin)
+        target_tree = cKDTree(tgt_v)  # one tree for both cloud tests
+        overlap = cloud_overlap(src_v, target_tree, chosen.transformation, opts.distance)
+        free_space = free_space_violation(src_v, tgt_v, chosen.transformation, sensor_origin, target_tree=target_tree)
     chance = chance_inliers(src, tgt, corr, chosen.transformation, opts.distance)
     evidence = {"inliers": chosen.num_inliers, "correspondences": int(len(corr)), "sample": opts.ransac_n,
                 "chance_inliers": chance, "overlap": overlap, "free_space": free_space}
