@@ -6,7 +6,8 @@ evaluation's cached keypoints and descriptors, so the keypoints are the benchmar
 one registration path runs twice: RANSAC alone (the protocol's path) and the default
 ``register`` (RANSAC + ICP on the canonical samples). Each candidate transform's error against
 the ground truth and the evidence the rule weighs (keypoint inliers, what random matches would
-give, cloud overlap) are recorded. "Today's rule" is RANSAC's consensus alone (at least 4
+give, cloud overlap, free space, and how far ICP moves RANSAC's pose: on the RANSAC-only path
+ICP runs as a check and its pose is not returned) are recorded. "Today's rule" is RANSAC's consensus alone (at least 4
 inliers); a pose is wrong when it is off by more than 15 degrees or 30 cm.
 
 Reads the descriptor cache that ``mvdesc eval`` / ``benchmarks/redkitchen_benchmark.py`` wrote
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import json
 import sys
 import time
 from pathlib import Path
@@ -45,6 +47,9 @@ from mvdesc.registration import (  # noqa: E402
 from mvdesc.threedmatch import find_scenes  # noqa: E402
 
 WRONG_DEG, WRONG_M = 15.0, 0.30
+# the bounds on how far ICP may move an unrefined pose (degrees, metres; None: not asked)
+REFINEMENT_GRID = ((None, None), (5.0, 0.15), (8.0, 0.20), (10.0, 0.20), (10.0, 0.25), (10.0, 0.30), (15.0, 0.20),
+                   (15.0, 0.25), (15.0, 0.30), (15.0, 0.40), (20.0, 0.30), (None, 0.30), (15.0, None))
 
 
 def candidate(reg) -> np.ndarray | None:
@@ -106,26 +111,28 @@ def evidence_spread(rows: list[dict]) -> list[dict]:
     return out
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--root", required=True, help="fragments root (one folder per scene)")
-    ap.add_argument("--gt-root", default=None, help="gt.log / gt.info root when not beside the fragments")
-    ap.add_argument("--benchmarks", default="3DMatch,3DLoMatch", help="subfolders of --gt-root to take pairs from")
-    ap.add_argument("--cache", required=True, help="the evaluation's output folder (holds cache/<key>/...)")
-    ap.add_argument("--key", required=True, help="the describer's cache key (a folder name under CACHE/cache)")
-    ap.add_argument("--variants", default="plain,rotated")
-    ap.add_argument("--scenes", default=None, help="comma-separated scene names (default: every scene with a cache)")
-    ap.add_argument("--sizes", default="100,250,1000")
-    ap.add_argument("--seed", type=int, default=0, help="the evaluation's seed (variants)")
-    ap.add_argument("--out", default="benchmarks/results/success_rule.json")
-    args = ap.parse_args()
-    sizes = [int(v) for v in args.sizes.split(",")]
+def refinement_table(rows: list[dict]) -> list[dict]:
+    """Per path, the wrong poses reported as success and the correct ones kept under the default
+    rule with each bound of :data:`REFINEMENT_GRID` on how far ICP may move an unrefined pose."""
+    out = []
+    for path in sorted({r["path"] for r in rows}):
+        rs = [r for r in rows if r["path"] == path]
+        base = judge(rs, None)["correct_success"]
+        for deg, m in REFINEMENT_GRID:
+            j = judge(rs, SuccessRule(max_refinement_deg=deg, max_refinement_m=m))
+            out.append({"path": path, "max_refinement_deg": deg, "max_refinement_m": m,
+                        "wrong as success": j["wrong_success"], "correct kept": j["correct_success"],
+                        "of": base, "correct lost %": round(100 * (1 - j["correct_success"] / max(1, base)), 2)})
+    return out
+
+
+def compute_rows(args) -> list[dict]:
     cache = Path(args.cache) / "cache" / args.key
     if not cache.is_dir():  # a wrong key would otherwise give an empty table
         keys = sorted(p.name for p in cache.parent.glob("*"))  # empty when the folder is missing
         print(f"error: no descriptor cache {args.key!r} under --cache; there: {', '.join(keys) or 'none'}", file=sys.stderr)
         sys.exit(2)
-    t0 = time.perf_counter()
+    sizes = [int(v) for v in args.sizes.split(",")]
     rows: list[dict] = []
     gt_roots = [Path(args.gt_root) / b for b in args.benchmarks.split(",")] if args.gt_root else [None]
     for kind in args.variants.split(","):
@@ -149,11 +156,36 @@ def main() -> None:
                         r["benchmark"] = bench
                         rows.append(r)
                 print(f"{bench} {kind} {scene.name}: {len(pairs)} pairs, {len(rows)} rows so far", file=sys.stderr)
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--root", help="fragments root (one folder per scene)")
+    ap.add_argument("--gt-root", default=None, help="gt.log / gt.info root when not beside the fragments")
+    ap.add_argument("--benchmarks", default="3DMatch,3DLoMatch", help="subfolders of --gt-root to take pairs from")
+    ap.add_argument("--cache", help="the evaluation's output folder (holds cache/<key>/...)")
+    ap.add_argument("--key", help="the describer's cache key (a folder name under CACHE/cache)")
+    ap.add_argument("--variants", default="plain,rotated")
+    ap.add_argument("--scenes", default=None, help="comma-separated scene names (default: every scene with a cache)")
+    ap.add_argument("--sizes", default="100,250,1000")
+    ap.add_argument("--seed", type=int, default=0, help="the evaluation's seed (variants)")
+    ap.add_argument("--rows", default=None, help="judge the rows of an earlier run's JSON (its --out) instead of "
+                                                 "registering again: the rules' tables from the same registrations")
+    ap.add_argument("--out", default="benchmarks/results/success_rule.json")
+    args = ap.parse_args()
+    t0 = time.perf_counter()
+    if args.rows:
+        rows = json.loads(Path(args.rows).read_text())["rows"]
+    elif args.root and args.cache and args.key:
+        rows = compute_rows(args)
+    else:
+        ap.error("give --root, --cache and --key, or --rows")
     groups = {}
     for r in rows:
         groups.setdefault((r["benchmark"], r["variant"], r["keypoints"], r["path"]), []).append(r)
-    settings = [SuccessRule(*v) for v in itertools.product((1, 2, 3, 4, 6), (0.0, 2.0, 5.0), (0.0, 0.1, 0.2),
-                                                            (None, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3))]
+    settings = [SuccessRule(*v, *ref) for *v, ref in itertools.product(
+        (1, 2, 3, 4, 6), (0.0, 2.0, 5.0), (0.0, 0.1, 0.2), (None, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3), REFINEMENT_GRID)]
     default = SuccessRule()
     table, grid = [], []
     for key, rs in sorted(groups.items()):
@@ -167,7 +199,8 @@ def main() -> None:
     for rule in settings:
         j = judge(every, rule)
         grid.append({"min_inliers": rule.min_inliers, "min_excess": rule.min_excess, "min_overlap": rule.min_overlap,
-                     "max_free_space": rule.max_free_space, "wrong as success": j["wrong_success"], "correct kept": j["correct_success"],
+                     "max_free_space": rule.max_free_space, "max_refinement_deg": rule.max_refinement_deg,
+                     "max_refinement_m": rule.max_refinement_m, "wrong as success": j["wrong_success"], "correct kept": j["correct_success"],
                      "correct lost %": round(100 * (1 - j["correct_success"] / max(1, base["correct_success"])), 2)})
     print_table(table, list(table[0]) if table else [])
     print()
@@ -175,8 +208,11 @@ def main() -> None:
     print_table(best, list(grid[0]))
     print()
     print_table(evidence_spread(every), ["path", "poses", "count", "free space p50", "p95", "max", "min", "overlap p5", "p50"])
-    write_json(args.out, {"seconds": time.perf_counter() - t0, "default_rule": vars(default),
-                          "table": table, "grid": grid, "rows": rows})
+    print()
+    refine = refinement_table(every)
+    print_table(refine, list(refine[0]) if refine else [])
+    write_json(args.out, {"seconds": time.perf_counter() - t0, "default_rule": vars(default), "table": table,
+                          "grid": grid, "refinement": refine, "rows": rows})
 
 
 if __name__ == "__main__":

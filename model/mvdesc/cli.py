@@ -178,7 +178,8 @@ def register(
     seed: int = typer.Option(0, "--seed", min=0, help="RANSAC (and keypoint sampling) seed."),
     icp: bool = typer.Option(True, "--icp/--no-icp", help=(
         "Refine RANSAC's transform with point-to-plane ICP on the clouds' canonical samples (default; kept only when "
-        "it does not lower the fit); --no-icp: RANSAC only.")),
+        "it does not lower the fit); --no-icp: RANSAC's transform, reported as found only if ICP would move it by at "
+        "most 15 degrees / 30 cm.")),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the JSON result here."),
     save_aligned: Optional[Path] = typer.Option(None, "--save-aligned", help="Write SOURCE moved into TARGET's frame (PLY, with normals)."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="Write a top-down picture of the registered pair (PNG)."),

@@ -75,6 +75,14 @@ class IcpOptions:
             raise InputError("bad_parameter", "ICP needs max_iterations >= 0 and scales in (0, 1]")
 
 
+# How far ICP on the clouds may move an unrefined (RANSAC-only) pose that is still reported as
+# found (SuccessRule.max_refinement_deg / _m): what counts as a wrong pose throughout (15 degrees,
+# 30 cm; benchmarks/success_rule.py). On held-out simulated pairs it stops the most wrong
+# successes for at most half a point more of correct ones lost (docs/evaluation.md).
+REFINEMENT_DEG = 15.0
+REFINEMENT_M = 0.30
+
+
 @dataclass(frozen=True)
 class SuccessRule:
     """When a registration counts as found (``success``): RANSAC's consensus of at least
@@ -95,7 +103,16 @@ class SuccessRule:
       or wall along the other's can overlap as much as a right one, but it puts the rest of the
       cloud in front of surfaces the other sensor saw through; each cloud is taken to be in its
       sensor's frame, with the sensor at :func:`register`'s ``sensor_origin`` (the normals'
-      assumption too; 3DMatch fragments are in their first camera's frame).
+      assumption too; 3DMatch fragments are in their first camera's frame);
+    * for a pose returned unrefined (RANSAC alone, ``icp`` None) where the clouds are given: ICP
+      on them is run from it as a check, and where it finds a better fit (:func:`icp_verdict`),
+      it may move the pose by at most ``max_refinement_deg`` degrees and ``max_refinement_m``
+      metres (:func:`rotation_error_deg` / :func:`translation_error` of the two; None: not asked,
+      and both None skip the check and its cost), and the pose it reaches must keep
+      ``min_inliers`` keypoint matches. RANSAC's near-misses (10 degrees / 35 cm off) have the
+      support, overlap and free space of a right pose; ICP from them lands near the truth, so how
+      far it moves them is about how far off they are. A refined pose (the default) is judged as
+      it is returned.
 
     Set on held-out simulated pairs (never the benchmark's): ``benchmarks/success_rule.py`` and
     ``docs/evaluation.md`` give the wrong poses it stops and the correct ones it costs. Right
@@ -106,12 +123,22 @@ class SuccessRule:
     min_excess: float = 0.0
     min_overlap: float = 0.1
     max_free_space: float | None = 0.08
+    max_refinement_deg: float | None = REFINEMENT_DEG
+    max_refinement_m: float | None = REFINEMENT_M
 
     def __post_init__(self) -> None:
         if self.min_inliers < 1 or self.min_excess < 0 or not 0 <= self.min_overlap <= 1:
             raise InputError("bad_parameter", "success rule: min_inliers >= 1, min_excess >= 0, min_overlap in [0, 1]")
         if self.max_free_space is not None and not 0 <= self.max_free_space <= 1:
             raise InputError("bad_parameter", "success rule: max_free_space in [0, 1] or None")
+        for v in (self.max_refinement_deg, self.max_refinement_m):
+            if v is not None and not (np.isfinite(v) and v >= 0):
+                raise InputError("bad_parameter", "success rule: max_refinement_deg / _m >= 0 or None")
+
+    @property
+    def checks_refinement(self) -> bool:
+        """Whether an unrefined (RANSAC-only) pose must lie near where ICP converges."""
+        return self.max_refinement_deg is not None or self.max_refinement_m is not None
 
 
 # Stable reason codes of a failed registration (``Registration.reason``) and of a rejected ICP
@@ -162,7 +189,10 @@ class Registration:
     ``ransac_fit``: the same measures for RANSAC's transform (None when RANSAC did not run).
     ``evidence``: what the success verdict (:class:`SuccessRule`) weighed, for the transform RANSAC
     or ICP produced (also when it was rejected): ``inliers``, ``correspondences``,
-    ``chance_inliers`` (:func:`chance_inliers`), ``overlap`` (None without the clouds);
+    ``chance_inliers`` (:func:`chance_inliers`), ``overlap`` and ``free_space`` (None without the
+    clouds), ``refinement``: how far ICP moved RANSAC's pose (``rotation_deg``, ``translation_m``),
+    the keypoint ``inliers`` of the pose it reached and whether that pose is the one ``returned``
+    (None without ICP or its check, or when ICP found no better fit);
     ``confidence`` in [0, 1]: :func:`support_confidence` of that transform (0 for a failure
     before RANSAC). ``icp``: None without ICP, else the ICP stage: ``accepted`` (its transform was returned),
     ``reason`` (None, ``icp_diverged`` or ``icp_worse``, or the failure that skipped it), the
@@ -548,6 +578,18 @@ def register(
                      "keypoints": icp_fit.to_dict() if icp_fit is not None else None}
         if verdict is None:
             chosen, source_name, inl = icp_fit, "icp", icp_inl
+        refinement = _refinement(ransac_fit.transformation, icp_t, verdict, icp_fit, returned=True)
+    elif have_clouds and (rule is None or rule.checks_refinement):
+        # RANSAC alone: refine a copy only to see whether its pose sits where the clouds' fit
+        # converges (a near-miss 10 degrees / 35 cm off has the support of a right pose)
+        v = voxel if voxel > 0 else IcpOptions().voxel
+        check_t, check_cloud = icp_refine(source_cloud, target_cloud, target_normals, ransac_fit.transformation,
+                                          IcpOptions(distance=opts.distance, voxel=v))
+        verdict = icp_verdict(check_t, check_cloud)
+        check_fit = _fit(src, tgt, corr, check_t, opts.distance)[0] if verdict is None else None
+        refinement = _refinement(ransac_fit.transformation, check_t, verdict, check_fit, returned=False)
+    else:
+        refinement = None
     overlap = free_space = None
     if have_clouds:
         v = icp.voxel if icp is not None else voxel
@@ -558,7 +600,7 @@ def register(
         free_space = free_space_violation(src_v, tgt_v, chosen.transformation, sensor_origin, target_tree=target_tree)
     chance = chance_inliers(src, tgt, corr, chosen.transformation, opts.distance)
     evidence = {"inliers": chosen.num_inliers, "correspondences": int(len(corr)), "sample": opts.ransac_n,
-                "chance_inliers": chance, "overlap": overlap, "free_space": free_space}
+                "chance_inliers": chance, "overlap": overlap, "free_space": free_space, "refinement": refinement}
     confidence = support_confidence(chosen.num_inliers, chance, opts.ransac_n, opts.max_iterations)
     why = rule_failure(rule, evidence) if rule is not None else None
     if why is not None:
@@ -570,6 +612,18 @@ def register(
         inlier_rmse=chosen.inlier_rmse, seed=opts.seed, transform_source=source_name, ransac_fit=ransac_fit,
         icp=icp_stage, extra=extra, evidence=evidence, confidence=confidence,
     )
+
+
+def _refinement(start: np.ndarray, refined: np.ndarray, verdict: str | None, fit: StageFit | None,
+                returned: bool) -> dict | None:
+    """How far ICP moved RANSAC's pose (the measures of :func:`rotation_error_deg` and
+    :func:`translation_error`) and the keypoint inliers of the pose it reached; None when
+    :func:`icp_verdict` rejected the refinement (it found no better fit, so there is no
+    distance to speak of). ``returned``: whether the refined pose is the one returned."""
+    if verdict is not None or fit is None:
+        return None
+    return {"rotation_deg": rotation_error_deg(refined, start), "translation_m": translation_error(refined, start),
+            "inliers": fit.num_inliers, "returned": returned}
 
 
 def rule_failure(rule: SuccessRule, evidence: dict) -> str | None:
@@ -588,7 +642,23 @@ def rule_failure(rule: SuccessRule, evidence: dict) -> str | None:
     if rule.max_free_space is not None and free is not None and free > rule.max_free_space:
         return (f"the transform puts {100 * free:.1f} % of one cloud in space the other's sensor saw empty "
                 f"(in front of its surfaces); at most {100 * rule.max_free_space:.0f} % is allowed")
+    ref = evidence.get("refinement")
+    if rule.checks_refinement and ref is not None and not ref["returned"]:
+        if ref["inliers"] < rule.min_inliers:
+            return (f"ICP on the clouds moves the transform to a pose supported by {ref['inliers']} keypoint matches: "
+                    "its consensus is not on the clouds' surfaces")
+        far_deg = rule.max_refinement_deg is not None and ref["rotation_deg"] > rule.max_refinement_deg
+        far_m = rule.max_refinement_m is not None and ref["translation_m"] > rule.max_refinement_m
+        if far_deg or far_m:
+            return (f"the transform is {ref['rotation_deg']:.1f} degrees / {100 * ref['translation_m']:.0f} cm from "
+                    f"where ICP on the clouds converges; an unrefined pose may be at most "
+                    f"{_bound(rule.max_refinement_deg, 'degrees')} / {_bound(rule.max_refinement_m, 'cm', 100)} off "
+                    "(refine it with ICP: the default)")
     return None
+
+
+def _bound(v: float | None, unit: str, scale: float = 1.0) -> str:
+    return "any" if v is None else f"{v * scale:g} {unit}"
 
 
 def _failed(corr, opts: RansacOptions, icp: IcpOptions | None, extra: dict, reason: str, message: str,

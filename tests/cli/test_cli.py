@@ -101,6 +101,10 @@ def test_register_json_contract(tmp_path, scene_ply, tiny_checkpoint):
                               "--seed", "7", "--no-icp"])
     plain = json.loads(res.stdout)
     assert res.exit_code == 0 and plain["transform_source"] == "ransac" and plain["stages"]["icp"] is None
+    # RANSAC's pose, checked by an ICP whose pose is not returned: it barely moves the identity
+    check = plain["evidence"]["refinement"]
+    assert plain["success"] is True and check["returned"] is False and check["translation_m"] < 0.005, plain["evidence"]
+    assert printed["evidence"]["refinement"]["returned"] is True
     assert printed["evidence"]["free_space"] == 0.0  # the same cloud: nothing in front of what the sensor saw
     args = ["register", str(scene_ply), str(scene_ply), "--source-keypoints", str(tmp_path / "k.txt"),
             "--target-keypoints", str(tmp_path / "k.txt"), "--checkpoint", str(tiny_checkpoint), "--seed", "7"]

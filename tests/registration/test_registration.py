@@ -277,6 +277,20 @@ def test_the_rule_weighs_each_piece_of_evidence():
     assert rule_failure(SuccessRule(max_free_space=0.2), {**good, "free_space": None}) is None  # no clouds
     with pytest.raises(InputError):
         SuccessRule(max_free_space=1.5)
+    # an unrefined pose: how far ICP on the clouds moves it, and what the pose it reaches keeps
+    bounded = SuccessRule(max_refinement_deg=5.0, max_refinement_m=0.15)
+    moved = {"rotation_deg": 2.0, "translation_m": 0.05, "inliers": 9, "returned": False}
+    assert rule_failure(bounded, {**good, "refinement": moved}) is None
+    assert "where ICP" in rule_failure(bounded, {**good, "refinement": {**moved, "rotation_deg": 9.0}})
+    assert "where ICP" in rule_failure(bounded, {**good, "refinement": {**moved, "translation_m": 0.3}})
+    assert "not on the clouds' surfaces" in rule_failure(bounded, {**good, "refinement": {**moved, "inliers": 0}})
+    far = {**moved, "rotation_deg": 9.0, "translation_m": 0.3}
+    assert rule_failure(bounded, {**good, "refinement": {**far, "returned": True}}) is None  # the refined pose is returned
+    assert rule_failure(bounded, {**good, "refinement": None}) is None  # ICP found no better fit, or no clouds
+    assert rule_failure(SuccessRule(max_refinement_deg=None, max_refinement_m=None), {**good, "refinement": far}) is None
+    assert "where ICP" in rule_failure(SuccessRule(max_refinement_deg=None, max_refinement_m=0.15), {**good, "refinement": far})
+    with pytest.raises(InputError):
+        SuccessRule(max_refinement_m=-0.1)
 
 
 def shifted(t: np.ndarray, dx=0.0, dy=0.0, dz=0.0, deg=0.0) -> np.ndarray:
@@ -365,5 +379,50 @@ def test_a_sliding_wrong_consensus_is_stopped_by_the_free_space_check(scene):
     assert r.evidence["overlap"] > 0.2 and r.evidence["inliers"] >= 12  # overlap and support let it through...
     assert r.evidence["free_space"] > 2 * SuccessRule().max_free_space  # ...the free space does not (measured 0.21)
     assert r.success is False and r.reason == "insufficient_evidence" and "saw empty" in r.message
-    unchecked = register(*args, source_cloud=source, target_cloud=target, rule=SuccessRule(max_free_space=None))
-    assert unchecked.success is True  # what the rule said before the check
+    unchecked = register(*args, source_cloud=source, target_cloud=target,
+                         rule=SuccessRule(max_free_space=None, max_refinement_deg=None, max_refinement_m=None))
+    assert unchecked.success is True  # what the rule said before the checks
+
+
+def test_an_unrefined_near_miss_is_not_a_success(scene):
+    """RANSAC's pose can be a near-miss with the evidence of a right one (Kitchen's: 8-14 degrees,
+    32-45 cm off): here matches on real surfaces agree with the scene turned 14 degrees about a
+    point 1.5 m ahead, the clouds overlap under it and it puts little in free space. Returned
+    unrefined (no ICP asked), it is not reported as found, since ICP on the clouds moves it by about
+    as much as it is off; the default path returns the refined pose, near the truth."""
+    from scipy.spatial import cKDTree
+
+    g = np.random.default_rng(7)
+    target = scene[::2].astype(np.float64)
+    sensor = np.eye(4)
+    sensor[:3, :3] = Rotation.from_euler("y", 10, degrees=True).as_matrix()
+    sensor[:3, 3] = [0.3, 0.0, 0.0]
+    source = apply(np.linalg.inv(sensor), target) + g.normal(scale=0.002, size=target.shape)
+    near = shifted(sensor, deg=14.0)
+    skp = g.choice(len(source), 60, replace=False)
+    tkp = cKDTree(target).query(apply(near, source[skp]))[1]  # each match agrees with the near-miss
+    codes = g.normal(size=(60, 16)).astype(np.float32)
+    args = (source[skp], target[tkp], codes, codes, RansacOptions(seed=0))
+    clouds = dict(source_cloud=source, target_cloud=target, voxel=0.02)
+    rule = SuccessRule()
+    alone = register(*args, None, **clouds)
+    found = alone.ransac_fit.transformation
+    # a wrong pose by the success table's measure, with a right pose's evidence (measured: 43 of 60 matches
+    # agree, overlap 0.74, free space 1.4 %; ICP moves it 12.5 degrees / 32 cm)
+    assert rotation_error_deg(found, near) < 3 and translation_error(found, sensor) > 0.3
+    assert alone.evidence["overlap"] > 0.5 and alone.evidence["free_space"] < rule.max_free_space
+    ref = alone.evidence["refinement"]
+    assert ref is not None and ref["returned"] is False and ref["inliers"] >= rule.min_inliers
+    # ICP converges near the truth, so it moves the pose about as far as the pose is off
+    assert ref["rotation_deg"] == pytest.approx(rotation_error_deg(found, sensor), abs=1.0)
+    assert ref["translation_m"] == pytest.approx(translation_error(found, sensor), abs=0.03)
+    assert alone.success is False and alone.reason == "insufficient_evidence" and "where ICP" in alone.message
+    unchecked = register(*args, None, **clouds, rule=SuccessRule(max_refinement_deg=None, max_refinement_m=None))
+    assert unchecked.success is True and unchecked.evidence["refinement"] is None  # not asked: not run
+    refined = register(*args, IcpOptions(voxel=0.02), **clouds)
+    assert refined.success and refined.transform_source == "icp" and refined.evidence["refinement"]["returned"]
+    assert rotation_error_deg(refined.transformation, sensor) < 1 and translation_error(refined.transformation, sensor) < 0.02
+    # a pose RANSAC got right is barely moved and stays a success on its own
+    right = register(source[skp], target[cKDTree(target).query(apply(sensor, source[skp]))[1]], codes, codes,
+                     RansacOptions(seed=0), None, **clouds)
+    assert right.success and right.evidence["refinement"]["translation_m"] < 0.02

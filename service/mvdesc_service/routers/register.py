@@ -52,7 +52,8 @@ async def register_endpoint(
     confidence: float = Form(0.999, gt=0, le=1),
     seed: int = Form(0, ge=0, lt=2**31, description="RANSAC seed (also seeds keypoint sampling)"),
     icp: bool = Form(True, description="refine RANSAC's transform with point-to-plane ICP on the clouds' canonical samples "
-                                       "(kept only when it does not lower the fit); false: RANSAC only"),
+                                       "(kept only when it does not lower the fit); false: RANSAC's transform, counted as found "
+                                       "only if ICP would move it by at most 15 degrees / 30 cm"),
     radius: str | None = Form(None),
     dist_factor: float | None = Form(None, gt=0),
     sensor_origin: str | None = Form(None, description="JSON [x, y, z]: where each cloud's sensor was, in that cloud's "
