@@ -129,8 +129,8 @@ def open3d_run(fused_root: Path, gt_root: Path, variant: Variant, fragments: lis
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    from mvdesc.threedmatch import find_scenes
     from mvdesc.evaluation.metrics import compute_scene_mean, compute_summary
+    from mvdesc.threedmatch import find_scenes
 
     done = json.loads(out.read_text()) if out.is_file() else {}
     per_scene, pair_rows = {}, []
@@ -244,7 +244,8 @@ def main() -> None:
                     help="mvdesc, fpfh, lmvcnn (on the benchmark's keypoints), open3d (Open3D's own pipeline: RR only)")
     ap.add_argument("--benchmarks", default="3DMatch,3DLoMatch")
     ap.add_argument("--variants", default="plain,rotated",
-                    help="plain, rotated, voxel (fragments at 2.5 cm, keypoints drawn from them)")
+                    help="plain, rotated, voxel (fragments at 2.5 cm, keypoints drawn from them), voxel-moved "
+                         "(fragments at 2.5 cm, the plain keypoints moved to their cell's point)")
     ap.add_argument("--ransac-iterations", type=int, default=50_000)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--jobs", type=int, default=1, help="worker processes for matching and RANSAC (same results)")
@@ -287,7 +288,7 @@ def main() -> None:
     runs = {}
     for variant_name in args.variants.split(","):
         variant = {"rotated": Variant("rotated", seed=args.seed), "voxel": Variant("voxel", seed=args.seed, voxel=0.025),
-                   "plain": Variant()}[variant_name]
+                   "voxel-moved": Variant("voxel", voxel=0.025, keypoints="moved"), "plain": Variant()}[variant_name]
         for bench, gt_root in gt_roots.items():
             name = f"{bench}/{variant_name}"
             print(f"== {name}", file=sys.stderr, flush=True)

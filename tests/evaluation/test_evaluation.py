@@ -151,8 +151,8 @@ def test_sparse_variant_keeps_keypoints(tmp_path):
 
 
 def test_voxel_variant_downsamples_and_draws_its_keypoints_from_the_sample(tmp_path):
-    from mvdesc.pointcloud import PointCloud
     from mvdesc.ops.sampling import voxel_centroids
+    from mvdesc.pointcloud import PointCloud
 
     pts = np.random.default_rng(0).uniform(0, 1, size=(20000, 3)).astype(np.float32)
     v = Variant("voxel", voxel=0.1, seed=2)
@@ -167,6 +167,30 @@ def test_voxel_variant_downsamples_and_draws_its_keypoints_from_the_sample(tmp_p
     res = evaluate(tmp_path / "data", [ToyDescriber()], EvalConfig(keypoints=300, variant=Variant("voxel", voxel=0.02)),
                    tmp_path / "out")
     assert res["config"]["variant"] == "voxel0.02-s0" and len(res["methods"]["toy"]["pairs"]) == 3
+
+
+def test_voxel_variant_with_moved_keypoints_describes_the_same_places():
+    """``keypoints="moved"``: each requested keypoint becomes the downsampled point of its cell,
+    in request order, a cell asked for twice described once."""
+    from mvdesc.ops.sampling import voxel_cells, voxel_centroids
+    from mvdesc.pointcloud import PointCloud
+
+    pts = np.random.default_rng(1).uniform(0, 1, size=(20000, 3)).astype(np.float32)
+    v = Variant("voxel", voxel=0.1, keypoints="moved")
+    request = np.random.default_rng(2).choice(len(pts), 400, replace=False)
+    cloud, vkp, _ = v.apply("s", 0, PointCloud(pts), request)
+    np.testing.assert_array_equal(cloud.points, voxel_centroids(pts, 0.1))
+    cells = np.floor(pts.astype(np.float64) / 0.1).astype(np.int64)
+    for k, i in zip(request[:50], voxel_cells(pts, 0.1)[request[:50]]):
+        assert np.array_equal(np.floor(cloud.points[i] / 0.1).astype(np.int64), cells[k])  # the keypoint's own cell
+    assert len(vkp) == len(set(vkp.tolist())) < len(request)  # 400 keypoints in 1000 cells share some
+    first = {}
+    for c in voxel_cells(pts, 0.1)[request]:
+        first.setdefault(int(c), len(first))
+    assert vkp.tolist() == list(first)  # request order, first occurrences
+    assert v.key == "voxel0.1-moved" and not v.keypoint_independent
+    with pytest.raises(ValueError):
+        Variant("rotated", keypoints="moved")
 
 
 def test_missing_fragments_are_skipped_and_reported(tmp_path):

@@ -47,6 +47,14 @@ def test_voxel_centroids_match_the_reference(scene):
     # order-free: a permuted cloud gives the same cells and (to rounding) the same centroids
     perm = np.random.default_rng(0).permutation(len(pts))
     np.testing.assert_allclose(voxel_centroids(pts[perm], 0.025), voxel_centroids(pts, 0.025), atol=1e-6)
+    # voxel_cells: the row of voxel_means each point went into
+    from mvdesc.ops.sampling import voxel_cells
+
+    for dense in (True, False):
+        means, _ = voxel_means(pts, 0.025, dense=dense)
+        cell = voxel_cells(pts, 0.025)
+        assert cell.shape == (len(pts),) and cell.min() == 0 and cell.max() == len(means) - 1
+        np.testing.assert_array_equal(np.floor(means[cell].astype(np.float64) / 0.025), np.floor(pts.astype(np.float64) / 0.025))
 
 
 def _numpy_voxel_means(points, voxel, values):

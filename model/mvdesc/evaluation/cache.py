@@ -88,7 +88,8 @@ def fragment_descriptors(describer: Describer, scene: Scene, k: int, cfg: EvalCo
     desc = describer.describe(vcloud, vkp, stats)
     timing = {"prepare_s": stats.prepare_s, "render_s": stats.render_s, "network_s": stats.network_s,
               "keypoints": int(len(todo))}
-    # a voxel variant may hold fewer points than keypoints asked for: it describes what it has
+    # a voxel variant may hold fewer points (or, moving the keypoints, fewer distinct cells) than
+    # keypoints asked for: it describes what it has; its coords are what was described
     res = FragmentResult(todo[:len(vkp)], vcloud.points[vkp].astype(np.float64), desc.astype(np.float32), rot, timing)
     meta = {"fragment": str(path), "keypoints_requested": cfg.keypoints, "keypoint_seed": cfg.keypoint_seed,
             "keypoint_source": kp_source,

@@ -1,7 +1,10 @@
 """Benchmark variants: plain, rotated (every fragment gets its own random rotation about the
 origin, seeded), sparse (keep the keypoints, keep a share of the other points, seeded) and
 voxel (the fragment downsampled on a ``voxel`` grid -- 2.5 cm is the input FCGF, Predator and
-GeoTransformer are evaluated on -- with the keypoints drawn from the downsampled cloud, seeded).
+GeoTransformer are evaluated on -- with the keypoints drawn from the downsampled cloud, seeded;
+or, ``keypoints="moved"``, the requested keypoints moved to the downsampled point of their cell,
+repeats dropped: the same places as the full-resolution run, so the two compare like for like,
+where drawn keypoints spread evenly over the surface instead of following the scan's density).
 
 ``apply`` returns the changed cloud, the keypoints' indices in it and the 4x4 rotation used,
 so results can be mapped back: a transform estimated between variant clouds ``T'`` corresponds
@@ -16,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..ops.sampling import voxel_means
+from ..ops.sampling import voxel_cells, voxel_means
 from ..pointcloud import PointCloud
 
 
@@ -26,10 +29,13 @@ class Variant:
     keep: float = 1.0  # sparse: share of the non-keypoint points kept
     seed: int = 0
     voxel: float = 0.025  # voxel: the grid (metres)
+    keypoints: str = "drawn"  # voxel: drawn from the downsampled cloud, or the requested ones moved
 
     def __post_init__(self) -> None:
         if self.kind not in ("plain", "rotated", "sparse", "voxel"):
             raise ValueError(f"unknown variant {self.kind!r}")
+        if self.keypoints not in ("drawn", "moved") or (self.keypoints == "moved" and self.kind != "voxel"):
+            raise ValueError("keypoints is 'drawn', or 'moved' for a voxel variant")
         if self.kind == "sparse" and not 0 < self.keep < 1:
             raise ValueError("sparse variants keep a share in (0, 1) of the points")
         if self.kind == "voxel" and not self.voxel > 0:
@@ -42,7 +48,7 @@ class Variant:
         if self.kind == "rotated":
             return f"rotated-s{self.seed}"
         if self.kind == "voxel":
-            return f"voxel{self.voxel:g}-s{self.seed}"
+            return f"voxel{self.voxel:g}-moved" if self.keypoints == "moved" else f"voxel{self.voxel:g}-s{self.seed}"
         return f"sparse{self.keep:g}-s{self.seed}"
 
     @property
@@ -74,6 +80,11 @@ class Variant:
             points, normals = voxel_means(cloud.points, self.voxel, cloud.normals)
             if normals is not None:
                 normals = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+            if self.keypoints == "moved":
+                cell = voxel_cells(cloud.points, self.voxel)[np.asarray(keypoints, dtype=np.int64)]
+                _, first = np.unique(cell, return_index=True)
+                return PointCloud(points, normals, cloud.normals_source if normals is not None else None), \
+                    cell[np.sort(first)], rot
             count = min(len(keypoints), len(points))
             vkp = self._rng(scene, fragment).permutation(len(points))[:count]  # any prefix is a random subset
             return PointCloud(points, normals, cloud.normals_source if normals is not None else None), vkp, rot

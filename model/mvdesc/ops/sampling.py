@@ -86,14 +86,30 @@ def voxel_means(points: np.ndarray, voxel: float, values: np.ndarray | None = No
     if voxel <= 0 or len(pts) == 0:
         vals = None if values is None else np.ascontiguousarray(values, dtype=np.float32)
         return np.ascontiguousarray(pts, dtype=np.float32), vals
+    inverse, counts = _cells(pts, voxel, dense)
+    return _cell_means(pts, inverse, counts), None if values is None else _cell_means(values, inverse, counts)
+
+
+def voxel_cells(points: np.ndarray, voxel: float) -> np.ndarray:
+    """Which row of :func:`voxel_means` (at the same ``voxel`` > 0) each point (N, 3) falls in:
+    (N,) int64 indices."""
+    pts = np.asarray(points)
+    if not voxel > 0:
+        raise ValueError("voxel_cells needs a voxel size > 0 (metres)")
+    if len(pts) == 0:
+        return np.zeros(0, dtype=np.int64)
+    return np.asarray(_cells(pts, voxel, None)[0], dtype=np.int64)
+
+
+def _cells(pts: np.ndarray, voxel: float, dense: bool | None) -> tuple[np.ndarray, np.ndarray]:
+    """Each point's cell number (N,) and the points per cell (M,), cells in key order."""
     keys, cells = _keys_and_cells(pts, voxel)
     if dense is None:
         dense = cells <= DENSE_CELLS_PER_POINT * len(pts) + DENSE_MIN_CELLS
     if dense and numba is not None:
-        inverse, counts = _dense_cells_kernel(keys, cells)
-    else:
-        _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
-    return _cell_means(pts, inverse, counts), None if values is None else _cell_means(values, inverse, counts)
+        return _dense_cells_kernel(keys, cells)
+    _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    return inverse, counts
 
 
 def _cell_means(a: np.ndarray, inverse: np.ndarray, counts: np.ndarray) -> np.ndarray:
