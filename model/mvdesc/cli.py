@@ -330,6 +330,9 @@ def evaluate_cmd(
     downsampled: Optional[float] = typer.Option(None, "--downsampled", help=(
         "Voxel variant: fragments downsampled on this grid (metres; 0.025 is the input FCGF, Predator and "
         "GeoTransformer are evaluated on), keypoints drawn from the downsampled clouds.")),
+    moved_keypoints: bool = typer.Option(False, "--moved-keypoints", help=(
+        "With --downsampled: describe the full-resolution run's keypoints, each moved to the downsampled point "
+        "of its cell (a cell asked for twice once), so the two runs compare at the same places.")),
     baseline: list[Baseline] = typer.Option([], "--baseline", help="Also evaluate fpfh and/or lmvcnn on the same keypoints."),
     out: Path = typer.Option(Path("out/eval"), "--out", help="Results, tables, plots and the descriptor cache."),
     ransac_iterations: int = typer.Option(50_000, "--ransac-iterations", min=1, help="Paper: 55000 (tau2=0.05) / 860 (0.2)."),
@@ -362,12 +365,14 @@ def evaluate_cmd(
         _fail("--sparse takes a share in (0, 1), e.g. 0.5 or 0.25")
     if downsampled is not None and not 0 < downsampled <= 1:
         _fail("--downsampled takes a voxel size in metres, e.g. 0.025")
+    if moved_keypoints and downsampled is None:
+        _fail("--moved-keypoints goes with --downsampled")
     if rotated:
         variant = Variant("rotated", seed=seed)
     elif sparse is not None:
         variant = Variant("sparse", keep=sparse, seed=seed)
     elif downsampled is not None:
-        variant = Variant("voxel", voxel=downsampled, seed=seed)
+        variant = Variant("voxel", voxel=downsampled, seed=seed, keypoints="moved" if moved_keypoints else "drawn")
     else:
         variant = Variant()
     profile = PROFILES[benchmark.value]

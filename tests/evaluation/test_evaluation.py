@@ -345,6 +345,13 @@ def test_eval_cli_writes_results_tables_and_plots(tmp_path, tiny_checkpoint):
     assert res.exit_code == 2 and "one variant" in res.output
     res = CliRunner().invoke(app, ["eval", str(tmp_path / "data"), "--baseline", "fpfh", "--jobs", "0"])
     assert res.exit_code == 2 and "--jobs" in res.output
+    res = CliRunner().invoke(app, ["eval", str(tmp_path / "data"), "--no-model", "--baseline", "fpfh", "--moved-keypoints"])
+    assert res.exit_code == 2 and "--downsampled" in res.output
+    moved = tmp_path / "moved"
+    res = CliRunner().invoke(app, ["eval", str(tmp_path / "data"), "--no-model", "--baseline", "fpfh", "--keypoints", "12",
+                                   "--downsampled", "0.02", "--moved-keypoints", "--no-plots", "--out", str(moved)])
+    assert res.exit_code == 0, res.output
+    assert json.loads((moved / "results.json").read_text())["config"]["variant"] == "voxel0.02-moved"
 
 
 def test_official_ground_truth_files_parse():
