@@ -147,7 +147,8 @@ REASONS = {
     "too_few_correspondences": "fewer mutual descriptor matches than RANSAC's sample size (ransac_n)",
     "ransac_no_consensus": "RANSAC found no transform supported by at least min_inliers correspondences",
     "insufficient_evidence": "the best transform's support is within what random matches give, its overlap is too "
-                             "small, or it puts one cloud in space the other's sensor saw empty",
+                             "small, it puts one cloud in space the other's sensor saw empty, or (returned "
+                             "unrefined) ICP on the clouds would move it far",
     "icp_diverged": "ICP returned a non-finite transform or lost every point pair (RANSAC's transform kept)",
     "icp_worse": "ICP lowered the fit on the clouds (RANSAC's transform kept)",
 }
@@ -645,8 +646,8 @@ def rule_failure(rule: SuccessRule, evidence: dict) -> str | None:
     ref = evidence.get("refinement")
     if rule.checks_refinement and ref is not None and not ref["returned"]:
         if ref["inliers"] < rule.min_inliers:
-            return (f"ICP on the clouds moves the transform to a pose supported by {ref['inliers']} keypoint matches: "
-                    "its consensus is not on the clouds' surfaces")
+            return (f"ICP on the clouds moves the transform to a pose {ref['inliers']} keypoint matches support; "
+                    f"at least {rule.min_inliers} are needed")
         far_deg = rule.max_refinement_deg is not None and ref["rotation_deg"] > rule.max_refinement_deg
         far_m = rule.max_refinement_m is not None and ref["translation_m"] > rule.max_refinement_m
         if far_deg or far_m:

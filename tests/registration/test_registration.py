@@ -283,7 +283,7 @@ def test_the_rule_weighs_each_piece_of_evidence():
     assert rule_failure(bounded, {**good, "refinement": moved}) is None
     assert "where ICP" in rule_failure(bounded, {**good, "refinement": {**moved, "rotation_deg": 9.0}})
     assert "where ICP" in rule_failure(bounded, {**good, "refinement": {**moved, "translation_m": 0.3}})
-    assert "not on the clouds' surfaces" in rule_failure(bounded, {**good, "refinement": {**moved, "inliers": 0}})
+    assert "0 keypoint matches support" in rule_failure(bounded, {**good, "refinement": {**moved, "inliers": 0}})
     far = {**moved, "rotation_deg": 9.0, "translation_m": 0.3}
     assert rule_failure(bounded, {**good, "refinement": {**far, "returned": True}}) is None  # the refined pose is returned
     assert rule_failure(bounded, {**good, "refinement": None}) is None  # ICP found no better fit, or no clouds
