@@ -15,6 +15,9 @@ frame and the prototype's, on the same seeded keypoints:
 
     python benchmarks/local_frame.py --data /work/heldout/data --out /work/exp/frame --radius 0.3
 
+``--benchmark 3DMatch --gt-root ../shared/data/3dmatch/benchmarks/3DMatch --keypoints 1000`` on the
+fused Kitchen fragments gives the same rows there (the benchmark's seeded keypoints files).
+
 Prints one row per (variant, frame) and writes them to OUT/local_frame.json.
 """
 
@@ -107,6 +110,8 @@ def main() -> None:
     ap.add_argument("--checkpoint", default="model/mvdesc/weights/default.safetensors")
     ap.add_argument("--radius", type=float, default=0.3, help="the prototype frame's neighbourhood (m)")
     ap.add_argument("--keypoints", type=int, default=250)
+    ap.add_argument("--benchmark", default="custom", help="a 3DMatch-protocol benchmark name (with --gt-root)")
+    ap.add_argument("--gt-root", default=None, help="gt.log / gt.info root when not beside the fragments")
     args = ap.parse_args()
     lm = load_model(args.checkpoint)
     today = MVDescDescriber(lm, DescribeOptions(), name="cloud y axis (today)")
@@ -116,12 +121,14 @@ def main() -> None:
     for vname, variant in (("plain", Variant()), ("rotated", Variant("rotated", seed=0))):
         for d in (today, proto):
             t0 = time.perf_counter()
-            res = evaluate(args.data, [d], EvalConfig(keypoints=args.keypoints, variant=variant),
-                           Path(args.out) / f"{vname}-{d.key}")
+            cfg = EvalConfig(benchmark=args.benchmark, keypoints=args.keypoints, variant=variant, gt_root=args.gt_root)
+            res = evaluate(args.data, [d], cfg, Path(args.out) / f"{vname}-{d.key}")
             m = res["methods"][d.name]["average"]
             rows.append({"variant": vname, "frame": d.name, "pairs": m["pairs"], "FMR .05": round(100 * m["fmr_0.05"], 1),
                          "FMR .2": round(100 * m["fmr_0.2"], 1), "IR": round(100 * m["inlier_ratio"], 1),
-                         "success": round(100 * m["success_all_pairs"], 1), "s": round(time.perf_counter() - t0)})
+                         "success": round(100 * m["success_all_pairs"], 1),
+                         "RR": round(100 * m["registration_recall"], 1) if m.get("registration_recall") is not None else None,
+                         "s": round(time.perf_counter() - t0)})
             print(rows[-1], file=sys.stderr, flush=True)
     print_table(rows, list(rows[0]))
     write_json(Path(args.out) / "local_frame.json", {"checkpoint": lm.model_id, "radius": args.radius,
