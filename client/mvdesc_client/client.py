@@ -46,25 +46,25 @@ def _form(**fields: Any) -> dict[str, str]:
     return out
 
 
-def _describe_request(cloud, keypoints, num_keypoints, seed, radius, dist_factor, sensor_origin, normals):
+def _describe_request(cloud, keypoints, num_keypoints, seed, radius, dist_factor, sensor_origin, normals, frame=None):
     if (keypoints is None) == (num_keypoints is None):
         raise ValueError("give exactly one of keypoints or num_keypoints")
     name, data = encode_cloud(cloud, normals)
     files = {"cloud": (name, data, "application/octet-stream")}
     form = _form(keypoints=_indices(keypoints), num_keypoints=num_keypoints, seed=seed, radius=radius,
-                 dist_factor=dist_factor, sensor_origin=sensor_origin)
+                 dist_factor=dist_factor, sensor_origin=sensor_origin, frame=frame)
     return files, form
 
 
 def _register_request(source, target, source_keypoints, target_keypoints, num_keypoints, distance, max_iterations,
-                      confidence, seed, icp, radius, dist_factor, sensor_origin, free_space_check=True):
+                      confidence, seed, icp, radius, dist_factor, sensor_origin, free_space_check=True, frame=None):
     sname, sdata = encode_cloud(source)
     tname, tdata = encode_cloud(target)
     files = {"source": (sname, sdata, "application/octet-stream"), "target": (tname, tdata, "application/octet-stream")}
     form = _form(source_keypoints=_indices(source_keypoints), target_keypoints=_indices(target_keypoints),
                  num_keypoints=num_keypoints, distance=distance, max_iterations=max_iterations, confidence=confidence,
                  seed=seed, icp=icp, radius=radius, dist_factor=dist_factor, sensor_origin=sensor_origin,
-                 free_space_check=free_space_check)
+                 free_space_check=free_space_check, frame=frame)
     return files, form
 
 
@@ -162,9 +162,12 @@ class Client(_Base):
     def describe(self, cloud: CloudInput, keypoints: Sequence[int] | np.ndarray | None = None,
                  num_keypoints: int | None = None, *, seed: int | None = None, radius: float | str | None = None,
                  dist_factor: float | None = None, sensor_origin: Sequence[float] | None = None,
-                 normals: np.ndarray | None = None, npy: bool = False) -> DescribeResult:
-        """Descriptors of ``keypoints`` (or of ``num_keypoints`` sampled by the server)."""
-        files, form = _describe_request(cloud, keypoints, num_keypoints, seed, radius, dist_factor, sensor_origin, normals)
+                 normals: np.ndarray | None = None, npy: bool = False, frame: str | None = None) -> DescribeResult:
+        """Descriptors of ``keypoints`` (or of ``num_keypoints`` sampled by the server).
+        ``frame``: ``"up"`` (the server's default: upright scans) or ``"local"`` (each keypoint's
+        own frame: for scans that are not upright)."""
+        files, form = _describe_request(cloud, keypoints, num_keypoints, seed, radius, dist_factor, sensor_origin, normals,
+                                        frame)
         if npy and keypoints is None:
             raise ValueError("npy=True needs explicit keypoints (the .npy body carries only descriptors)")
         headers = {"Accept": NPY} if npy else None
@@ -175,14 +178,15 @@ class Client(_Base):
                  num_keypoints: int | None = None, distance: float | None = None, max_iterations: int | None = None,
                  confidence: float | None = None, seed: int | None = None, icp: bool = True,
                  radius: float | str | None = None, dist_factor: float | None = None,
-                 sensor_origin: Sequence[float] | None = None, free_space_check: bool = True) -> Registration:
+                 sensor_origin: Sequence[float] | None = None, free_space_check: bool = True,
+                 frame: str | None = None) -> Registration:
         """Register ``source`` onto ``target``; ``transformation`` maps source into target's frame.
         ``sensor_origin``: where each cloud's sensor was, in its own frame (normals face it, the
         free-space check looks from it); ``free_space_check=False`` for clouds not in their sensor's
-        frame."""
+        frame; ``frame`` as for :meth:`describe`."""
         files, form = _register_request(source, target, source_keypoints, target_keypoints, num_keypoints, distance,
                                         max_iterations, confidence, seed, icp, radius, dist_factor, sensor_origin,
-                                        free_space_check)
+                                        free_space_check, frame)
         return Registration.from_json(self._request("POST", "/v1/register", files=files, data=form).json())
 
 
@@ -232,8 +236,9 @@ class AsyncClient(_Base):
     async def describe(self, cloud: CloudInput, keypoints=None, num_keypoints: int | None = None, *,
                        seed: int | None = None, radius: float | str | None = None, dist_factor: float | None = None,
                        sensor_origin: Sequence[float] | None = None, normals: np.ndarray | None = None,
-                       npy: bool = False) -> DescribeResult:
-        files, form = _describe_request(cloud, keypoints, num_keypoints, seed, radius, dist_factor, sensor_origin, normals)
+                       npy: bool = False, frame: str | None = None) -> DescribeResult:
+        files, form = _describe_request(cloud, keypoints, num_keypoints, seed, radius, dist_factor, sensor_origin, normals,
+                                        frame)
         if npy and keypoints is None:
             raise ValueError("npy=True needs explicit keypoints (the .npy body carries only descriptors)")
         headers = {"Accept": NPY} if npy else None
@@ -244,8 +249,9 @@ class AsyncClient(_Base):
                        num_keypoints: int | None = None, distance: float | None = None,
                        max_iterations: int | None = None, confidence: float | None = None, seed: int | None = None,
                        icp: bool = True, radius: float | str | None = None, dist_factor: float | None = None,
-                       sensor_origin: Sequence[float] | None = None, free_space_check: bool = True) -> Registration:
+                       sensor_origin: Sequence[float] | None = None, free_space_check: bool = True,
+                       frame: str | None = None) -> Registration:
         files, form = _register_request(source, target, source_keypoints, target_keypoints, num_keypoints, distance,
                                         max_iterations, confidence, seed, icp, radius, dist_factor, sensor_origin,
-                                        free_space_check)
+                                        free_space_check, frame)
         return Registration.from_json((await self._request("POST", "/v1/register", files=files, data=form)).json())

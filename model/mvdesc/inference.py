@@ -19,6 +19,7 @@ from .engines import ENGINES, PRECISIONS, TorchEngine, inference_model, network_
 from .errors import InputError
 from .io import as_cloud
 from .network import MVDescModel
+from .ops.frames import tangent_axes
 from .ops.keypoints import check_keypoints
 from .ops.normals import DEFAULT_KNN, normals_near, with_normals
 from .ops.radii import point_radii
@@ -30,6 +31,7 @@ __all__ = ["DescribeOptions", "DescribeStats", "DeadlineExceeded", "ViewInput", 
            "resolve_device", "ENGINES", "PRECISIONS"]
 
 DEFAULT_BATCH = 32
+FRAMES = ("up", "local")  # DescribeOptions.frame
 
 
 class DeadlineExceeded(TimeoutError):
@@ -51,6 +53,10 @@ class DescribeOptions:
       ``dist_factor``: viewpoint distance multiplier (1 indoors, 3 for outdoor scans);
       ``voxel_size``: canonical input sampling in metres (:mod:`mvdesc.ops.sampling`; 0: none).
     Normals (clouds without their own): ``knn`` neighbours, facing ``sensor_origin`` (metres).
+    Keypoint frame: ``frame`` ``"up"`` (the checkpoint's up vector in the cloud's frame, as the
+      weights were trained: for upright scans) or ``"local"`` (each keypoint's own tangent axis,
+      :func:`~mvdesc.ops.frames.tangent_axes` of the drawn points within ``frame_radius`` metres:
+      the same descriptor however the cloud is turned, for scans that are not upright).
     Execution: ``batch_size`` keypoints per network call; ``device`` ``cpu``/``cuda``;
       ``engine`` ``auto``/``torch``/``openvino`` and ``precision`` ``auto``/``fp32``/``bf16``
       (:mod:`mvdesc.engines`); ``backend`` the rasteriser (``auto``, see
@@ -71,6 +77,8 @@ class DescribeOptions:
     precision: str = "auto"
     backend: str = "auto"
     exact: bool = False
+    frame: str = "up"
+    frame_radius: float = 0.3
 
     def __post_init__(self) -> None:
         r = self.radius
@@ -106,6 +114,11 @@ class DescribeOptions:
             _bad("exact=True is the torch fp32 path: leave engine and precision at auto")
         if self.exact and self.voxel_size:
             _bad("exact=True draws the cloud as given: leave voxel_size unset")
+        if self.frame not in FRAMES:
+            _bad(f"frame must be one of {FRAMES}, got {self.frame!r}")
+        fr = self.frame_radius
+        if not (isinstance(fr, (int, float)) and not isinstance(fr, bool) and math.isfinite(fr) and fr > 0):
+            _bad(f"frame_radius must be a positive number of metres, got {fr!r}")
 
 
 @dataclass
@@ -136,10 +149,12 @@ class ViewInput:
     radii: np.ndarray
     centres: np.ndarray
     normals: np.ndarray
+    ups: np.ndarray | None = None
 
 
 def view_input(cloud: PointCloud, keypoints: np.ndarray, *, voxel_size: float, radius: float | str,
-               knn: int = DEFAULT_KNN, sensor_origin=(0.0, 0.0, 0.0), whole_cloud_normals: bool = False) -> ViewInput:
+               knn: int = DEFAULT_KNN, sensor_origin=(0.0, 0.0, 0.0), whole_cloud_normals: bool = False,
+               frame_radius: float | None = None) -> ViewInput:
     """The renderer's input for ``keypoints`` (K,) (checked indices) of ``cloud``; the one
     function :func:`describe` and training use.
 
@@ -148,7 +163,9 @@ def view_input(cloud: PointCloud, keypoints: np.ndarray, *, voxel_size: float, r
     normal is the cloud's own when the cloud has normals; else the PCA normal of the ``knn``
     drawn points nearest to it, facing ``sensor_origin`` (with no sampling, exactly the normal
     :func:`~mvdesc.ops.normals.estimate_normals` gives that point). ``whole_cloud_normals`` estimates
-    every point's normal first (the reference path; needs ``voxel_size`` 0)."""
+    every point's normal first (the reference path; needs ``voxel_size`` 0). ``frame_radius``
+    (metres): also each keypoint's own frame reference ``ups`` (K, 3) float32,
+    :func:`~mvdesc.ops.frames.tangent_axes` of the drawn points (None: the checkpoint's up)."""
     kp = np.asarray(keypoints, dtype=np.int64)
     centres = np.ascontiguousarray(cloud.points[kp], dtype=np.float32)
     drawn = voxel_centroids(cloud.points, voxel_size) if voxel_size > 0 else cloud.points
@@ -160,8 +177,9 @@ def view_input(cloud: PointCloud, keypoints: np.ndarray, *, voxel_size: float, r
         normals = cloud.normals[kp]
     else:
         normals = normals_near(drawn, centres, knn, sensor_origin)
-    return ViewInput(np.ascontiguousarray(drawn, dtype=np.float32), point_radii(drawn, radius), centres,
-                     np.ascontiguousarray(normals, dtype=np.float32))
+    normals = np.ascontiguousarray(normals, dtype=np.float32)
+    ups = None if frame_radius is None else tangent_axes(drawn, centres, normals, frame_radius)
+    return ViewInput(np.ascontiguousarray(drawn, dtype=np.float32), point_radii(drawn, radius), centres, normals, ups)
 
 
 def describe(
@@ -209,7 +227,8 @@ def describe(
     pc = as_cloud(cloud)
     kp = check_keypoints(keypoints, len(pc))
     vi = view_input(pc, kp, voxel_size=voxel, radius=cfg.default_radius if opts.radius is None else opts.radius,
-                    knn=opts.knn, sensor_origin=opts.sensor_origin, whole_cloud_normals=opts.exact)
+                    knn=opts.knn, sensor_origin=opts.sensor_origin, whole_cloud_normals=opts.exact,
+                    frame_radius=opts.frame_radius if opts.frame == "local" else None)
     st.extra.update(drawn_points=len(vi.points))
     df = cfg.dist_factor if opts.dist_factor is None else float(opts.dist_factor)
     exact, batch_size, backend = opts.exact, opts.batch_size, opts.backend
@@ -221,6 +240,7 @@ def describe(
     radii_t = torch.from_numpy(vi.radii).to(render_dev)
     centres = torch.from_numpy(vi.centres).to(render_dev)
     normals = torch.from_numpy(vi.normals).to(render_dev)
+    ups = None if vi.ups is None else torch.from_numpy(vi.ups).to(render_dev)
     st.prepare_s += time.perf_counter() - t0
     index = None
     if not exact and resolve_backend(backend, render_dev) == "numba":
@@ -238,7 +258,8 @@ def describe(
         t = time.perf_counter()
         with torch.inference_mode():
             images = renderer_net.render(points, radii_t, centres[a:a + batch_size], normals[a:a + batch_size],
-                                         dist_factor=df, backend=backend, index=index)
+                                         dist_factor=df, backend=backend, index=index,
+                                         ups=None if ups is None else ups[a:a + batch_size])
         st.render_s += time.perf_counter() - t
         return images
 

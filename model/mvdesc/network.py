@@ -184,11 +184,11 @@ class MVDescModel(nn.Module):
 
     def render(
         self, points: torch.Tensor, radii: torch.Tensor, centers: torch.Tensor, normals: torch.Tensor,
-        dist_factor: float | None = None, backend: str = "auto", index=None,
+        dist_factor: float | None = None, backend: str = "auto", index=None, ups: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Depth images (B, V, S, S); see :meth:`MultiViewRenderer.forward`."""
         df = self.cfg.dist_factor if dist_factor is None else dist_factor
-        return self.renderer(points, radii, centers, normals, dist_factor=df, backend=backend, index=index)
+        return self.renderer(points, radii, centers, normals, dist_factor=df, backend=backend, index=index, ups=ups)
 
     def embed_views(self, images: torch.Tensor) -> torch.Tensor:
         """(B, V, S, S) depth images -> (B, D) unit descriptors (in the CNN's dtype)."""

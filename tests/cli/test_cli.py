@@ -49,6 +49,15 @@ def test_describe_with_keypoint_files(tmp_path, scene_ply, tiny_checkpoint):
                               "--checkpoint", str(tiny_checkpoint), "--out", str(out)])
     assert res.exit_code == 0, res.output
     np.testing.assert_allclose(np.load(out), outs[0][::-1], atol=1e-6)
+    # the keypoint frame: each keypoint's own (for scans that are not upright) is another descriptor
+    out = tmp_path / "local.npy"
+    res = runner.invoke(app, ["describe", str(scene_ply), "--keypoints", str(tmp_path / "k.txt"),
+                              "--checkpoint", str(tiny_checkpoint), "--out", str(out), "--frame", "local"])
+    assert res.exit_code == 0, res.output
+    assert np.load(out).shape == (3, 32) and not np.allclose(np.load(out), outs[0], atol=1e-3)
+    res = runner.invoke(app, ["describe", str(scene_ply), "--keypoints", str(tmp_path / "k.txt"),
+                              "--checkpoint", str(tiny_checkpoint), "--frame", "sideways"])
+    assert res.exit_code == 2 and "--frame" in res.output
 
 
 def test_describe_sampled_keypoints_are_saved(tmp_path, scene_ply, tiny_checkpoint):

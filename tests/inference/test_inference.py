@@ -49,6 +49,26 @@ def test_inputs_paths_arrays_and_stats(model, cloud, tmp_path):
     assert not np.allclose(far, from_array)
 
 
+def test_the_local_frame_turns_with_the_cloud(model, cloud):
+    """``frame="local"``: each keypoint's frame comes from its surface, so a rotated cloud gets the
+    same descriptors (the tiny model draws the cloud as given: only rounding differs); the
+    default frame follows the cloud's y axis and changes with the rotation."""
+    from scipy.spatial.transform import Rotation
+
+    rot = Rotation.from_euler("xyz", [40, -70, 25], degrees=True).as_matrix()
+    turned = PointCloud((cloud.points.astype(np.float64) @ rot.T).astype(np.float32),
+                        (cloud.normals.astype(np.float64) @ rot.T).astype(np.float32), "estimated")
+    kp = np.random.default_rng(0).choice(len(cloud), 24, replace=False)
+    up = (describe(cloud, kp, model) * describe(turned, kp, model)).sum(1)
+    local = (describe(cloud, kp, model, frame="local") * describe(turned, kp, model, frame="local")).sum(1)
+    assert np.median(local) > 0.9999 and np.median(local) > np.median(up) + 0.01, (np.median(local), np.median(up))
+    np.testing.assert_array_equal(describe(cloud, kp, model, frame="up"), describe(cloud, kp, model))  # the default
+    with pytest.raises(InputError, match="frame"):
+        describe(cloud, [1], model, frame="sideways")
+    with pytest.raises(InputError, match="frame_radius"):
+        describe(cloud, [1], model, frame="local", frame_radius=0.0)
+
+
 def test_bf16_is_close_to_fp32(model, cloud):
     kp = [5, 500, 1500]
     a = describe(cloud, kp, model)

@@ -124,3 +124,27 @@ def test_views_and_descriptor_stable_for_a_normal_equal_to_up(scene):
     assert (imgs[0] > 0).float().mean() > 0.2  # the views see the scene
     assert ((imgs[0] - imgs[1]).abs() > 1e-3).float().mean() < 0.01  # at most a few boundary pixels
     assert float(torch.nn.functional.cosine_similarity(desc[0:1], desc[1:2])) > 0.999
+
+
+def test_one_up_per_keypoint():
+    """A frame reference per keypoint (``ups`` (B, 3)): the checkpoint's up repeated gives the
+    same matrices as the shared one; each keypoint's own reference turns its frame about the
+    normal; a view direction parallel to a keypoint's reference gets the tilted one."""
+    torch.manual_seed(0)
+    r = MultiViewRenderer(RenderConfig())
+    centres = torch.randn(6, 3)
+    normals = torch.nn.functional.normalize(torch.randn(6, 3), dim=1)
+    shared = r.camera_matrices(centres, normals)
+    repeated = r.camera_matrices(centres, normals, ups=r.up.detach().expand(6, 3).clone())
+    torch.testing.assert_close(repeated, shared, rtol=0, atol=1e-6)
+    tangent = torch.nn.functional.normalize(torch.cross(normals, torch.randn(6, 3), dim=1), dim=1)
+    frames = local_frames(normals, tangent)
+    torch.testing.assert_close(frames[:, 2], normals, rtol=0, atol=1e-6)  # z stays the normal
+    torch.testing.assert_close(frames[:, 1], tangent, rtol=0, atol=1e-5)  # y is the reference, in the plane
+    from mvdesc.render.cameras import safe_up
+
+    d = torch.nn.functional.normalize(torch.randn(2, 4, 3), dim=-1)
+    ups = torch.stack([d[0, 1], torch.tensor([0.0, 1.0, 0.0])])  # keypoint 0: view 1 along its reference
+    out = safe_up(ups, d)
+    assert out.shape == (2, 4, 3) and not torch.allclose(out[0, 1], ups[0]) and torch.equal(out[0, 0], ups[0])
+    assert torch.equal(out[1], ups[1].expand(4, 3))

@@ -133,6 +133,9 @@ def test_registration_result_carries_success_and_stages():
                retries=0)
     c.register(np.zeros((5, 3)), np.zeros((5, 3)), num_keypoints=3, sensor_origin=(0, 0.5, 0), free_space_check=False)
     assert b'name="free_space_check"\r\n\r\nfalse' in sent[0] and b"[0.0, 0.5, 0.0]" in sent[0]
+    assert b'name="frame"' not in sent[0]  # the server's default unless asked
+    c.register(np.zeros((5, 3)), np.zeros((5, 3)), num_keypoints=3, frame="local")
+    assert b'name="frame"\r\n\r\nlocal' in sent[1]
 
 
 def tree_entries(folder: Path) -> set[str]:

@@ -77,6 +77,11 @@ def test_describe_matches_library(client, model, points):
                     data={"keypoints": json.dumps(kp)}, headers={"Accept": "application/x-npy"})
     assert r.headers["content-type"] == "application/x-npy" and r.headers["x-mvdesc-count"] == "4"
     np.testing.assert_allclose(np.load(io.BytesIO(r.content)), expect, atol=1e-5)
+    # the keypoint frame travels to the library
+    r = post_describe(client, binary_ply(points), keypoints=json.dumps(kp), frame="local")
+    local = describe(points, kp, model, frame="local")
+    np.testing.assert_allclose(np.array(r.json()["descriptors"], dtype=np.float32), local, atol=1e-5)
+    assert not np.allclose(local, expect, atol=1e-3)
 
 
 def test_describe_samples_keypoints_with_seed(client, points):
@@ -154,6 +159,7 @@ def test_malformed_corpus_gets_documented_4xx(client, points, case):
     ({"keypoints": "[0]", "sensor_origin": "[0, 0]"}, 422, "bad_parameter"),
     ({"keypoints": "[0]", "sensor_origin": "[0, 0, NaN]"}, 422, "bad_parameter"),
     ({"keypoints": "[0]", "seed": "-1"}, 422, "invalid_request"),
+    ({"keypoints": "[0]", "frame": "sideways"}, 422, "bad_parameter"),
 ])
 def test_bad_fields(client, points, form, status, code):
     r = client.post("/v1/describe", files={"cloud": ("c.ply", binary_ply(points))}, data=form)

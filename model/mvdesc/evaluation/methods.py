@@ -53,7 +53,8 @@ class MVDescDescriber:
         o = self.options
         path = "exact" if o.exact else f"{o.engine}-{o.precision}"
         voxel = f"-v{self.voxel_size:g}" if self.voxel_size else ""  # unsampled keys as before: their caches stay valid
-        return f"{self.model.model_id}-{path}-r{o.radius}-d{o.dist_factor}{voxel}"
+        frame = f"-local{o.frame_radius:g}" if o.frame == "local" else ""  # likewise the up frame's
+        return f"{self.model.model_id}-{path}-r{o.radius}-d{o.dist_factor}{voxel}{frame}"
 
     def describe(self, cloud, keypoints, stats):
         return describe(cloud, keypoints, self.model, self.options, progress=len(keypoints) >= 1000, stats=stats)

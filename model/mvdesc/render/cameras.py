@@ -75,10 +75,21 @@ def tilted_up(up: torch.Tensor) -> torch.Tensor:
     return math.cos(UP_TILT) * u + math.sin(UP_TILT) * a
 
 
+def tilted_ups(ups: torch.Tensor) -> torch.Tensor:
+    """:func:`tilted_up` of each row of ``ups`` (B, 3) -> (B, 3)."""
+    u = F.normalize(ups, dim=-1)
+    axis = F.one_hot(u.detach().abs().argmin(dim=-1), 3).to(u.dtype)
+    a = F.normalize(axis - (axis * u).sum(-1, keepdim=True) * u, dim=-1)
+    return math.cos(UP_TILT) * u + math.sin(UP_TILT) * a
+
+
 def safe_up(up: torch.Tensor, directions: torch.Tensor) -> torch.Tensor:
     """The up vector to cross with each unit direction: ``up`` itself (unchanged, broadcast to
     ``directions``' shape) unless the direction is parallel to it (``|u x d| < PARALLEL_SIN``,
-    either sign), then :func:`tilted_up`. ``up``: (3,), ``directions``: (..., 3) unit."""
+    either sign), then :func:`tilted_up`. ``up``: (3,), or one per keypoint (B, 3) with
+    ``directions`` (B, 3) or (B, V, 3); ``directions``: (..., 3) unit."""
+    if up.dim() == 2:
+        return _safe_ups(up, directions)
     u = F.normalize(up.view(3), dim=0).expand_as(directions)
     parallel = torch.linalg.vector_norm(torch.cross(u, directions, dim=-1), dim=-1, keepdim=True) < PARALLEL_SIN
     plain = up.view(3).expand_as(directions)
@@ -87,8 +98,19 @@ def safe_up(up: torch.Tensor, directions: torch.Tensor) -> torch.Tensor:
     return torch.where(parallel, tilted_up(up).to(directions.dtype).expand_as(directions), plain)
 
 
+def _safe_ups(ups: torch.Tensor, directions: torch.Tensor) -> torch.Tensor:
+    """:func:`safe_up` with one up vector per keypoint, ``ups`` (B, 3)."""
+    shape = (ups.shape[0],) + (1,) * (directions.dim() - 2) + (3,)
+    plain = ups.reshape(shape).expand_as(directions)
+    u = F.normalize(ups, dim=-1).reshape(shape).expand_as(directions)
+    parallel = torch.linalg.vector_norm(torch.cross(u, directions, dim=-1), dim=-1, keepdim=True) < PARALLEL_SIN
+    if not bool(parallel.any()):
+        return plain
+    return torch.where(parallel, tilted_ups(ups).to(directions.dtype).reshape(shape).expand_as(directions), plain)
+
+
 def local_frames(normals: torch.Tensor, up: torch.Tensor) -> torch.Tensor:
-    """LRF axes per keypoint. ``normals``: (B, 3), ``up``: (3,) -> (B, 3, 3), rows x, y, z.
+    """LRF axes per keypoint. ``normals``: (B, 3), ``up``: (3,) or (B, 3) -> (B, 3, 3), rows x, y, z.
     A normal parallel to ``up`` gets the tilted up (module docstring)."""
     z = F.normalize(normals, dim=1)
     u = F.normalize(safe_up(up, z), dim=1)
@@ -98,7 +120,7 @@ def local_frames(normals: torch.Tensor, up: torch.Tensor) -> torch.Tensor:
 
 
 def look_at(eye: torch.Tensor, center: torch.Tensor, up: torch.Tensor) -> torch.Tensor:
-    """World->camera matrices. ``eye``: (B, V, 3), ``center``: (B, 3), ``up``: (3,) -> (B, V, 4, 4)."""
+    """World->camera matrices. ``eye``: (B, V, 3), ``center``: (B, 3), ``up``: (3,) or (B, 3) -> (B, V, 4, 4)."""
     front = F.normalize(eye - center[:, None, :], dim=2)
     up_b = safe_up(up, front)
     right = F.normalize(torch.cross(up_b, front, dim=2), dim=2)
@@ -120,7 +142,8 @@ def camera_matrices(
     """Model-view-projection matrices for every (keypoint, view).
 
     ``centers``, ``normals``: (B, 3); ``eye_local``: (V, 3) eye positions in the LRF (metres,
-    already scaled by any distance factor); ``up``: (3,); ``proj``: (4, 4) -> (B, V, 4, 4).
+    already scaled by any distance factor); ``up``: (3,), or (B, 3) for a frame per keypoint
+    (:func:`~mvdesc.ops.frames.tangent_axes`); ``proj``: (4, 4) -> (B, V, 4, 4).
     """
     axes = local_frames(normals, up)  # (B, 3, 3)
     eye = torch.matmul(eye_local.view(1, -1, 1, 3), axes.view(-1, 1, 3, 3)).squeeze(2) + centers[:, None, :]

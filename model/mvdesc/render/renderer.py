@@ -112,12 +112,15 @@ class MultiViewRenderer(nn.Module):
             self.theta.clamp(*c.theta_range),
         )
 
-    def camera_matrices(self, centers: torch.Tensor, normals: torch.Tensor, dist_factor: float = 1.0) -> torch.Tensor:
-        """(B, 3) keypoints and unit normals -> (B, V, 4, 4) MVP matrices."""
+    def camera_matrices(self, centers: torch.Tensor, normals: torch.Tensor, dist_factor: float = 1.0,
+                        ups: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, 3) keypoints and unit normals -> (B, V, 4, 4) MVP matrices. The frame's reference
+        direction is the checkpoint's ``up``, or ``ups`` (B, 3), one per keypoint."""
         rho, phi, theta = self.clamped_viewpoints()
         eye_local = spherical_to_local(rho * dist_factor, phi, theta)
         dtype = centers.dtype
-        return camera_matrices(centers, normals.to(dtype), eye_local.to(dtype), self.up.to(dtype), self.proj_mat)
+        up = self.up.to(dtype) if ups is None else ups.to(dtype)
+        return camera_matrices(centers, normals.to(dtype), eye_local.to(dtype), up, self.proj_mat)
 
     def soft_settings(self) -> SoftSettings:
         c = self.cfg
@@ -136,6 +139,7 @@ class MultiViewRenderer(nn.Module):
         dist_factor: float = 1.0,
         backend: str = "auto",
         index: CloudIndex | None = None,
+        ups: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Depth images (B, V, S, S), metres, 0 = empty.
 
@@ -144,10 +148,12 @@ class MultiViewRenderer(nn.Module):
         (facing the sensor); ``dist_factor`` scales every viewpoint distance. ``index``: a
         :class:`~mvdesc.render.culling.CloudIndex` of the same points and world disc radii
         (``radii * radius_ratio``) from :meth:`cloud_index`: the compiled CPU renderer then
-        visits only the cells each view can show (the same images, bit for bit).
+        visits only the cells each view can show (the same images, bit for bit). ``ups``: (B, 3)
+        each keypoint's own frame reference (:func:`~mvdesc.ops.frames.tangent_axes`) instead of
+        the checkpoint's ``up``.
         """
         b = centers.shape[0]
-        mvp = self.camera_matrices(centers, normals, dist_factor).reshape(-1, 4, 4)
+        mvp = self.camera_matrices(centers, normals, dist_factor, ups).reshape(-1, 4, 4)
         world_r = radii.to(mvp.dtype) * self.cfg.radius_ratio
         crop = centers.detach() if self.soft_crop_radius is not None else None
         args = _RasterArgs(self.soft_settings(), backend, crop, index)

@@ -8,7 +8,7 @@ from dataclasses import asdict
 from fastapi import APIRouter, Depends, File, Form, UploadFile
 
 from mvdesc.checkpoint import LoadedModel
-from mvdesc.inference import DescribeOptions, DescribeStats
+from mvdesc.inference import FRAMES, DescribeOptions, DescribeStats
 from mvdesc.pipeline import register_clouds
 from mvdesc.registration import RansacOptions, SuccessRule
 
@@ -61,6 +61,9 @@ async def register_endpoint(
     free_space_check: bool = Form(True, description="count a pose as found only if it puts at most 8 % of either cloud "
                                                     "in space the other's sensor saw empty; false for clouds not in "
                                                     "their sensor's frame (e.g. already in a world frame)"),
+    frame: str = Form("up", description="keypoint frame: 'up' (the checkpoint's up vector: upright scans, as trained) "
+                                        "or 'local' (each keypoint's own tangent axis: the same descriptor however the "
+                                        "cloud is turned)"),
     state: ServiceState = Depends(get_state),
     lm: LoadedModel = Depends(get_model),
 ):
@@ -71,6 +74,8 @@ async def register_endpoint(
     opts = RansacOptions(distance=distance, max_iterations=max_iterations, confidence=confidence, seed=seed)
     r = parse_radius(radius)
     origin = parse_origin(sensor_origin)
+    if frame not in FRAMES:
+        raise ApiError("bad_parameter", f"frame must be one of {list(FRAMES)}, got {frame!r}")
     src_bytes = await read_upload(source)
     tgt_bytes = await read_upload(target)
 
@@ -83,7 +88,7 @@ async def register_endpoint(
         tkp = parse_keypoints("target_keypoints", target_keypoints, len(tgt), s.max_keypoints)
         stats = DescribeStats()
         options = DescribeOptions(radius=r, dist_factor=dist_factor, sensor_origin=origin, device=s.device,
-                                  precision=s.precision, engine=s.engine)
+                                  precision=s.precision, engine=s.engine, frame=frame)
         result, ps, pt = register_clouds(
             src, tgt, lm, options, source_keypoints=skp, target_keypoints=tkp, num_keypoints=num_keypoints, ransac=opts,
             icp=icp, rule=SuccessRule() if free_space_check else SuccessRule(max_free_space=None),
