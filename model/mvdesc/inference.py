@@ -21,7 +21,7 @@ from .io import as_cloud
 from .network import MVDescModel
 from .ops.frames import tangent_axes
 from .ops.keypoints import check_keypoints
-from .ops.normals import DEFAULT_KNN, normals_near, with_normals
+from .ops.normals import DEFAULT_KNN, normals_near, point_tree, with_normals
 from .ops.radii import point_radii
 from .ops.sampling import voxel_centroids
 from .pointcloud import CloudLike, PointCloud
@@ -169,6 +169,8 @@ def view_input(cloud: PointCloud, keypoints: np.ndarray, *, voxel_size: float, r
     kp = np.asarray(keypoints, dtype=np.int64)
     centres = np.ascontiguousarray(cloud.points[kp], dtype=np.float32)
     drawn = voxel_centroids(cloud.points, voxel_size) if voxel_size > 0 else cloud.points
+    # one KD-tree of the drawn points when both the normals and the frames search them
+    tree = point_tree(drawn) if frame_radius is not None else None
     if whole_cloud_normals:
         if voxel_size > 0:
             raise ValueError("whole-cloud normals are the unsampled reference path")
@@ -176,9 +178,9 @@ def view_input(cloud: PointCloud, keypoints: np.ndarray, *, voxel_size: float, r
     elif cloud.normals is not None:
         normals = cloud.normals[kp]
     else:
-        normals = normals_near(drawn, centres, knn, sensor_origin)
+        normals = normals_near(drawn, centres, knn, sensor_origin, tree=tree)
     normals = np.ascontiguousarray(normals, dtype=np.float32)
-    ups = None if frame_radius is None else tangent_axes(drawn, centres, normals, frame_radius)
+    ups = None if frame_radius is None else tangent_axes(drawn, centres, normals, frame_radius, tree=tree)
     return ViewInput(np.ascontiguousarray(drawn, dtype=np.float32), point_radii(drawn, radius), centres, normals, ups)
 
 

@@ -570,27 +570,22 @@ def register(
                        f"the best RANSAC transform is supported by {ransac_fit.num_inliers} of {len(corr)} matches "
                        f"within {opts.distance} m; at least min_inliers={opts.min_inliers} are needed",
                        ransac_fit=ransac_fit)
-    chosen, source_name, icp_stage = ransac_fit, "ransac", None
-    if icp is not None:
-        icp_t, cloud = icp_refine(source_cloud, target_cloud, target_normals, ransac_fit.transformation, icp)
+    chosen, source_name, icp_stage, refinement = ransac_fit, "ransac", None, None
+    refine = icp
+    if icp is None and have_clouds and (rule is None or rule.checks_refinement):
+        # RANSAC alone: the same refinement, run only to see whether RANSAC's pose sits where the
+        # clouds' fit converges (a near-miss 10 degrees / 35 cm off has the support of a right pose)
+        refine = IcpOptions(distance=opts.distance, voxel=voxel if voxel > 0 else IcpOptions().voxel)
+    if refine is not None:
+        icp_t, cloud = icp_refine(source_cloud, target_cloud, target_normals, ransac_fit.transformation, refine)
         verdict = icp_verdict(icp_t, cloud)
         icp_fit, icp_inl = _fit(src, tgt, corr, icp_t, opts.distance) if np.isfinite(icp_t).all() else (None, None)
-        icp_stage = {"accepted": verdict is None, "reason": verdict, "cloud": cloud,
-                     "keypoints": icp_fit.to_dict() if icp_fit is not None else None}
-        if verdict is None:
-            chosen, source_name, inl = icp_fit, "icp", icp_inl
-        refinement = _refinement(ransac_fit.transformation, icp_t, verdict, icp_fit, returned=True)
-    elif have_clouds and (rule is None or rule.checks_refinement):
-        # RANSAC alone: refine a copy only to see whether its pose sits where the clouds' fit
-        # converges (a near-miss 10 degrees / 35 cm off has the support of a right pose)
-        v = voxel if voxel > 0 else IcpOptions().voxel
-        check_t, check_cloud = icp_refine(source_cloud, target_cloud, target_normals, ransac_fit.transformation,
-                                          IcpOptions(distance=opts.distance, voxel=v))
-        verdict = icp_verdict(check_t, check_cloud)
-        check_fit = _fit(src, tgt, corr, check_t, opts.distance)[0] if verdict is None else None
-        refinement = _refinement(ransac_fit.transformation, check_t, verdict, check_fit, returned=False)
-    else:
-        refinement = None
+        refinement = _refinement(ransac_fit.transformation, icp_t, verdict, icp_fit, returned=icp is not None)
+        if icp is not None:
+            icp_stage = {"accepted": verdict is None, "reason": verdict, "cloud": cloud,
+                         "keypoints": icp_fit.to_dict() if icp_fit is not None else None}
+            if verdict is None:
+                chosen, source_name, inl = icp_fit, "icp", icp_inl
     overlap = free_space = None
     if have_clouds:
         v = icp.voxel if icp is not None else voxel

@@ -11,23 +11,24 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._open3d import open3d
+from .normals import point_tree
 
 
-def tangent_axes(points: np.ndarray, positions: np.ndarray, normals: np.ndarray, radius: float) -> np.ndarray:
+def tangent_axes(points: np.ndarray, positions: np.ndarray, normals: np.ndarray, radius: float,
+                 tree=None) -> np.ndarray:
     """Unit tangent axes (K, 3) float32 at ``positions`` (K, 3) with unit ``normals`` (K, 3): the
     major axis (PCA, float64) of the offsets to the ``points`` (N, 3) within ``radius`` metres,
     projected on the tangent plane, signed toward the side with the larger sum of projections
     (as SHOT's frame is). Fewer than 3 neighbours: the tangent direction nearest the world axis
-    least aligned with the normal (a fixed choice)."""
+    least aligned with the normal (a fixed choice). ``tree``: :func:`~mvdesc.ops.normals.point_tree`
+    of ``points`` when the caller has one."""
     pos = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
     nrm = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
     out = np.zeros_like(pos)
     if len(pos) == 0:
         return out.astype(np.float32)
     pts = np.asarray(points, dtype=np.float64)
-    o3d = open3d()
-    tree = o3d.geometry.KDTreeFlann(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)))
+    tree = tree if tree is not None else point_tree(pts)
     for k in range(len(pos)):
         near = np.asarray(tree.search_radius_vector_3d(pos[k], radius)[1], dtype=np.int64)
         q = pts[near] - pos[k]

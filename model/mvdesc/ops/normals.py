@@ -50,26 +50,32 @@ def normals_at(
     return normals_near(points, points[idx], knn, sensor_origin)
 
 
+def point_tree(points: np.ndarray):
+    """Open3D's KD-tree of ``points`` (N, 3) metres, for :func:`normals_near` and
+    :func:`~mvdesc.ops.frames.tangent_axes` over the same points."""
+    o3d = open3d()
+    return o3d.geometry.KDTreeFlann(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64))))
+
+
 def normals_near(
     points: np.ndarray, positions: np.ndarray, knn: int = DEFAULT_KNN,
-    sensor_origin: tuple[float, float, float] | np.ndarray = (0.0, 0.0, 0.0),
+    sensor_origin: tuple[float, float, float] | np.ndarray = (0.0, 0.0, 0.0), tree=None,
 ) -> np.ndarray:
     """Surface normals of the cloud ``points`` at ``positions``: PCA of the ``knn`` points
     nearest to each position (float64), the eigenvector of the smallest eigenvalue, turned to
     face ``sensor_origin``. A position that is a point of the cloud gets exactly
     :func:`estimate_normals`'s normal of that point. The neighbours come from Open3D's own
     KD-tree: on gridded scans many neighbours are tied in distance, and another tree would
-    break the ties differently (and tilt some normals).
+    break the ties differently (and tilt some normals). ``tree``: :func:`point_tree` of ``points``
+    when the caller has one.
     ``points`` (N, 3) metres, ``positions`` (K, 3) metres -> (K, 3) float32 unit vectors."""
     if knn < 3:
         raise InputError("bad_parameter", "knn must be at least 3")
     query = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
     if query.shape[0] == 0:
         return np.zeros((0, 3), dtype=np.float32)
-    o3d = open3d()
     k = min(knn, points.shape[0])
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
-    tree = o3d.geometry.KDTreeFlann(pcd)
+    tree = tree if tree is not None else point_tree(points)
     nb = np.stack([np.asarray(tree.search_knn_vector_3d(q, k)[1], dtype=np.int64) for q in query])
     nbr = points[nb].astype(np.float64)  # (K, k, 3)
     centred = nbr - nbr.mean(axis=1, keepdims=True)

@@ -68,11 +68,7 @@ def spherical_to_local(rho: torch.Tensor, phi: torch.Tensor, theta: torch.Tensor
 def tilted_up(up: torch.Tensor) -> torch.Tensor:
     """``up`` (3,) -> the unit vector ``UP_TILT`` radians from it, toward the world axis least
     aligned with it (ties: the lowest axis index). Deterministic; differentiable in ``up``."""
-    u = F.normalize(up.view(3), dim=0)
-    axis = torch.zeros_like(u)
-    axis[int(torch.argmin(u.detach().abs()))] = 1.0
-    a = F.normalize(axis - (axis * u).sum() * u, dim=0)
-    return math.cos(UP_TILT) * u + math.sin(UP_TILT) * a
+    return tilted_ups(up.view(1, 3))[0]
 
 
 def tilted_ups(ups: torch.Tensor) -> torch.Tensor:
