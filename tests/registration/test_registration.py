@@ -301,6 +301,21 @@ def shifted(t: np.ndarray, dx=0.0, dy=0.0, dz=0.0, deg=0.0) -> np.ndarray:
     return turn @ t
 
 
+def two_scans(scene: np.ndarray, g: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The scene as two scans, each in its sensor's frame: ``target`` (the scene, float64), the
+    source sensor's pose ``sensor`` (30 cm to the right, turned 10 degrees: the true
+    source -> target transform) and ``source`` (the same surfaces in that sensor's frame, with
+    2 mm of noise drawn from ``g`` when given)."""
+    target = scene.astype(np.float64)
+    sensor = np.eye(4)
+    sensor[:3, :3] = Rotation.from_euler("y", 10, degrees=True).as_matrix()
+    sensor[:3, 3] = [0.3, 0.0, 0.0]
+    source = apply(np.linalg.inv(sensor), target)
+    if g is not None:
+        source = source + g.normal(scale=0.002, size=target.shape)
+    return target, sensor, source
+
+
 def test_free_space_tells_a_wrong_pose_from_the_right_one(scene):
     """Two scans of the scene from sensors 30 cm apart, each in its own sensor's frame: under the
     true pose neither puts points in front of what the other saw; a pose sliding the scene
@@ -308,11 +323,7 @@ def test_free_space_tells_a_wrong_pose_from_the_right_one(scene):
     other's sensor saw through, in both directions of the test."""
     from mvdesc.registration import free_space_violation
 
-    target = scene.astype(np.float64)
-    sensor = np.eye(4)  # the source's sensor: 30 cm to the right, turned 10 degrees
-    sensor[:3, :3] = Rotation.from_euler("y", 10, degrees=True).as_matrix()
-    sensor[:3, 3] = [0.3, 0.0, 0.0]
-    source = apply(np.linalg.inv(sensor), target)  # the same surfaces in the source sensor's frame
+    target, sensor, source = two_scans(scene)
     assert free_space_violation(source, target, sensor) == 0.0
     # a few cm or degrees off: what a RANSAC pose counted right can be; grazing walls move far along
     # the rays but stay near themselves
@@ -360,11 +371,7 @@ def test_a_sliding_wrong_consensus_is_stopped_by_the_free_space_check(scene):
     from scipy.spatial import cKDTree
 
     g = np.random.default_rng(4)
-    target = scene[::2].astype(np.float64)
-    sensor = np.eye(4)
-    sensor[:3, :3] = Rotation.from_euler("y", 10, degrees=True).as_matrix()
-    sensor[:3, 3] = [0.3, 0.0, 0.0]
-    source = apply(np.linalg.inv(sensor), target) + g.normal(scale=0.002, size=target.shape)
+    target, sensor, source = two_scans(scene[::2], g)
     wrong = shifted(sensor, dx=0.4)
     d, nearest = cKDTree(target).query(apply(wrong, source))
     on_surface = np.flatnonzero(d < 0.01)  # floor and back wall slide onto themselves
@@ -393,11 +400,7 @@ def test_an_unrefined_near_miss_is_not_a_success(scene):
     from scipy.spatial import cKDTree
 
     g = np.random.default_rng(7)
-    target = scene[::2].astype(np.float64)
-    sensor = np.eye(4)
-    sensor[:3, :3] = Rotation.from_euler("y", 10, degrees=True).as_matrix()
-    sensor[:3, 3] = [0.3, 0.0, 0.0]
-    source = apply(np.linalg.inv(sensor), target) + g.normal(scale=0.002, size=target.shape)
+    target, sensor, source = two_scans(scene[::2], g)
     near = shifted(sensor, deg=14.0)
     skp = g.choice(len(source), 60, replace=False)
     tkp = cKDTree(target).query(apply(near, source[skp]))[1]  # each match agrees with the near-miss
