@@ -1,5 +1,6 @@
 """Issue 20's rotation target: the keypoint frame from the data (``DescribeOptions(frame="local")``,
-``--frame local``) against the checkpoint's up vector (the default), with the weights as they are.
+``--frame local``) against the checkpoint's up vector (``frame="up"``), with the weights as they are
+(the model's own frame, ``ModelConfig.frame``, is the one marked "the model's").
 
 The default frame at a keypoint (the viewpoints' azimuth and the cameras' roll) follows the
 checkpoint's ``up`` vector in the cloud's own frame, (0, -1, 0): consistent across upright scans,
@@ -44,9 +45,10 @@ def main() -> None:
     ap.add_argument("--gt-root", default=None, help="gt.log / gt.info root when not beside the fragments")
     args = ap.parse_args()
     lm = load_model(args.checkpoint)
-    today = MVDescDescriber(lm, DescribeOptions(), name="up frame (default)")
+    own = lambda frame: " (the model's)" if lm.model.cfg.frame == frame else ""  # noqa: E731
+    today = MVDescDescriber(lm, DescribeOptions(frame="up"), name="up frame" + own("up"))
     proto = MVDescDescriber(lm, DescribeOptions(frame="local", frame_radius=args.radius),
-                            name=f"local frame, {args.radius:g} m")
+                            name=f"local frame, {args.radius:g} m" + own("local"))
     rows = []
     for vname, variant in (("plain", Variant()), ("rotated", Variant("rotated", seed=0))):
         for d in (today, proto):

@@ -164,8 +164,8 @@ class Client(_Base):
                  dist_factor: float | None = None, sensor_origin: Sequence[float] | None = None,
                  normals: np.ndarray | None = None, npy: bool = False, frame: str | None = None) -> DescribeResult:
         """Descriptors of ``keypoints`` (or of ``num_keypoints`` sampled by the server).
-        ``frame``: ``"up"`` (the server's default: upright scans) or ``"local"`` (each keypoint's
-        own frame: for scans that are not upright)."""
+        ``frame``: ``"up"`` (upright scans) or ``"local"`` (each keypoint's
+        own frame: for scans that are not upright); None: the frame the server's model was trained in."""
         files, form = _describe_request(cloud, keypoints, num_keypoints, seed, radius, dist_factor, sensor_origin, normals,
                                         frame)
         if npy and keypoints is None:

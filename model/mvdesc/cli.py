@@ -45,9 +45,9 @@ class Frame(str, Enum):
     local = "local"
 
 
-FRAME_HELP = ("Keypoint frame: up (the checkpoint's up vector, the cloud's -y axis: for upright scans, as the weights "
-              "were trained) or local (each keypoint's own tangent axis within 0.3 m: the same descriptor however the "
-              "cloud is turned, for scans that are not upright).")
+FRAME_HELP = ("Keypoint frame (default: the one the model was trained in): up (the checkpoint's up vector, the cloud's "
+              "-y axis: for upright scans) or local (each keypoint's own tangent axis within 0.3 m: the same descriptor "
+              "however the cloud is turned, for scans that are not upright).")
 PRECISION_HELP = "Network precision (auto: fp32; bf16 is about 3x faster on the OpenVINO engine, slightly less faithful)."
 ENGINE_HELP = "Network engine (auto: OpenVINO on CPU when installed, else torch; torch on CUDA)."
 EXACT_HELP = "Reference path: the cloud as given (no sampling), whole-cloud normals and rendering, torch fp32 (slower; for checking)."
@@ -127,7 +127,7 @@ def describe(
     voxel_size: Optional[float] = typer.Option(None, "--voxel-size", help=VOXEL_HELP),
     knn: int = typer.Option(30, "--knn", min=3, help="Neighbours for normal estimation (when the file has none)."),
     sensor_origin: str = typer.Option("0,0,0", "--sensor-origin", help="Normals are oriented toward this point, 'x,y,z' metres."),
-    frame: Frame = typer.Option(Frame.up, "--frame", help=FRAME_HELP),
+    frame: Optional[Frame] = typer.Option(None, "--frame", help=FRAME_HELP),
     batch_size: int = typer.Option(32, "--batch-size", min=1),
     seed: int = typer.Option(0, "--seed", help="Seed for --num-keypoints sampling."),
 ) -> None:
@@ -151,7 +151,7 @@ def describe(
 
     options = _options(radius=_radius(radius), dist_factor=dist_factor, voxel_size=voxel_size, knn=knn,
                        sensor_origin=_origin(sensor_origin), batch_size=batch_size, device=device.value,
-                       precision=precision.value, engine=engine.value, exact=exact, frame=frame.value)
+                       precision=precision.value, engine=engine.value, exact=exact, frame=frame and frame.value)
     lm = _load(checkpoint, device.value)
     try:
         stats = DescribeStats()
@@ -208,7 +208,7 @@ def register(
     free_space: bool = typer.Option(True, "--free-space-check/--no-free-space-check", help=(
         "Count a pose as found only if it puts at most 8 % of either cloud in space the other's sensor saw empty "
         "(default). Turn it off for clouds that are not in their sensor's frame (e.g. already in a world frame).")),
-    frame: Frame = typer.Option(Frame.up, "--frame", help=FRAME_HELP),
+    frame: Optional[Frame] = typer.Option(None, "--frame", help=FRAME_HELP),
 ) -> None:
     """Register SOURCE onto TARGET; prints the rigid transform (source -> target) as JSON.
 
@@ -229,7 +229,7 @@ def register(
 
     options = _options(radius=_radius(radius), dist_factor=dist_factor, voxel_size=voxel_size, device=device.value,
                        sensor_origin=_origin(sensor_origin), precision=precision.value, engine=engine.value, exact=exact,
-                       frame=frame.value)
+                       frame=frame and frame.value)
     rule = SuccessRule() if free_space else SuccessRule(max_free_space=None)
     lm = _load(checkpoint, device.value)
     t0 = time.perf_counter()
@@ -341,7 +341,7 @@ def evaluate_cmd(
     downsampled: Optional[float] = typer.Option(None, "--downsampled", help=(
         "Voxel variant: fragments downsampled on this grid (metres; 0.025 is the input FCGF, Predator and "
         "GeoTransformer are evaluated on), keypoints drawn from the downsampled clouds.")),
-    frame: Frame = typer.Option(Frame.up, "--frame", help=FRAME_HELP),
+    frame: Optional[Frame] = typer.Option(None, "--frame", help=FRAME_HELP),
     moved_keypoints: bool = typer.Option(False, "--moved-keypoints", help=(
         "With --downsampled: describe the full-resolution run's keypoints, each moved to the downsampled point "
         "of its cell (a cell asked for twice once), so the two runs compare at the same places.")),
@@ -390,7 +390,7 @@ def evaluate_cmd(
     profile = PROFILES[benchmark.value]
     options = _options(radius=profile.radius, dist_factor=profile.dist_factor, voxel_size=voxel_size,
                        precision=precision.value, device=device.value, engine=engine.value, exact=exact,
-                       frame=frame.value)
+                       frame=frame and frame.value)
     baselines = [b.value for b in baseline]
     if no_model and checkpoint is not None:
         _fail("give --checkpoint or --no-model, not both")

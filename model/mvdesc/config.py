@@ -15,6 +15,7 @@ from typing import Any
 
 VIEWPOINT_RULES = ("learned", "random", "orbit", "clustered")
 FUSIONS = ("soft", "max", "mean", "fuseption", "netvlad")
+FRAMES = ("up", "local")  # ModelConfig.frame, DescribeOptions.frame
 
 
 @dataclass(frozen=True)
@@ -84,17 +85,26 @@ class ModelConfig:
     input scale the model was trained for (3DMatch: 0.025 m and 1; ETH: 0.1 m and 3).
     ``voxel_size`` (metres) is its canonical input sampling (:mod:`mvdesc.ops.sampling`): the
     cloud it draws is the centroids of the user's points per cell of that size; 0 draws the
-    cloud as given (the published weights were trained that way, on 6 mm fragments)."""
+    cloud as given (the published weights were trained that way, on 6 mm fragments).
+    ``frame`` is the keypoint frame it was trained in: ``"up"`` (``render.up`` in the cloud's
+    frame, as published) or ``"local"`` (each keypoint's own tangent axis,
+    :func:`~mvdesc.ops.frames.tangent_axes` of the drawn points within ``frame_radius`` metres)."""
 
     render: RenderConfig = field(default_factory=RenderConfig)
     net: NetConfig = field(default_factory=NetConfig)
     default_radius: float = 0.025
     dist_factor: float = 1.0
     voxel_size: float = 0.0
+    frame: str = "up"
+    frame_radius: float = 0.3
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.voxel_size) and self.voxel_size >= 0):
             raise ValueError(f"voxel_size must be a length >= 0 in metres, got {self.voxel_size!r}")
+        if self.frame not in FRAMES:
+            raise ValueError(f"frame must be one of {FRAMES}, got {self.frame!r}")
+        if not (math.isfinite(self.frame_radius) and self.frame_radius > 0):
+            raise ValueError(f"frame_radius must be a length > 0 in metres, got {self.frame_radius!r}")
 
     @property
     def total_views(self) -> int:

@@ -14,6 +14,7 @@ import numpy as np
 import torch
 
 from .checkpoint import LoadedModel
+from .config import FRAMES, ModelConfig
 from .devices import resolve_device
 from .engines import ENGINES, PRECISIONS, TorchEngine, inference_model, network_engine
 from .errors import InputError
@@ -31,7 +32,6 @@ __all__ = ["DescribeOptions", "DescribeStats", "DeadlineExceeded", "ViewInput", 
            "resolve_device", "ENGINES", "PRECISIONS"]
 
 DEFAULT_BATCH = 32
-FRAMES = ("up", "local")  # DescribeOptions.frame
 
 
 class DeadlineExceeded(TimeoutError):
@@ -53,8 +53,9 @@ class DescribeOptions:
       ``dist_factor``: viewpoint distance multiplier (1 indoors, 3 for outdoor scans);
       ``voxel_size``: canonical input sampling in metres (:mod:`mvdesc.ops.sampling`; 0: none).
     Normals (clouds without their own): ``knn`` neighbours, facing ``sensor_origin`` (metres).
-    Keypoint frame: ``frame`` ``"up"`` (the checkpoint's up vector in the cloud's frame, as the
-      weights were trained: for upright scans) or ``"local"`` (each keypoint's own tangent axis,
+    Keypoint frame (None: the one the model was trained in, ``ModelConfig.frame`` /
+      ``frame_radius``): ``frame`` ``"up"`` (the checkpoint's up vector in the cloud's frame: for
+      upright scans) or ``"local"`` (each keypoint's own tangent axis,
       :func:`~mvdesc.ops.frames.tangent_axes` of the drawn points within ``frame_radius`` metres:
       the same descriptor however the cloud is turned, for scans that are not upright).
     Execution: ``batch_size`` keypoints per network call; ``device`` ``cpu``/``cuda``;
@@ -77,8 +78,8 @@ class DescribeOptions:
     precision: str = "auto"
     backend: str = "auto"
     exact: bool = False
-    frame: str = "up"
-    frame_radius: float = 0.3
+    frame: str | None = None
+    frame_radius: float | None = None
 
     def __post_init__(self) -> None:
         r = self.radius
@@ -114,10 +115,11 @@ class DescribeOptions:
             _bad("exact=True is the torch fp32 path: leave engine and precision at auto")
         if self.exact and self.voxel_size:
             _bad("exact=True draws the cloud as given: leave voxel_size unset")
-        if self.frame not in FRAMES:
+        if self.frame is not None and self.frame not in FRAMES:
             _bad(f"frame must be one of {FRAMES}, got {self.frame!r}")
         fr = self.frame_radius
-        if not (isinstance(fr, (int, float)) and not isinstance(fr, bool) and math.isfinite(fr) and fr > 0):
+        if fr is not None and not (isinstance(fr, (int, float)) and not isinstance(fr, bool)
+                                   and math.isfinite(fr) and fr > 0):
             _bad(f"frame_radius must be a positive number of metres, got {fr!r}")
 
 
@@ -150,6 +152,16 @@ class ViewInput:
     centres: np.ndarray
     normals: np.ndarray
     ups: np.ndarray | None = None
+
+
+def frame_radius(cfg: ModelConfig, frame: str | None = None, radius: float | None = None) -> float | None:
+    """:func:`view_input`'s ``frame_radius`` for a model of config ``cfg``: the local frame's
+    neighbourhood in metres, None for the up frame. ``frame`` / ``radius``: a request's choice
+    (None: the model's own, the frame it was trained in)."""
+    frame = cfg.frame if frame is None else frame
+    if frame != "local":
+        return None
+    return cfg.frame_radius if radius is None else float(radius)
 
 
 def view_input(cloud: PointCloud, keypoints: np.ndarray, *, voxel_size: float, radius: float | str,
@@ -230,7 +242,7 @@ def describe(
     kp = check_keypoints(keypoints, len(pc))
     vi = view_input(pc, kp, voxel_size=voxel, radius=cfg.default_radius if opts.radius is None else opts.radius,
                     knn=opts.knn, sensor_origin=opts.sensor_origin, whole_cloud_normals=opts.exact,
-                    frame_radius=opts.frame_radius if opts.frame == "local" else None)
+                    frame_radius=frame_radius(cfg, opts.frame, opts.frame_radius))
     st.extra.update(drawn_points=len(vi.points))
     df = cfg.dist_factor if opts.dist_factor is None else float(opts.dist_factor)
     exact, batch_size, backend = opts.exact, opts.batch_size, opts.backend

@@ -69,6 +69,34 @@ def test_the_local_frame_turns_with_the_cloud(model, cloud):
         describe(cloud, [1], model, frame="local", frame_radius=0.0)
 
 
+def test_a_model_trained_in_the_local_frame_describes_in_it(model, cloud):
+    """``ModelConfig.frame`` is the frame the weights were trained in: describe() uses it unless
+    the options name one; checkpoints from before the field load as the up frame."""
+    from dataclasses import replace
+
+    from mvdesc.checkpoint import LoadedModel
+    from mvdesc.config import ModelConfig
+    from mvdesc.network import MVDescModel
+
+    net = MVDescModel(replace(model.model.cfg, frame="local", frame_radius=0.2)).eval()
+    net.load_state_dict(model.model.state_dict())
+    local_model = LoadedModel(net, "local-test")
+    kp = [3, 300, 2000]
+    np.testing.assert_array_equal(describe(cloud, kp, local_model),
+                                  describe(cloud, kp, model, frame="local", frame_radius=0.2))
+    np.testing.assert_array_equal(describe(cloud, kp, local_model, frame="up"), describe(cloud, kp, model))
+    np.testing.assert_array_equal(describe(cloud, kp, local_model, frame_radius=0.3),
+                                  describe(cloud, kp, model, frame="local"))
+    assert not np.allclose(describe(cloud, kp, local_model), describe(cloud, kp, model), atol=1e-3)
+    old = model.model.cfg.to_dict()
+    del old["frame"], old["frame_radius"]
+    assert ModelConfig.from_dict(old).frame == "up"
+    assert ModelConfig.from_dict(local_model.model.cfg.to_dict()) == local_model.model.cfg
+    for bad in (dict(frame="sideways"), dict(frame_radius=0.0), dict(frame_radius=float("nan"))):
+        with pytest.raises(ValueError):
+            replace(model.model.cfg, **bad)
+
+
 def test_bf16_is_close_to_fp32(model, cloud):
     kp = [5, 500, 1500]
     a = describe(cloud, kp, model)

@@ -125,8 +125,10 @@ def test_sampling_never_changes_which_keypoints_or_their_order(sampled_model, sc
     assert info.value.code == "bad_parameter"
 
 
-def test_training_draws_what_describe_draws(sampled_model, scene, monkeypatch):
-    """render_views (training) and describe() render the same images for the same keypoints."""
+@pytest.mark.parametrize("frame", ["up", "local"])
+def test_training_draws_what_describe_draws(sampled_model, scene, monkeypatch, frame):
+    """render_views (training) and describe() render the same images for the same keypoints, in
+    the keypoint frame the model's config names (``ModelConfig.frame``)."""
     from mvdesc.render.renderer import MultiViewRenderer
     from mvdesc.training import loop as L
     from mvdesc.training.config import TrainConfig
@@ -134,7 +136,9 @@ def test_training_draws_what_describe_draws(sampled_model, scene, monkeypatch):
 
     pts = scene[::2]
     kp = np.array([10, 700, 3000, 5000])
-    net = sampled_model.model
+    net = MVDescModel(replace(sampled_model.model.cfg, frame=frame)).eval()
+    net.load_state_dict(sampled_model.model.state_dict())
+    sampled_model = LoadedModel(net, f"sampled-{frame}-test")
     with torch.no_grad():
         train_images = L.render_views(net, Fragment(pts, None), kp, TrainConfig(model=net.cfg), "cpu")
     captured = []

@@ -50,6 +50,20 @@ def test_init_from_the_published_weights_folder():
         L.build_model(load_config(None, ["model.net.fusion=max"]), WEIGHTS)
 
 
+def test_init_can_move_a_model_to_the_local_frame():
+    """Fine-tuning into another keypoint frame: with --init, ``model.frame`` / ``frame_radius`` are
+    the input's settings (like ``voxel_size``), so the config names the frame and the weights stay."""
+    from mvdesc.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
+
+    start = load_checkpoint(DEFAULT_CHECKPOINT).model
+    model, cfg, _ = L.build_model(load_config(None, ["model.frame=local", "model.frame_radius=0.25"]), DEFAULT_CHECKPOINT)
+    assert (cfg.model.frame, cfg.model.frame_radius) == ("local", 0.25) and model.cfg == cfg.model
+    assert cfg.model.voxel_size == start.cfg.voxel_size  # the rest of the input is the checkpoint's
+    assert all(torch.equal(v, start.state_dict()[k]) for k, v in model.state_dict().items())
+    _, kept, _ = L.build_model(TrainConfig(), DEFAULT_CHECKPOINT)
+    assert kept.model.frame == start.cfg.frame == "up"
+
+
 @pytest.fixture(scope="module")
 def data_root(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("train-data")

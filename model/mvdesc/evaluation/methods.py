@@ -17,7 +17,7 @@ import numpy as np
 
 from ..baselines import fpfh
 from ..checkpoint import LoadedModel, state_sha256
-from ..inference import DescribeOptions, DescribeStats, describe
+from ..inference import DescribeOptions, DescribeStats, describe, frame_radius
 from ..network import MVDescModel
 from ..ops.normals import with_normals
 from ..pointcloud import PointCloud
@@ -53,7 +53,8 @@ class MVDescDescriber:
         o = self.options
         path = "exact" if o.exact else f"{o.engine}-{o.precision}"
         voxel = f"-v{self.voxel_size:g}" if self.voxel_size else ""  # unsampled keys as before: their caches stay valid
-        frame = f"-local{o.frame_radius:g}" if o.frame == "local" else ""  # likewise the up frame's
+        fr = frame_radius(self.model.model.cfg, o.frame, o.frame_radius)
+        frame = f"-local{fr:g}" if fr is not None else ""  # likewise the up frame's
         return f"{self.model.model_id}-{path}-r{o.radius}-d{o.dist_factor}{voxel}{frame}"
 
     def describe(self, cloud, keypoints, stats):

@@ -36,7 +36,7 @@ from ..checkpoint import load_model, save_checkpoint
 from ..config import ModelConfig
 from ..devices import host_info
 from ..errors import InputError
-from ..inference import view_input
+from ..inference import frame_radius, view_input
 from ..losses import descriptor_loss, pairwise_distances, viewpoint_range_loss
 from ..network import MVDescModel
 from . import distributed as D
@@ -132,14 +132,17 @@ def render_views(model: MVDescModel, frag: Fragment, idx: np.ndarray, cfg: Train
                  aug: Augmentation | None = None) -> torch.Tensor:
     """Depth images (B, V, S, S) around points ``idx`` (B,) of ``frag`` after its augmentation
     ``aug``, drawn through the inference path's own input function
-    (:func:`~mvdesc.inference.view_input`: the model's canonical sampling, normals, radii). The
+    (:func:`~mvdesc.inference.view_input`: the model's canonical sampling, normals, radii and
+    keypoint frame, as :func:`~mvdesc.inference.describe` draws them). The
     renderer's backward-only crop (:attr:`MultiViewRenderer.soft_crop_radius`) follows
     ``cfg.crop_radius`` (0: off, the whole cloud feeds the gradient, as published)."""
     model.renderer.soft_crop_radius = cfg.crop_radius if cfg.crop_radius > 0 else None
     cloud, kp = augment_fragment(frag.points, frag.normals, idx, aug or Augmentation.identity())
-    vi = view_input(cloud, kp, voxel_size=cfg.model.voxel_size, radius=cfg.radius or cfg.model.default_radius, knn=cfg.knn)
+    vi = view_input(cloud, kp, voxel_size=cfg.model.voxel_size, radius=cfg.radius or cfg.model.default_radius, knn=cfg.knn,
+                    frame_radius=frame_radius(cfg.model))
     pts, rad, ctr, nrm = (torch.from_numpy(a).to(device) for a in (vi.points, vi.radii, vi.centres, vi.normals))
-    return model.render(pts, rad, ctr, nrm, backend=cfg.backend)
+    ups = None if vi.ups is None else torch.from_numpy(vi.ups).to(device)
+    return model.render(pts, rad, ctr, nrm, backend=cfg.backend, ups=ups)
 
 
 def autocast(cfg: TrainConfig, device):
@@ -217,11 +220,11 @@ def build_model(cfg: TrainConfig, init: str | Path | None) -> tuple[MVDescModel,
     ck, default = loaded.model.cfg, ModelConfig()
     if (cfg.model.render, cfg.model.net) not in ((default.render, default.net), (ck.render, ck.net)):
         raise InputError("bad_config", "with --init the model settings come from the checkpoint: drop the model.render.* "
-                                       "and model.net.* settings (the input scale, model.voxel_size, default_radius "
-                                       "and dist_factor, may be set)")
-    # the input scale: what the config sets, else the checkpoint's (fine-tuning to a new input sampling)
+                                       "and model.net.* settings (the input: model.voxel_size, default_radius, "
+                                       "dist_factor, frame and frame_radius, may be set)")
+    # the input: what the config sets, else the checkpoint's (fine-tuning to a new input sampling or frame)
     scale = {k: getattr(cfg.model if getattr(cfg.model, k) != getattr(default, k) else ck, k)
-             for k in ("default_radius", "dist_factor", "voxel_size")}
+             for k in ("default_radius", "dist_factor", "voxel_size", "frame", "frame_radius")}
     model_cfg = replace(ck, **scale)
     torch.manual_seed(cfg.seed)
     model = loaded.model

@@ -5,7 +5,8 @@ from __future__ import annotations
 from fastapi import APIRouter, Depends, File, Form, Request, UploadFile
 
 from mvdesc.checkpoint import LoadedModel
-from mvdesc.inference import FRAMES, DescribeOptions, DescribeStats
+from mvdesc.config import FRAMES
+from mvdesc.inference import DescribeOptions, DescribeStats
 from mvdesc.pipeline import describe_cloud
 
 from ..deps import ServiceState, get_model, get_state
@@ -42,7 +43,7 @@ async def describe_endpoint(
     radius: str | None = Form(None, description="point radius in metres, or 'per-point' (default: the model's)"),
     dist_factor: float | None = Form(None, gt=0, description="viewpoint distance multiplier (3 for outdoor scans)"),
     sensor_origin: str | None = Form(None, description="JSON [x, y, z]: normals are oriented toward it (default origin)"),
-    frame: str = Form("up", description="keypoint frame: 'up' (the checkpoint's up vector: upright scans, as trained) "
+    frame: str | None = Form(None, description="keypoint frame (default: the one the model was trained in): 'up' (the checkpoint's up vector: upright scans) "
                                         "or 'local' (each keypoint's own tangent axis: the same descriptor however the "
                                         "cloud is turned)"),
     state: ServiceState = Depends(get_state),
@@ -55,7 +56,7 @@ async def describe_endpoint(
         raise ApiError("too_many_keypoints", f"num_keypoints={num_keypoints}; this server accepts at most {s.max_keypoints}")
     r = parse_radius(radius)
     origin = parse_origin(sensor_origin)
-    if frame not in FRAMES:
+    if frame is not None and frame not in FRAMES:
         raise ApiError("bad_parameter", f"frame must be one of {list(FRAMES)}, got {frame!r}")
     data = await read_upload(cloud)
 

@@ -8,7 +8,8 @@ from dataclasses import asdict
 from fastapi import APIRouter, Depends, File, Form, UploadFile
 
 from mvdesc.checkpoint import LoadedModel
-from mvdesc.inference import FRAMES, DescribeOptions, DescribeStats
+from mvdesc.config import FRAMES
+from mvdesc.inference import DescribeOptions, DescribeStats
 from mvdesc.pipeline import register_clouds
 from mvdesc.registration import RansacOptions, SuccessRule
 
@@ -61,7 +62,7 @@ async def register_endpoint(
     free_space_check: bool = Form(True, description="count a pose as found only if it puts at most 8 % of either cloud "
                                                     "in space the other's sensor saw empty; false for clouds not in "
                                                     "their sensor's frame (e.g. already in a world frame)"),
-    frame: str = Form("up", description="keypoint frame: 'up' (the checkpoint's up vector: upright scans, as trained) "
+    frame: str | None = Form(None, description="keypoint frame (default: the one the model was trained in): 'up' (the checkpoint's up vector: upright scans) "
                                         "or 'local' (each keypoint's own tangent axis: the same descriptor however the "
                                         "cloud is turned)"),
     state: ServiceState = Depends(get_state),
@@ -74,7 +75,7 @@ async def register_endpoint(
     opts = RansacOptions(distance=distance, max_iterations=max_iterations, confidence=confidence, seed=seed)
     r = parse_radius(radius)
     origin = parse_origin(sensor_origin)
-    if frame not in FRAMES:
+    if frame is not None and frame not in FRAMES:
         raise ApiError("bad_parameter", f"frame must be one of {list(FRAMES)}, got {frame!r}")
     src_bytes = await read_upload(source)
     tgt_bytes = await read_upload(target)
