@@ -43,15 +43,20 @@ def main() -> None:
     ap.add_argument("--keypoints", type=int, default=250)
     ap.add_argument("--benchmark", default="custom", help="a 3DMatch-protocol benchmark name (with --gt-root)")
     ap.add_argument("--gt-root", default=None, help="gt.log / gt.info root when not beside the fragments")
+    ap.add_argument("--frames", default="up,local", help="which frames to run, comma-separated (up, local)")
     args = ap.parse_args()
     lm = load_model(args.checkpoint)
     own = lambda frame: " (the model's)" if lm.model.cfg.frame == frame else ""  # noqa: E731
     today = MVDescDescriber(lm, DescribeOptions(frame="up"), name="up frame" + own("up"))
     proto = MVDescDescriber(lm, DescribeOptions(frame="local", frame_radius=args.radius),
                             name=f"local frame, {args.radius:g} m" + own("local"))
+    frames = args.frames.split(",")
+    if not frames or set(frames) - {"up", "local"}:
+        ap.error(f"--frames takes up and/or local, got {args.frames!r}")
+    describers = [d for f, d in (("up", today), ("local", proto)) if f in frames]
     rows = []
     for vname, variant in (("plain", Variant()), ("rotated", Variant("rotated", seed=0))):
-        for d in (today, proto):
+        for d in describers:
             t0 = time.perf_counter()
             cfg = EvalConfig(benchmark=args.benchmark, keypoints=args.keypoints, variant=variant, gt_root=args.gt_root)
             res = evaluate(args.data, [d], cfg, Path(args.out) / f"{vname}-{d.key}")

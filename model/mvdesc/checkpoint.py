@@ -43,7 +43,11 @@ FORMAT_VERSION = 1
 PUBLISHED_PARTS = ("renderer", "cnn", "pool", "embed")
 # published part -> (our submodule prefix)
 PUBLISHED_PREFIX = {"renderer": "renderer.", "cnn": "cnn.", "pool": "fusion.", "embed": "embed."}
-DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "weights" / "default.safetensors"
+BUNDLED_DIR = Path(__file__).resolve().parent / "weights"
+DEFAULT_CHECKPOINT = BUNDLED_DIR / "default.safetensors"
+# the checkpoints the package ships, by name (``--checkpoint NAME``): the default, and one trained
+# in the local keypoint frame (ModelConfig.frame "local") for scans that are not upright
+BUNDLED = {"default": DEFAULT_CHECKPOINT, "local-frame": BUNDLED_DIR / "local-frame.safetensors"}
 FILE_MODE = 0o644
 
 
@@ -68,11 +72,16 @@ def default_checkpoint() -> Path | None:
 
 def resolve_checkpoint(path: str | Path | None = None) -> Path:
     """The checkpoint to load: ``path``, else ``$MVDESC_CHECKPOINT``, else :func:`default_checkpoint`.
-    Raises :class:`NoCheckpoint` when there is none."""
-    if path is not None and str(path) != "":
-        return Path(path)
-    if os.environ.get(CHECKPOINT_ENV):
-        return Path(os.environ[CHECKPOINT_ENV])
+    A value that names no file or folder but a bundled checkpoint (:data:`BUNDLED`: ``default``,
+    ``local-frame``) is that checkpoint. Raises :class:`NoCheckpoint` when there is none."""
+    for given in (path, os.environ.get(CHECKPOINT_ENV)):
+        if given is not None and str(given) != "":
+            p = Path(given)
+            if p.exists() or str(given) not in BUNDLED:
+                return p
+            if not BUNDLED[str(given)].is_file():
+                raise NoCheckpoint(f"this installation has no bundled {str(given)!r} checkpoint")
+            return BUNDLED[str(given)]
     default = default_checkpoint()
     if default is None:
         raise NoCheckpoint(

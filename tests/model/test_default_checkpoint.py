@@ -18,19 +18,23 @@ from conftest import WEIGHTS, synthetic_scene
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def bundled() -> Path:
-    from mvdesc.checkpoint import DEFAULT_CHECKPOINT
-
-    if not DEFAULT_CHECKPOINT.is_file():
-        pytest.fail(f"the bundled default checkpoint {DEFAULT_CHECKPOINT.name} is missing from the package")
-    return DEFAULT_CHECKPOINT
+BUNDLED = ("default", "local-frame")  # the package's checkpoints (mvdesc.checkpoint.BUNDLED)
 
 
-def test_bundled_checkpoint_is_ours_and_says_how_it_was_made():
+def bundled(name: str = "default") -> Path:
+    from mvdesc.checkpoint import BUNDLED
+
+    if not BUNDLED[name].is_file():
+        pytest.fail(f"the bundled checkpoint {BUNDLED[name].name} is missing from the package")
+    return BUNDLED[name]
+
+
+@pytest.mark.parametrize("name", BUNDLED)
+def test_bundled_checkpoint_is_ours_and_says_how_it_was_made(name):
     from mvdesc.checkpoint import load_checkpoint
     from mvdesc.config import ModelConfig
 
-    lm = load_checkpoint(bundled())
+    lm = load_checkpoint(bundled(name))
     meta = lm.meta
     chain = [meta]  # the checkpoint, then the checkpoint it was initialised from, ...
     while (chain[-1].get("init") or {}).get("meta"):
@@ -43,20 +47,43 @@ def test_bundled_checkpoint_is_ours_and_says_how_it_was_made():
     assert ModelConfig.from_dict(meta["config"]["model"]) == lm.model.cfg
     # the published architecture (8 learned views, 4 rotations, soft-view pooling, 32-d) at 32x32 views,
     # drawing a 2.5 cm canonical sample of its input
-    published_like = ModelConfig.from_dict(dict(lm.model.cfg.to_dict(), voxel_size=ModelConfig().voxel_size, render=dict(
-        lm.model.cfg.to_dict()["render"], image_size=ModelConfig().render.image_size)))
+    published_like = ModelConfig.from_dict(dict(lm.model.cfg.to_dict(), voxel_size=ModelConfig().voxel_size, frame="up",
+                                                render=dict(lm.model.cfg.to_dict()["render"],
+                                                            image_size=ModelConfig().render.image_size)))
     assert published_like == ModelConfig() and lm.model.cfg.render.image_size == 32
     assert lm.model.cfg.voxel_size == 0.025
+    # the default draws in the checkpoint's up frame (upright scans); local-frame was trained in the local frame
+    assert lm.model.cfg.frame == ("local" if name == "local-frame" else "up")
     assert "/work/" not in json.dumps(meta) and "/home/" not in json.dumps(meta)  # no machine paths
-    assert bundled().stat().st_size < 20e6
+    assert bundled(name).stat().st_size < 20e6
 
 
-def test_bundled_checkpoint_is_not_the_published_weights():
+def test_bundled_checkpoints_load_by_name(tmp_path, monkeypatch):
+    """``--checkpoint local-frame`` / ``load_model("local-frame")``: a bundled checkpoint by name,
+    unless a file or folder of that name is there (a path always wins)."""
+    from mvdesc.checkpoint import BUNDLED as FILES
+    from mvdesc.checkpoint import NoCheckpoint, load_model, resolve_checkpoint
+
+    for name in BUNDLED:
+        assert resolve_checkpoint(name) == bundled(name)
+    assert load_model("local-frame").model.cfg.frame == "local"
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "default").mkdir()  # a folder named like a bundled checkpoint: the path is meant
+    assert resolve_checkpoint("default") == Path("default")
+    monkeypatch.setenv("MVDESC_CHECKPOINT", "local-frame")
+    assert resolve_checkpoint() == bundled("local-frame")
+    monkeypatch.setitem(FILES, "local-frame", tmp_path / "absent.safetensors")  # an installation without it
+    with pytest.raises(NoCheckpoint, match="no bundled 'local-frame'"):
+        resolve_checkpoint("local-frame")
+
+
+@pytest.mark.parametrize("name", BUNDLED)
+def test_bundled_checkpoint_is_not_the_published_weights(name):
     from mvdesc.checkpoint import import_published, load_checkpoint
 
     if not WEIGHTS.exists():
         pytest.skip(f"the published weights are not here ({WEIGHTS.name}): nothing to compare with")
-    ours = load_checkpoint(bundled()).model.state_dict()
+    ours = load_checkpoint(bundled(name)).model.state_dict()
     published, _ = import_published(WEIGHTS)
     for k, v in published.state_dict().items():
         if v.numel() > 16 and v.shape == ours[k].shape:  # every learned tensor differs (not copied, not scaled)
@@ -119,10 +146,12 @@ def test_make_demo_runs_without_shared(tmp_path):
     assert result["success"] and result["num_correspondences"] > 0
 
 
-def test_bundled_checkpoint_beats_a_random_model_of_its_config_on_a_held_out_simulated_pair(tmp_path):
+@pytest.mark.parametrize("name", BUNDLED)
+def test_bundled_checkpoint_beats_a_random_model_of_its_config_on_a_held_out_simulated_pair(tmp_path, name):
     """Training taught it something: on a room of a seed no checkpoint saw (generated here, small),
-    the bundled default's inlier ratio on the same keypoints is well above that of a randomly
-    initialised model of the same configuration (the same describe path, the same keypoints)."""
+    a bundled checkpoint's inlier ratio on the same keypoints is well above that of a randomly
+    initialised model of the same configuration (the same describe path, the same keypoints). The
+    local-frame one keeps it with fragment 1 turned (any rotation: its frame comes from the data)."""
     from mvdesc.checkpoint import LoadedModel, load_checkpoint
     from mvdesc.fusion import FusionParams
     from mvdesc.inference import describe
@@ -134,7 +163,7 @@ def test_bundled_checkpoint_beats_a_random_model_of_its_config_on_a_held_out_sim
     from mvdesc.synth import DepthCamera, SynthConfig, generate
     from mvdesc.threedmatch import read_gt_log
 
-    lm = load_checkpoint(bundled())
+    lm = load_checkpoint(bundled(name))
     torch.manual_seed(5)
     random_model = LoadedModel(MVDescModel(lm.model.cfg).eval(), "random")
     cfg = SynthConfig(scenes=1, seed=9002, fragments_per_scene=2, frames_per_fragment=20, kinds=("office",))
@@ -149,3 +178,13 @@ def test_bundled_checkpoint_beats_a_random_model_of_its_config_on_a_held_out_sim
         m = mutual_matches(d1, d0)  # source = fragment 1, target = fragment 0
         ratios[name] = inlier_ratio(match_inliers(c1.points[k1], c0.points[k0], m, truth))
     assert ratios["bundled"] >= 2 * ratios["random"] and ratios["bundled"] >= ratios["random"] + 0.05, ratios
+    if lm.model.cfg.frame == "local":
+        from scipy.spatial.transform import Rotation
+
+        from mvdesc.pointcloud import PointCloud
+
+        turn = Rotation.from_euler("zyx", [70, -40, 120], degrees=True).as_matrix()
+        turned = PointCloud((c1.points.astype(np.float64) @ turn.T).astype(np.float32))
+        m = mutual_matches(describe(turned, k1, lm, progress=False), describe(c0, k0, lm, progress=False))
+        ratios["turned"] = inlier_ratio(match_inliers(c1.points[k1], c0.points[k0], m, truth))  # same points, unturned
+        assert ratios["turned"] >= 0.8 * ratios["bundled"], ratios
