@@ -75,13 +75,14 @@ def resolve_checkpoint(path: str | Path | None = None) -> Path:
     A value that names no file or folder but a bundled checkpoint (:data:`BUNDLED`: ``default``,
     ``local-frame``) is that checkpoint. Raises :class:`NoCheckpoint` when there is none."""
     for given in (path, os.environ.get(CHECKPOINT_ENV)):
-        if given is not None and str(given) != "":
-            p = Path(given)
-            if p.exists() or str(given) not in BUNDLED:
-                return p
-            if not BUNDLED[str(given)].is_file():
-                raise NoCheckpoint(f"this installation has no bundled {str(given)!r} checkpoint")
-            return BUNDLED[str(given)]
+        name = "" if given is None else str(given)
+        if name == "":
+            continue
+        if Path(name).exists() or name not in BUNDLED:
+            return Path(given)
+        if not BUNDLED[name].is_file():
+            raise NoCheckpoint(f"this installation has no bundled {name!r} checkpoint")
+        return BUNDLED[name]
     default = default_checkpoint()
     if default is None:
         raise NoCheckpoint(

@@ -5,7 +5,6 @@ from __future__ import annotations
 from fastapi import APIRouter, Depends, File, Form, Request, UploadFile
 
 from mvdesc.checkpoint import LoadedModel
-from mvdesc.config import FRAMES
 from mvdesc.inference import DescribeOptions, DescribeStats
 from mvdesc.pipeline import describe_cloud
 
@@ -56,8 +55,9 @@ async def describe_endpoint(
         raise ApiError("too_many_keypoints", f"num_keypoints={num_keypoints}; this server accepts at most {s.max_keypoints}")
     r = parse_radius(radius)
     origin = parse_origin(sensor_origin)
-    if frame is not None and frame not in FRAMES:
-        raise ApiError("bad_parameter", f"frame must be one of {list(FRAMES)}, got {frame!r}")
+    # checked here, before the upload is read (InputError bad_parameter: 422)
+    options = DescribeOptions(radius=r, dist_factor=dist_factor, sensor_origin=origin, device=s.device,
+                              precision=s.precision, engine=s.engine, frame=frame)
     data = await read_upload(cloud)
 
     def work(deadline):
@@ -66,8 +66,6 @@ async def describe_endpoint(
         timer.mark("parse")
         kp = parse_keypoints("keypoints", keypoints, len(pc), s.max_keypoints)
         stats = DescribeStats()
-        options = DescribeOptions(radius=r, dist_factor=dist_factor, sensor_origin=origin, device=s.device,
-                                  precision=s.precision, engine=s.engine, frame=frame)
         desc, prep = describe_cloud(pc, lm, options, keypoints=kp, num_keypoints=num_keypoints, seed=seed,
                                     progress=False, stats=stats, deadline=deadline)
         # "normals": describe's preparation (validation, sampling, normals at the keypoints, radii)

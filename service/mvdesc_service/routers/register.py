@@ -8,7 +8,6 @@ from dataclasses import asdict
 from fastapi import APIRouter, Depends, File, Form, UploadFile
 
 from mvdesc.checkpoint import LoadedModel
-from mvdesc.config import FRAMES
 from mvdesc.inference import DescribeOptions, DescribeStats
 from mvdesc.pipeline import register_clouds
 from mvdesc.registration import RansacOptions, SuccessRule
@@ -75,8 +74,9 @@ async def register_endpoint(
     opts = RansacOptions(distance=distance, max_iterations=max_iterations, confidence=confidence, seed=seed)
     r = parse_radius(radius)
     origin = parse_origin(sensor_origin)
-    if frame is not None and frame not in FRAMES:
-        raise ApiError("bad_parameter", f"frame must be one of {list(FRAMES)}, got {frame!r}")
+    # checked here, before the upload is read (InputError bad_parameter: 422)
+    options = DescribeOptions(radius=r, dist_factor=dist_factor, sensor_origin=origin, device=s.device,
+                              precision=s.precision, engine=s.engine, frame=frame)
     src_bytes = await read_upload(source)
     tgt_bytes = await read_upload(target)
 
@@ -88,8 +88,6 @@ async def register_endpoint(
         skp = parse_keypoints("source_keypoints", source_keypoints, len(src), s.max_keypoints)
         tkp = parse_keypoints("target_keypoints", target_keypoints, len(tgt), s.max_keypoints)
         stats = DescribeStats()
-        options = DescribeOptions(radius=r, dist_factor=dist_factor, sensor_origin=origin, device=s.device,
-                                  precision=s.precision, engine=s.engine, frame=frame)
         result, ps, pt = register_clouds(
             src, tgt, lm, options, source_keypoints=skp, target_keypoints=tkp, num_keypoints=num_keypoints, ransac=opts,
             icp=icp, rule=SuccessRule() if free_space_check else SuccessRule(max_free_space=None),
