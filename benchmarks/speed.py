@@ -225,8 +225,8 @@ def cli_rows(checkpoint: str, cloud: Path, kp_all: np.ndarray, repeats: int) -> 
         for count in (50, 550):
             kp_file = tmp / f"kp{count}.txt"
             kp_file.write_text("\n".join(str(i) for i in kp_all[:count]) + "\n")
-            cmd = [exe, "describe", str(cloud), "--keypoints", str(kp_file), "--checkpoint", checkpoint, "--out",
-                   str(tmp / "d.npy"), *extra]
+            ck = ["--checkpoint", checkpoint] if checkpoint else []  # none given: the bundled default
+            cmd = [exe, "describe", str(cloud), "--keypoints", str(kp_file), *ck, "--out", str(tmp / "d.npy"), *extra]
             best = float("inf")
             for _ in range(repeats):
                 t = time.perf_counter()

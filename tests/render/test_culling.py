@@ -141,3 +141,53 @@ def test_real_fragment_bit_identical():
     full, culled, stats = _both(cloud.points, radii, mvp)
     assert torch.equal(full, culled)
     assert stats["cells_in_frustum"].mean() < 0.5 * stats["cells"]
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("size", [32, 64])
+def test_disc_span_holds_every_covered_pixel(dtype, size):
+    """The small-disc window: every pixel the coverage test passes (``dx*dx + dy*dy <= r*r``
+    in the renderer's dtype) lies in ``disc_span``, also for discs whose edge passes exactly
+    through pixel centres, the case rounding could break."""
+    from mvdesc.render.culling import SPAN_MARGIN, disc_span
+    from mvdesc.render.rasterize import pixel_centres
+
+    rng = np.random.default_rng(size)
+    centres = pixel_centres(size, torch.float32 if dtype == np.float32 else torch.float64).numpy()
+    sm1, margin = dtype(size - 1), dtype(SPAN_MARGIN)
+    r = rng.uniform(1e-4, 2.0 / (size - 1), 4000).astype(dtype)
+    c = rng.uniform(0.0, 1.0, 4000).astype(dtype)
+    # edges on pixel centres: c = centre +- r (in the dtype), and centres themselves
+    k = rng.integers(0, size, 4000)
+    c_edge = np.concatenate([(centres[k] + r).astype(dtype), (centres[k] - r).astype(dtype), centres[k]])
+    c_all = np.concatenate([c, c_edge])
+    r_all = np.concatenate([r, r, r, r])
+    tested = 0
+    for ci, ri in zip(c_all, r_all):
+        lo, hi = disc_span(ci, ri, sm1, margin)
+        d = (ci - centres).astype(dtype)
+        covered = np.flatnonzero(d * d <= ri * ri)
+        tested += len(covered)
+        assert covered.size == 0 or (lo <= covered.min() and covered.max() <= hi), (ci, ri, lo, hi, covered)
+        assert hi - lo <= int(2 * ri * sm1) + 2  # and it stays small
+    assert tested > 4000
+
+
+def test_small_discs_at_32_pixels_bit_identical(scene):
+    """The bundled models' setting: 32x32 views of a 2.5 cm-sampled scene, discs of about
+    half a pixel, so nearly every disc takes the small-disc path."""
+    from mvdesc.ops.normals import estimate_normals
+    from mvdesc.ops.radii import point_radii
+    from mvdesc.ops.sampling import voxel_centroids
+
+    pts = voxel_centroids(scene, 0.025).astype(np.float32)
+    nrm = estimate_normals(pts)
+    radii = (point_radii(pts, 0.025) * 0.5).astype(np.float32)
+    r = MultiViewRenderer(RenderConfig(image_size=32)).eval()
+    with torch.no_grad():
+        idx = np.arange(0, len(pts), max(1, len(pts) // 8))
+        mvp = r.camera_matrices(torch.from_numpy(pts[idx]), torch.from_numpy(nrm[idx])).reshape(-1, 4, 4)
+    full = render_numba(torch.from_numpy(pts), torch.from_numpy(radii), mvp, 32, ZN, ZF, r.tan_half_fov)
+    culled = render_culled(build_index(pts, radii), mvp, 32, ZN, ZF, r.tan_half_fov)
+    assert (full > 0).float().mean() > 0.2
+    assert torch.equal(full, culled)

@@ -8,6 +8,13 @@ with a margin far above float32 rounding), and the per-point arithmetic is
 the minimum NDC z of the discs covering it, the visiting order cannot change it, and the
 images are bit-identical to the whole-cloud renderer (``tests/render/test_culling.py``).
 
+Speed (the cells' points are what costs): a visited cell's points are projected in one
+branch-free loop over coordinate columns (``CloudIndex.xyz``), which the compiler turns into
+SIMD lanes (IEEE division and comparisons, no fused multiply-add: the same values as the
+scalar code); each small disc then tests only the pixel centres within its radius plus a
+margin (:func:`disc_span`; the coverage test alone decides, as everywhere), and the coarse
+tiles a cell may have lowered are marked once per cell from the union of its discs' windows.
+
 Kept points (doc section 2): ``|clip_w| >= 1e-5`` and all of ``ndc_x, ndc_y, ndc_z`` in
 ``[0, 1]``, i.e. inside the six clip planes ``w +- x >= 0``, ``w +- y >= 0``, ``w +- z >= 0``;
 ``ndc_z`` in ``[0, 1]`` is the depth range ``[near, far]`` (0.1 to 6 m for the published model).
@@ -33,6 +40,8 @@ Z_MARGIN = 1e-5  # NDC z
 SCREEN_MARGIN = 1e-4  # NDC x, y
 TILE = 8  # pixels per side of the coarse z-maximum tiles
 TARGET_POINTS_PER_CELL = 256
+SPAN_MARGIN = 1e-3  # pixels: disc_span's margin, far above float32 rounding of the coverage test
+SMALL_DISC = 2.0  # pixels: discs up to this screen radius test their span; larger ones their rows' chords
 
 
 @dataclass(frozen=True)
@@ -40,7 +49,8 @@ class CloudIndex:
     """Points sorted by grid cell. ``points`` (N, 3) and ``radii`` (N,) in cell order, in the
     renderer's dtype; cell ``c`` holds ``points[start[c]:start[c + 1]]``, its tight bounding
     box is ``lo[c]``..``hi[c]`` (C, 3) float64 and its largest radius ``rmax[c]`` (C,) float64
-    (metres, the world disc radius the renderer draws). ``order`` (N,) maps back to the input."""
+    (metres, the world disc radius the renderer draws). ``order`` (N,) maps back to the input.
+    ``xyz`` (3, N): the same points as coordinate columns, for the renderer's SIMD projection."""
 
     points: np.ndarray
     radii: np.ndarray
@@ -49,6 +59,7 @@ class CloudIndex:
     hi: np.ndarray
     rmax: np.ndarray
     order: np.ndarray
+    xyz: np.ndarray
 
     @property
     def num_cells(self) -> int:
@@ -67,7 +78,8 @@ def build_index(points: torch.Tensor | np.ndarray, radii: torch.Tensor | np.ndar
     n = pts.shape[0]
     if n == 0:
         z = np.zeros((0, 3))
-        return CloudIndex(pts, rad, np.zeros(1, np.int64), z, z, np.zeros(0), np.zeros(0, np.int64))
+        return CloudIndex(pts, rad, np.zeros(1, np.int64), z, z, np.zeros(0), np.zeros(0, np.int64),
+                          np.zeros((3, 0), dtype=dtype))
     lo = pts.min(axis=0).astype(np.float64)
     ext = pts.max(axis=0).astype(np.float64) - lo
     if cell_size is None:
@@ -86,11 +98,12 @@ def build_index(points: torch.Tensor | np.ndarray, radii: torch.Tensor | np.ndar
     cell_lo = np.minimum.reduceat(sp, first, axis=0).astype(np.float64)
     cell_hi = np.maximum.reduceat(sp, first, axis=0).astype(np.float64)
     rmax = np.maximum.reduceat(sr, first).astype(np.float64)
-    return CloudIndex(np.ascontiguousarray(sp), np.ascontiguousarray(sr), start, cell_lo, cell_hi, rmax, order)
+    return CloudIndex(np.ascontiguousarray(sp), np.ascontiguousarray(sr), start, cell_lo, cell_hi, rmax, order,
+                      np.ascontiguousarray(sp.T))
 
 
 if numba is not None:
-    from .rasterize import _project_splat
+    from .rasterize import _splat
 
     @numba.njit(inline="always", cache=True, nogil=True)
     def _linear_range(a, lo, hi):  # pragma: no cover - compiled
@@ -106,18 +119,64 @@ if numba is not None:
             mag += abs(a[i]) * max(abs(lo[i]), abs(hi[i]))
         return mid - rad, mid + rad, mag
 
-    @numba.njit(parallel=True, cache=True, nogil=True)
-    def _render_culled_kernel(pts, radii, start, clo, chi, crmax, mvp, consts, centres, zbuf, visited):  # pragma: no cover
+    @numba.njit(inline="always", cache=True, nogil=True)
+    def disc_span(c, r, sm1, margin):  # pragma: no cover - compiled
+        """The pixel indices ``lo..hi`` (unclipped) whose centres ``p / (S - 1)`` lie within
+        ``r`` of ``c`` (NDC units), widened by ``margin`` pixels; ``sm1`` = S - 1. Every pixel a
+        disc at ``c`` of radius ``r`` covers (the float coverage test) lies in it."""
+        return int(math.ceil((c - r) * sm1 - margin)), int(math.floor((c + r) * sm1 + margin))
+
+    @numba.njit(cache=True, nogil=True, error_model="numpy")
+    def _project_cell(a, xs, ys, zs, radii, b0, b1, consts, xo, yo, zo, ro):  # pragma: no cover - compiled
+        """Project points ``b0..b1`` with MVP ``a``: :func:`~mvdesc.render.rasterize._project_splat`'s
+        operations in its order and dtype, into ``xo, yo, zo`` (NDC centre and z) and ``ro``
+        (NDC disc radius; -1 where its tests reject the point). No branches, so the loop
+        vectorises; ``error_model="numpy"`` lets a division by zero give inf or nan (rejected by
+        the same tests) instead of raising, which the vectorised loop needs."""
         zero, one, half, two, eps_w, eps_r, c1, c2, c3, tanh = (
             consts[0], consts[1], consts[2], consts[3], consts[4], consts[5], consts[6], consts[7], consts[8], consts[9])
+        a00, a01, a02, a03 = a[0, 0], a[0, 1], a[0, 2], a[0, 3]
+        a10, a11, a12, a13 = a[1, 0], a[1, 1], a[1, 2], a[1, 3]
+        a20, a21, a22, a23 = a[2, 0], a[2, 1], a[2, 2], a[2, 3]
+        a30, a31, a32, a33 = a[3, 0], a[3, 1], a[3, 2], a[3, 3]
+        for i in range(b1 - b0):
+            n = b0 + i
+            x = xs[n]
+            y = ys[n]
+            z = zs[n]
+            rw = radii[n]
+            cw = ((a30 * x + a31 * y) + a32 * z) + a33
+            xn = ((((a00 * x + a01 * y) + a02 * z) + a03) / cw + one) * half
+            yn = ((((a10 * x + a11 * y) + a12 * z) + a13) / cw + one) * half
+            zn = ((((a20 * x + a21 * y) + a22 * z) + a23) / cw + one) * half
+            depth = c1 / (c2 - (two * zn - one) * c3)
+            rn = rw / (tanh * depth)
+            ok = ((rw >= eps_r) & (abs(cw) >= eps_w) & (xn >= zero) & (xn <= one) & (yn >= zero) & (yn <= one)
+                  & (zn >= zero) & (zn <= one))
+            xo[i] = xn
+            yo[i] = yn
+            zo[i] = zn
+            ro[i] = rn if ok else -one
+
+    @numba.njit(parallel=True, cache=True, nogil=True, error_model="numpy")
+    def _render_culled_kernel(xs, ys, zs, radii, start, clo, chi, crmax, mvp, consts, centres, zbuf, visited,
+                              max_cell):  # pragma: no cover - compiled
+        zero, eps_r, c1, c2, c3, tanh = consts[0], consts[5], consts[6], consts[7], consts[8], consts[9]
         m_count = mvp.shape[0]
         n_cells = clo.shape[0]
         s = centres.shape[0]
         nt = (s + TILE - 1) // TILE
         f_near = np.float64(c1) / np.float64(c2 + c3)  # depth at ndc z = 0 (the near plane)
+        sm1 = zero + (s - 1)
+        small = zero + SMALL_DISC
+        margin = zero + SPAN_MARGIN
         for m in numba.prange(m_count):
             zb = zbuf[m]
             a32 = mvp[m]
+            xo = np.empty(max_cell, dtype=xs.dtype)
+            yo = np.empty(max_cell, dtype=xs.dtype)
+            zo = np.empty(max_cell, dtype=xs.dtype)
+            ro = np.empty(max_cell, dtype=xs.dtype)
             a = np.empty((4, 4), dtype=np.float64)
             for i in range(4):
                 for j in range(4):
@@ -219,16 +278,43 @@ if numba is not None:
                     if hidden:
                         continue
                 drawn += 1
-                for n in range(start[c], start[c + 1]):
-                    rn, xn, yn = _project_splat(zb, a32, pts, radii, n, consts, centres)
-                    if rn >= zero:  # drawn: the tiles of its window may have lost their maximum
-                        tx0 = max(int(math.floor((xn - rn) * s)), 0) // TILE
-                        tx1 = min(int(math.ceil((xn + rn) * s)), s - 1) // TILE
-                        ty0 = max(int(math.floor((yn - rn) * s)), 0) // TILE
-                        ty1 = min(int(math.ceil((yn + rn) * s)), s - 1) // TILE
-                        for ty in range(ty0, ty1 + 1):
-                            for tx in range(tx0, tx1 + 1):
-                                dirty[ty, tx] = True
+                b0 = start[c]
+                b1 = start[c + 1]
+                _project_cell(a32, xs, ys, zs, radii, b0, b1, consts, xo, yo, zo, ro)
+                bx0, bx1, by0, by1 = s, -1, s, -1  # the union of the drawn discs' pixel windows
+                for i in range(b1 - b0):
+                    rn = ro[i]
+                    if not rn >= zero:
+                        continue
+                    xn = xo[i]
+                    yn = yo[i]
+                    zn = zo[i]
+                    if rn * sm1 <= small:
+                        x0, x1 = disc_span(xn, rn, sm1, margin)
+                        y0, y1 = disc_span(yn, rn, sm1, margin)
+                        x0, x1, y0, y1 = max(x0, 0), min(x1, s - 1), max(y0, 0), min(y1, s - 1)
+                        rr = rn * rn
+                        for py in range(y0, y1 + 1):
+                            dy = yn - centres[py]
+                            dy2 = dy * dy
+                            if dy2 > rr:
+                                continue
+                            row = zb[py]
+                            for px in range(x0, x1 + 1):
+                                dx = xn - centres[px]
+                                if dx * dx + dy2 <= rr and zn < row[px]:
+                                    row[px] = zn
+                    else:
+                        _splat(zb, xn, yn, zn, rn, centres)
+                        x0 = max(int(math.floor((xn - rn) * s)), 0)
+                        x1 = min(int(math.ceil((xn + rn) * s)), s - 1)
+                        y0 = max(int(math.floor((yn - rn) * s)), 0)
+                        y1 = min(int(math.ceil((yn + rn) * s)), s - 1)
+                    bx0, bx1, by0, by1 = min(bx0, x0), max(bx1, x1), min(by0, y0), max(by1, y1)
+                if by1 >= by0 and bx1 >= bx0:  # those tiles may have lost their maximum
+                    for ty in range(by0 // TILE, by1 // TILE + 1):
+                        for tx in range(bx0 // TILE, bx1 // TILE + 1):
+                            dirty[ty, tx] = True
             visited[m, 0] = count
             visited[m, 1] = drawn
 
@@ -252,8 +338,9 @@ def render_culled(index: CloudIndex, mvp: torch.Tensor, image_size: int, znear: 
     zbuf = np.ones((mats.shape[0], image_size, image_size), dtype=np_dtype)
     visited = np.zeros((mats.shape[0], 2), dtype=np.int64)
     if index.num_cells:
-        _render_culled_kernel(index.points, index.radii, index.start, index.lo, index.hi, index.rmax, mats, consts,
-                              centres, zbuf, visited)
+        xs, ys, zs = index.xyz
+        _render_culled_kernel(xs, ys, zs, index.radii, index.start, index.lo, index.hi, index.rmax, mats, consts,
+                              centres, zbuf, visited, int(np.diff(index.start).max()))
     if stats is not None:
         stats["cells_in_frustum"] = visited[:, 0]
         stats["cells_drawn"] = visited[:, 1]
