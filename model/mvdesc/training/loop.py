@@ -39,6 +39,7 @@ from ..errors import InputError
 from ..inference import frame_radius, view_input
 from ..losses import descriptor_loss, pairwise_distances, viewpoint_range_loss
 from ..network import MVDescModel
+from ..render.rasterize import resolve_backend
 from . import distributed as D
 from .augment import Augmentation, augment_fragment, draw_augmentation
 from .config import TrainConfig, load_config
@@ -142,7 +143,10 @@ def render_views(model: MVDescModel, frag: Fragment, idx: np.ndarray, cfg: Train
                     frame_radius=frame_radius(cfg.model))
     pts, rad, ctr, nrm = (torch.from_numpy(a).to(device) for a in (vi.points, vi.radii, vi.centres, vi.normals))
     ups = None if vi.ups is None else torch.from_numpy(vi.ups).to(device)
-    return model.render(pts, rad, ctr, nrm, backend=cfg.backend, ups=ups)
+    # the culled forward where the compiled CPU renderer draws: describe()'s images, bit for bit,
+    # for a fraction of the work (the backward is the soft one over the whole cloud either way)
+    index = model.renderer.cloud_index(pts, rad) if resolve_backend(cfg.backend, pts.device) == "numba" else None
+    return model.render(pts, rad, ctr, nrm, backend=cfg.backend, ups=ups, index=index)
 
 
 def autocast(cfg: TrainConfig, device):
