@@ -41,6 +41,7 @@ SCREEN_MARGIN = 1e-4  # NDC x, y
 TILE = 8  # pixels per side of the coarse z-maximum tiles
 TARGET_POINTS_PER_CELL = 256
 SPAN_MARGIN = 1e-3  # pixels: disc_span's margin, far above float32 rounding of the coverage test
+CHUNK = 256  # points projected at a time (bounded buffers whatever a cell holds)
 SMALL_DISC = 2.0  # pixels: discs up to this screen radius test their span; larger ones their rows' chords
 
 
@@ -128,7 +129,7 @@ if numba is not None:
 
     @numba.njit(cache=True, nogil=True, error_model="numpy")
     def _project_cell(a, xs, ys, zs, radii, b0, b1, consts, xo, yo, zo, ro):  # pragma: no cover - compiled
-        """Project points ``b0..b1`` with MVP ``a``: :func:`~mvdesc.render.rasterize._project_splat`'s
+        """Project points ``b0..b1`` (at most :data:`CHUNK`) with MVP ``a``: :func:`~mvdesc.render.rasterize._project_splat`'s
         operations in its order and dtype, into ``xo, yo, zo`` (NDC centre and z) and ``ro``
         (NDC disc radius; -1 where its tests reject the point). No branches, so the loop
         vectorises; ``error_model="numpy"`` lets a division by zero give inf or nan (rejected by
@@ -159,8 +160,8 @@ if numba is not None:
             ro[i] = rn if ok else -one
 
     @numba.njit(parallel=True, cache=True, nogil=True, error_model="numpy")
-    def _render_culled_kernel(xs, ys, zs, radii, start, clo, chi, crmax, mvp, consts, centres, zbuf, visited,
-                              max_cell):  # pragma: no cover - compiled
+    def _render_culled_kernel(xs, ys, zs, radii, start, clo, chi, crmax, mvp, consts, centres, zbuf,
+                              visited):  # pragma: no cover - compiled
         zero, eps_r, c1, c2, c3, tanh = consts[0], consts[5], consts[6], consts[7], consts[8], consts[9]
         m_count = mvp.shape[0]
         n_cells = clo.shape[0]
@@ -173,10 +174,10 @@ if numba is not None:
         for m in numba.prange(m_count):
             zb = zbuf[m]
             a32 = mvp[m]
-            xo = np.empty(max_cell, dtype=xs.dtype)
-            yo = np.empty(max_cell, dtype=xs.dtype)
-            zo = np.empty(max_cell, dtype=xs.dtype)
-            ro = np.empty(max_cell, dtype=xs.dtype)
+            xo = np.empty(CHUNK, dtype=xs.dtype)
+            yo = np.empty(CHUNK, dtype=xs.dtype)
+            zo = np.empty(CHUNK, dtype=xs.dtype)
+            ro = np.empty(CHUNK, dtype=xs.dtype)
             a = np.empty((4, 4), dtype=np.float64)
             for i in range(4):
                 for j in range(4):
@@ -278,39 +279,39 @@ if numba is not None:
                     if hidden:
                         continue
                 drawn += 1
-                b0 = start[c]
-                b1 = start[c + 1]
-                _project_cell(a32, xs, ys, zs, radii, b0, b1, consts, xo, yo, zo, ro)
                 bx0, bx1, by0, by1 = s, -1, s, -1  # the union of the drawn discs' pixel windows
-                for i in range(b1 - b0):
-                    rn = ro[i]
-                    if not rn >= zero:
-                        continue
-                    xn = xo[i]
-                    yn = yo[i]
-                    zn = zo[i]
-                    if rn * sm1 <= small:
-                        x0, x1 = disc_span(xn, rn, sm1, margin)
-                        y0, y1 = disc_span(yn, rn, sm1, margin)
-                        x0, x1, y0, y1 = max(x0, 0), min(x1, s - 1), max(y0, 0), min(y1, s - 1)
-                        rr = rn * rn
-                        for py in range(y0, y1 + 1):
-                            dy = yn - centres[py]
-                            dy2 = dy * dy
-                            if dy2 > rr:
-                                continue
-                            row = zb[py]
-                            for px in range(x0, x1 + 1):
-                                dx = xn - centres[px]
-                                if dx * dx + dy2 <= rr and zn < row[px]:
-                                    row[px] = zn
-                    else:
-                        _splat(zb, xn, yn, zn, rn, centres)
-                        x0 = max(int(math.floor((xn - rn) * s)), 0)
-                        x1 = min(int(math.ceil((xn + rn) * s)), s - 1)
-                        y0 = max(int(math.floor((yn - rn) * s)), 0)
-                        y1 = min(int(math.ceil((yn + rn) * s)), s - 1)
-                    bx0, bx1, by0, by1 = min(bx0, x0), max(bx1, x1), min(by0, y0), max(by1, y1)
+                for b0 in range(start[c], start[c + 1], CHUNK):
+                    b1 = min(b0 + CHUNK, start[c + 1])
+                    _project_cell(a32, xs, ys, zs, radii, b0, b1, consts, xo, yo, zo, ro)
+                    for i in range(b1 - b0):
+                        rn = ro[i]
+                        if not rn >= zero:
+                            continue
+                        xn = xo[i]
+                        yn = yo[i]
+                        zn = zo[i]
+                        if rn * sm1 <= small:
+                            x0, x1 = disc_span(xn, rn, sm1, margin)
+                            y0, y1 = disc_span(yn, rn, sm1, margin)
+                            x0, x1, y0, y1 = max(x0, 0), min(x1, s - 1), max(y0, 0), min(y1, s - 1)
+                            rr = rn * rn
+                            for py in range(y0, y1 + 1):
+                                dy = yn - centres[py]
+                                dy2 = dy * dy
+                                if dy2 > rr:
+                                    continue
+                                row = zb[py]
+                                for px in range(x0, x1 + 1):
+                                    dx = xn - centres[px]
+                                    if dx * dx + dy2 <= rr and zn < row[px]:
+                                        row[px] = zn
+                        else:
+                            _splat(zb, xn, yn, zn, rn, centres)
+                            x0 = max(int(math.floor((xn - rn) * s)), 0)
+                            x1 = min(int(math.ceil((xn + rn) * s)), s - 1)
+                            y0 = max(int(math.floor((yn - rn) * s)), 0)
+                            y1 = min(int(math.ceil((yn + rn) * s)), s - 1)
+                        bx0, bx1, by0, by1 = min(bx0, x0), max(bx1, x1), min(by0, y0), max(by1, y1)
                 if by1 >= by0 and bx1 >= bx0:  # those tiles may have lost their maximum
                     for ty in range(by0 // TILE, by1 // TILE + 1):
                         for tx in range(bx0 // TILE, bx1 // TILE + 1):
@@ -340,7 +341,7 @@ def render_culled(index: CloudIndex, mvp: torch.Tensor, image_size: int, znear: 
     if index.num_cells:
         xs, ys, zs = index.xyz
         _render_culled_kernel(xs, ys, zs, index.radii, index.start, index.lo, index.hi, index.rmax, mats, consts,
-                              centres, zbuf, visited, int(np.diff(index.start).max()))
+                              centres, zbuf, visited)
     if stats is not None:
         stats["cells_in_frustum"] = visited[:, 0]
         stats["cells_drawn"] = visited[:, 1]
