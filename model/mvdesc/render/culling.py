@@ -51,7 +51,8 @@ class CloudIndex:
     renderer's dtype; cell ``c`` holds ``points[start[c]:start[c + 1]]``, its tight bounding
     box is ``lo[c]``..``hi[c]`` (C, 3) float64 and its largest radius ``rmax[c]`` (C,) float64
     (metres, the world disc radius the renderer draws). ``order`` (N,) maps back to the input.
-    ``xyz`` (3, N): the same points as coordinate columns, for the renderer's SIMD projection."""
+    ``xyz`` (3, N): the same points as coordinate columns (C-contiguous, for the renderer's SIMD
+    projection; ``points`` is a view of it)."""
 
     points: np.ndarray
     radii: np.ndarray
@@ -79,8 +80,7 @@ def build_index(points: torch.Tensor | np.ndarray, radii: torch.Tensor | np.ndar
     n = pts.shape[0]
     if n == 0:
         z = np.zeros((0, 3))
-        return CloudIndex(pts, rad, np.zeros(1, np.int64), z, z, np.zeros(0), np.zeros(0, np.int64),
-                          np.zeros((3, 0), dtype=dtype))
+        return CloudIndex(pts, rad, np.zeros(1, np.int64), z, z, np.zeros(0), np.zeros(0, np.int64), pts.T)
     lo = pts.min(axis=0).astype(np.float64)
     ext = pts.max(axis=0).astype(np.float64) - lo
     if cell_size is None:
@@ -99,8 +99,8 @@ def build_index(points: torch.Tensor | np.ndarray, radii: torch.Tensor | np.ndar
     cell_lo = np.minimum.reduceat(sp, first, axis=0).astype(np.float64)
     cell_hi = np.maximum.reduceat(sp, first, axis=0).astype(np.float64)
     rmax = np.maximum.reduceat(sr, first).astype(np.float64)
-    return CloudIndex(np.ascontiguousarray(sp), np.ascontiguousarray(sr), start, cell_lo, cell_hi, rmax, order,
-                      np.ascontiguousarray(sp.T))
+    xyz = np.ascontiguousarray(sp.T)  # one copy of the points: ``points`` is its (N, 3) view
+    return CloudIndex(xyz.T, np.ascontiguousarray(sr), start, cell_lo, cell_hi, rmax, order, xyz)
 
 
 if numba is not None:
