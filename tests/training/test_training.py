@@ -64,6 +64,21 @@ def test_init_can_move_a_model_to_the_local_frame():
     assert kept.model.frame == start.cfg.frame == "up"
 
 
+def test_init_can_change_the_number_of_in_plane_rotations():
+    """``model.net.num_rotations`` with --init: the same CNN on fewer rotated copies of each view
+    (half the network's work at 2), the weights kept; other model.net settings are refused."""
+    from mvdesc.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
+
+    start = load_checkpoint(DEFAULT_CHECKPOINT).model
+    model, cfg, _ = L.build_model(load_config(None, ["model.net.num_rotations=2"]), DEFAULT_CHECKPOINT)
+    assert cfg.model.net.num_rotations == model.cfg.net.num_rotations == 2 and model.cfg == cfg.model
+    assert cfg.model.total_views == start.cfg.total_views // 2
+    assert replace(cfg.model, net=start.cfg.net) == start.cfg  # nothing else moved
+    assert all(torch.equal(v, start.state_dict()[k]) for k, v in model.state_dict().items())
+    with pytest.raises(InputError):
+        L.build_model(load_config(None, ["model.net.num_rotations=2", "model.net.fusion=max"]), DEFAULT_CHECKPOINT)
+
+
 @pytest.fixture(scope="module")
 def data_root(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("train-data")

@@ -222,14 +222,21 @@ def build_model(cfg: TrainConfig, init: str | Path | None) -> tuple[MVDescModel,
         return MVDescModel(cfg.model), cfg, {}
     loaded = load_model(init)
     ck, default = loaded.model.cfg, ModelConfig()
-    if (cfg.model.render, cfg.model.net) not in ((default.render, default.net), (ck.render, ck.net)):
+
+    def weights_shape(net_cfg):  # the in-plane rotations share the CNN's weights: not part of their shape
+        return replace(net_cfg, num_rotations=default.net.num_rotations)
+
+    if (cfg.model.render, weights_shape(cfg.model.net)) not in ((default.render, default.net),
+                                                                (ck.render, weights_shape(ck.net))):
         raise InputError("bad_config", "with --init the model settings come from the checkpoint: drop the model.render.* "
                                        "and model.net.* settings (the input: model.voxel_size, default_radius, "
-                                       "dist_factor, frame and frame_radius, may be set)")
-    # the input: what the config sets, else the checkpoint's (fine-tuning to a new input sampling or frame)
+                                       "dist_factor, frame and frame_radius, and model.net.num_rotations, may be set)")
+    # the input: what the config sets, else the checkpoint's (fine-tuning to a new input sampling or
+    # frame, or to fewer in-plane rotations: the same weights on fewer rotated copies of each view)
     scale = {k: getattr(cfg.model if getattr(cfg.model, k) != getattr(default, k) else ck, k)
              for k in ("default_radius", "dist_factor", "voxel_size", "frame", "frame_radius")}
-    model_cfg = replace(ck, **scale)
+    rotations = (cfg.model.net if cfg.model.net.num_rotations != default.net.num_rotations else ck.net).num_rotations
+    model_cfg = replace(ck, **scale, net=replace(ck.net, num_rotations=rotations))
     torch.manual_seed(cfg.seed)
     model = loaded.model
     if model_cfg != ck:
