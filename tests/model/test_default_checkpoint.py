@@ -172,11 +172,11 @@ def test_bundled_checkpoint_beats_a_random_model_of_its_config_on_a_held_out_sim
     truth = read_gt_log(scene / "gt.log")[(0, 1)]
     c0, c1 = read_cloud(scene / "cloud_bin_0.ply"), read_cloud(scene / "cloud_bin_1.ply")
     k0, k1 = sample_keypoints(len(c0), 300, 0), sample_keypoints(len(c1), 300, 1)
-    ratios = {}
-    for name, model in (("bundled", lm), ("random", random_model)):
-        d0, d1 = describe(c0, k0, model, progress=False), describe(c1, k1, model, progress=False)
-        m = mutual_matches(d1, d0)  # source = fragment 1, target = fragment 0
-        ratios[name] = inlier_ratio(match_inliers(c1.points[k1], c0.points[k0], m, truth))
+    ratios, target = {}, {}
+    for label, model in (("bundled", lm), ("random", random_model)):
+        target[label], d1 = describe(c0, k0, model, progress=False), describe(c1, k1, model, progress=False)
+        m = mutual_matches(d1, target[label])  # source = fragment 1, target = fragment 0
+        ratios[label] = inlier_ratio(match_inliers(c1.points[k1], c0.points[k0], m, truth))
     assert ratios["bundled"] >= 2 * ratios["random"] and ratios["bundled"] >= ratios["random"] + 0.05, ratios
     if lm.model.cfg.frame == "local":
         from scipy.spatial.transform import Rotation
@@ -185,6 +185,6 @@ def test_bundled_checkpoint_beats_a_random_model_of_its_config_on_a_held_out_sim
 
         turn = Rotation.from_euler("zyx", [70, -40, 120], degrees=True).as_matrix()
         turned = PointCloud((c1.points.astype(np.float64) @ turn.T).astype(np.float32))
-        m = mutual_matches(describe(turned, k1, lm, progress=False), describe(c0, k0, lm, progress=False))
+        m = mutual_matches(describe(turned, k1, lm, progress=False), target["bundled"])
         ratios["turned"] = inlier_ratio(match_inliers(c1.points[k1], c0.points[k0], m, truth))  # same points, unturned
         assert ratios["turned"] >= 0.8 * ratios["bundled"], ratios
