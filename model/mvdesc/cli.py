@@ -436,13 +436,16 @@ def train_cmd(
     """Train (or fine-tune) a model; interrupting it (Ctrl-C, SIGTERM) saves a resumable state."""
     from .checkpoint import CheckpointError
     from .errors import InputError
+    from .training.config import given_keys
     from .training.loop import run_config, train
 
     if resume and init is not None:
         _fail("--resume continues the saved run: drop --init")
     try:
         cfg = run_config(out, config, overrides or [], resume=resume)
-        summary = train(data, out, cfg, init=init, resume=resume)
+        # with --init, what the user wrote applies even where it is the default (model.frame=up on a
+        # local-frame checkpoint); the rest of the model is the checkpoint's
+        summary = train(data, out, cfg, init=init, resume=resume, given=given_keys(config, overrides))
     except InputError as exc:
         _fail(f"{exc.code}: {exc.message}")
     except CheckpointError as exc:

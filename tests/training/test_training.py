@@ -79,6 +79,32 @@ def test_init_can_change_the_number_of_in_plane_rotations():
         L.build_model(load_config(None, ["model.net.num_rotations=2", "model.net.fusion=max"]), DEFAULT_CHECKPOINT)
 
 
+def test_init_applies_what_the_user_wrote_even_at_the_default_value(tmp_path):
+    """``model.frame=up`` on a local-frame checkpoint, ``model.net.num_rotations=4`` on a 2-rotation
+    one: values that equal the defaults, written by the user, so they apply (the CLI passes the keys
+    it was given); settings not written stay the checkpoint's."""
+    from mvdesc.checkpoint import BUNDLED
+    from mvdesc.training.config import given_keys
+
+    local = BUNDLED["local-frame"]
+    assert load_checkpoint(local).model.cfg.frame == "local"
+    written = ["model.frame=up"]
+    _, moved, _ = L.build_model(load_config(None, written), local, given_keys(None, written))
+    assert moved.model.frame == "up"
+    _, kept, _ = L.build_model(load_config(None, []), local, given_keys(None, []))
+    assert kept.model.frame == "local"
+    two, _, _ = L.build_model(load_config(None, ["model.net.num_rotations=2"]), local)
+    save_checkpoint(two, tmp_path / "two.safetensors")
+    written = ["model.net.num_rotations=4"]
+    back, cfg, _ = L.build_model(load_config(None, written), tmp_path / "two.safetensors", given_keys(None, written))
+    assert back.cfg.net.num_rotations == cfg.model.net.num_rotations == 4 and cfg.model.frame == "local"
+    conf = tmp_path / "c.toml"  # a config file's settings count as written too
+    conf.write_text('lr = 1e-4\n[model]\nframe = "up"\n[model.render]\nimage_size = 32\n')
+    assert given_keys(conf, ["epochs=2"]) == {"lr", "model.frame", "model.render.image_size", "epochs"}
+    _, moved, _ = L.build_model(load_config(conf, []), local, given_keys(conf, []))
+    assert moved.model.frame == "up"
+
+
 @pytest.fixture(scope="module")
 def data_root(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("train-data")

@@ -252,6 +252,17 @@ def merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def given_keys(path: str | Path | None = None, overrides: list[str] | None = None) -> frozenset[str]:
+    """The dotted keys a config file and ``key=value`` overrides set (``model.frame``, ``lr``, ...):
+    what a user asked for, whether or not its value is the default's."""
+    def leaves(d: dict[str, Any], prefix: str = "") -> set[str]:
+        return set().union(*(leaves(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}"}
+                             for k, v in d.items()))
+
+    keys = leaves(read_config_file(path)) if path is not None else set()
+    return frozenset(keys | {item.partition("=")[0].strip() for item in overrides or []})
+
+
 def load_config(path: str | Path | None = None, overrides: list[str] | None = None,
                 base: dict[str, Any] | None = None) -> TrainConfig:
     """Defaults (or ``base``, e.g. a resumed run's config) <- config file <- overrides."""

@@ -25,7 +25,7 @@ import warnings
 import weakref
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Collection
 
 import numpy as np
 import torch
@@ -215,8 +215,14 @@ def batch_loss(model: MVDescModel, batch: Batch, cfg: TrainConfig, device,
 
 # ---------------------------------------------------------------------------- model, optimizers
 
-def build_model(cfg: TrainConfig, init: str | Path | None) -> tuple[MVDescModel, TrainConfig, dict]:
-    """A fresh model (seeded) or the model of ``init`` (our checkpoint or published weights)."""
+def build_model(cfg: TrainConfig, init: str | Path | None,
+                given: Collection[str] | None = None) -> tuple[MVDescModel, TrainConfig, dict]:
+    """A fresh model (seeded) or the model of ``init`` (our checkpoint or published weights).
+
+    With ``init`` the model is the checkpoint's, except the input settings and the number of
+    in-plane rotations that ``cfg`` sets: those named in ``given`` (the dotted keys the user wrote,
+    :func:`~mvdesc.training.config.given_keys`), or, when ``given`` is None, those that differ
+    from the defaults."""
     if init is None:
         torch.manual_seed(cfg.seed)
         return MVDescModel(cfg.model), cfg, {}
@@ -233,9 +239,13 @@ def build_model(cfg: TrainConfig, init: str | Path | None) -> tuple[MVDescModel,
                                        "dist_factor, frame and frame_radius, and model.net.num_rotations, may be set)")
     # the input: what the config sets, else the checkpoint's (fine-tuning to a new input sampling or
     # frame, or to fewer in-plane rotations: the same weights on fewer rotated copies of each view)
-    scale = {k: getattr(cfg.model if getattr(cfg.model, k) != getattr(default, k) else ck, k)
+    def wanted(key: str, value, default_value) -> bool:  # does cfg set this one?
+        return value != default_value if given is None else key in given
+
+    scale = {k: getattr(cfg.model if wanted(f"model.{k}", getattr(cfg.model, k), getattr(default, k)) else ck, k)
              for k in ("default_radius", "dist_factor", "voxel_size", "frame", "frame_radius")}
-    rotations = (cfg.model.net if cfg.model.net.num_rotations != default.net.num_rotations else ck.net).num_rotations
+    rotations = (cfg.model.net if wanted("model.net.num_rotations", cfg.model.net.num_rotations,
+                                         default.net.num_rotations) else ck.net).num_rotations
     model_cfg = replace(ck, **scale, net=replace(ck.net, num_rotations=rotations))
     torch.manual_seed(cfg.seed)
     model = loaded.model
@@ -380,11 +390,13 @@ def save_run(run: Run, progress: Progress, tag: str | None) -> None:
 # ---------------------------------------------------------------------------- the loop
 
 def train(data_root: str | Path, out: str | Path, cfg: TrainConfig, *, init: str | Path | None = None,
-          resume: bool = False, should_stop: Callable[[int], bool] | None = None) -> dict:
+          resume: bool = False, should_stop: Callable[[int], bool] | None = None,
+          given: Collection[str] | None = None) -> dict:
     """Train on the scenes under ``data_root``; everything goes to ``out``. Returns a summary.
 
     ``resume``: continue from ``out/state.safetensors`` (``cfg`` must be that run's config,
-    possibly with a longer schedule: :func:`run_config`). ``should_stop(step)``: asked after
+    possibly with a longer schedule: :func:`run_config`). ``given``: the settings the user wrote,
+    for ``init`` (:func:`build_model`). ``should_stop(step)``: asked after
     every step (tests, callers); SIGINT/SIGTERM do the same. A stop saves a checkpoint and the state.
     """
     out = Path(out)
@@ -399,7 +411,7 @@ def train(data_root: str | Path, out: str | Path, cfg: TrainConfig, *, init: str
         init_info = saved[0].get("init", {})
         model = MVDescModel(cfg.model)
     else:
-        model, cfg, init_info = build_model(cfg, init)
+        model, cfg, init_info = build_model(cfg, init, given)
     model.to(ctx.device).train()
     out.mkdir(parents=True, exist_ok=True)
     cache_dir = out / "cache"
