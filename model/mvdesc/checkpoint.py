@@ -45,9 +45,12 @@ PUBLISHED_PARTS = ("renderer", "cnn", "pool", "embed")
 PUBLISHED_PREFIX = {"renderer": "renderer.", "cnn": "cnn.", "pool": "fusion.", "embed": "embed."}
 BUNDLED_DIR = Path(__file__).resolve().parent / "weights"
 DEFAULT_CHECKPOINT = BUNDLED_DIR / "default.safetensors"
-# the checkpoints the package ships, by name (``--checkpoint NAME``): the default, and one trained
-# in the local keypoint frame (ModelConfig.frame "local") for scans that are not upright
-BUNDLED = {"default": DEFAULT_CHECKPOINT, "local-frame": BUNDLED_DIR / "local-frame.safetensors"}
+# the checkpoints the package ships, by name (``--checkpoint NAME``): the default (local keypoint
+# frame, 2 in-plane rotations: fast, any orientation), local-frame (the same frame, 4 rotations: a
+# little more accurate at twice the network's work) and upright (the checkpoint's up frame, 4
+# rotations: the most accurate on upright scans, weaker on turned ones)
+BUNDLED = {"default": DEFAULT_CHECKPOINT, "local-frame": BUNDLED_DIR / "local-frame.safetensors",
+           "upright": BUNDLED_DIR / "upright.safetensors"}
 FILE_MODE = 0o644
 
 
@@ -73,7 +76,7 @@ def default_checkpoint() -> Path | None:
 def resolve_checkpoint(path: str | Path | None = None) -> Path:
     """The checkpoint to load: ``path``, else ``$MVDESC_CHECKPOINT``, else :func:`default_checkpoint`.
     A value that names no file or folder but a bundled checkpoint (:data:`BUNDLED`: ``default``,
-    ``local-frame``) is that checkpoint. Raises :class:`NoCheckpoint` when there is none."""
+    ``local-frame``, ``upright``) is that checkpoint. Raises :class:`NoCheckpoint` when there is none."""
     for given in (path, os.environ.get(CHECKPOINT_ENV)):
         name = "" if given is None else str(given)
         if name == "":

@@ -19,7 +19,8 @@ from . import CHECKPOINT_ENV
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Learned multi-view descriptors for 3D point clouds.")
 
 CHECKPOINT_HELP = (f"Checkpoint: an mvdesc .safetensors file, the published weights folder, or a bundled checkpoint's "
-                   f"name (default; local-frame: trained in the local keypoint frame, for scans that are not upright) "
+                   f"name (default: fast, any orientation; local-frame: 4 in-plane rotations, a little more accurate, "
+                   f"twice the network's work; upright: for upright scans only) "
                    f"(default ${CHECKPOINT_ENV}, else the bundled default checkpoint when the package has one).")
 EXIT_REGISTRATION_FAILED = 3
 

@@ -14,7 +14,7 @@ class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="MVDESC_", extra="ignore")
 
     checkpoint: str = Field("", description="mvdesc .safetensors file, the published weights folder or a bundled "
-                                            "checkpoint's name (default, local-frame); empty: the package's bundled "
+                                            "checkpoint's name (default, local-frame, upright); empty: the package's bundled "
                                             "default checkpoint, when it has one")
     device: Literal["cpu", "cuda"] = "cpu"
     precision: Literal["auto", "fp32", "bf16"] = "auto"

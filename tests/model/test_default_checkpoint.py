@@ -18,7 +18,7 @@ from conftest import WEIGHTS, synthetic_scene
 ROOT = Path(__file__).resolve().parents[2]
 
 
-BUNDLED = ("default", "local-frame")  # the package's checkpoints (mvdesc.checkpoint.BUNDLED)
+BUNDLED = ("default", "local-frame", "upright")  # the package's checkpoints (mvdesc.checkpoint.BUNDLED)
 
 
 def bundled(name: str = "default") -> Path:
@@ -45,15 +45,19 @@ def test_bundled_checkpoint_is_ours_and_says_how_it_was_made(name):
     assert chain[-1]["init"] == {}
     assert meta["steps"] > 0 and meta["train_time_s"] > 0 and meta["hardware"]["cpus"] >= 1
     assert ModelConfig.from_dict(meta["config"]["model"]) == lm.model.cfg
-    # the published architecture (8 learned views, 4 rotations, soft-view pooling, 32-d) at 32x32 views,
-    # drawing a 2.5 cm canonical sample of its input
+    # the published architecture (8 learned views, soft-view pooling, 32-d) at 32x32 views, drawing a
+    # 2.5 cm canonical sample of its input; the default on 2 in-plane rotations of each view instead of 4
     published_like = ModelConfig.from_dict(dict(lm.model.cfg.to_dict(), voxel_size=ModelConfig().voxel_size, frame="up",
                                                 render=dict(lm.model.cfg.to_dict()["render"],
-                                                            image_size=ModelConfig().render.image_size)))
+                                                            image_size=ModelConfig().render.image_size),
+                                                net=dict(lm.model.cfg.to_dict()["net"],
+                                                         num_rotations=ModelConfig().net.num_rotations)))
     assert published_like == ModelConfig() and lm.model.cfg.render.image_size == 32
     assert lm.model.cfg.voxel_size == 0.025
-    # the default draws in the checkpoint's up frame (upright scans); local-frame was trained in the local frame
-    assert lm.model.cfg.frame == ("local" if name == "local-frame" else "up")
+    # upright draws in the checkpoint's up frame (upright scans); the default and local-frame were
+    # trained in the local keypoint frame (any orientation)
+    assert lm.model.cfg.frame == ("up" if name == "upright" else "local")
+    assert lm.model.cfg.net.num_rotations == (2 if name == "default" else 4)
     assert "/work/" not in json.dumps(meta) and "/home/" not in json.dumps(meta)  # no machine paths
     assert bundled(name).stat().st_size < 20e6
 
@@ -150,8 +154,8 @@ def test_make_demo_runs_without_shared(tmp_path):
 def test_bundled_checkpoint_beats_a_random_model_of_its_config_on_a_held_out_simulated_pair(tmp_path, name):
     """Training taught it something: on a room of a seed no checkpoint saw (generated here, small),
     a bundled checkpoint's inlier ratio on the same keypoints is well above that of a randomly
-    initialised model of the same configuration (the same describe path, the same keypoints). The
-    local-frame one keeps it with fragment 1 turned (any rotation: its frame comes from the data)."""
+    initialised model of the same configuration (the same describe path, the same keypoints). Those
+    trained in the local frame keep it with fragment 1 turned (any rotation: its frame comes from the data)."""
     from mvdesc.checkpoint import LoadedModel, load_checkpoint
     from mvdesc.fusion import FusionParams
     from mvdesc.inference import describe

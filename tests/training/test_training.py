@@ -53,30 +53,33 @@ def test_init_from_the_published_weights_folder():
 def test_init_can_move_a_model_to_the_local_frame():
     """Fine-tuning into another keypoint frame: with --init, ``model.frame`` / ``frame_radius`` are
     the input's settings (like ``voxel_size``), so the config names the frame and the weights stay."""
-    from mvdesc.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
+    from mvdesc.checkpoint import BUNDLED, load_checkpoint
 
-    start = load_checkpoint(DEFAULT_CHECKPOINT).model
-    model, cfg, _ = L.build_model(load_config(None, ["model.frame=local", "model.frame_radius=0.25"]), DEFAULT_CHECKPOINT)
+    upright = BUNDLED["upright"]  # trained in the checkpoint's up frame, 4 in-plane rotations
+    start = load_checkpoint(upright).model
+    model, cfg, _ = L.build_model(load_config(None, ["model.frame=local", "model.frame_radius=0.25"]), upright)
     assert (cfg.model.frame, cfg.model.frame_radius) == ("local", 0.25) and model.cfg == cfg.model
     assert cfg.model.voxel_size == start.cfg.voxel_size  # the rest of the input is the checkpoint's
     assert all(torch.equal(v, start.state_dict()[k]) for k, v in model.state_dict().items())
-    _, kept, _ = L.build_model(TrainConfig(), DEFAULT_CHECKPOINT)
+    _, kept, _ = L.build_model(TrainConfig(), upright)
     assert kept.model.frame == start.cfg.frame == "up"
 
 
 def test_init_can_change_the_number_of_in_plane_rotations():
     """``model.net.num_rotations`` with --init: the same CNN on fewer rotated copies of each view
     (half the network's work at 2), the weights kept; other model.net settings are refused."""
-    from mvdesc.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
+    from mvdesc.checkpoint import BUNDLED, load_checkpoint
 
-    start = load_checkpoint(DEFAULT_CHECKPOINT).model
-    model, cfg, _ = L.build_model(load_config(None, ["model.net.num_rotations=2"]), DEFAULT_CHECKPOINT)
+    upright = BUNDLED["upright"]  # 4 in-plane rotations
+    start = load_checkpoint(upright).model
+    assert start.cfg.net.num_rotations == 4
+    model, cfg, _ = L.build_model(load_config(None, ["model.net.num_rotations=2"]), upright)
     assert cfg.model.net.num_rotations == model.cfg.net.num_rotations == 2 and model.cfg == cfg.model
     assert cfg.model.total_views == start.cfg.total_views // 2
     assert replace(cfg.model, net=start.cfg.net) == start.cfg  # nothing else moved
     assert all(torch.equal(v, start.state_dict()[k]) for k, v in model.state_dict().items())
     with pytest.raises(InputError):
-        L.build_model(load_config(None, ["model.net.num_rotations=2", "model.net.fusion=max"]), DEFAULT_CHECKPOINT)
+        L.build_model(load_config(None, ["model.net.num_rotations=2", "model.net.fusion=max"]), upright)
 
 
 def test_init_applies_what_the_user_wrote_even_at_the_default_value(tmp_path):
