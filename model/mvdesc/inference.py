@@ -23,7 +23,7 @@ from .network import MVDescModel
 from .ops.frames import tangent_axes
 from .ops.keypoints import check_keypoints
 from .ops.normals import DEFAULT_KNN, normals_near, point_tree, with_normals
-from .ops.radii import point_radii
+from .ops.radii import point_radii, scale_warning
 from .ops.sampling import voxel_centroids
 from .pointcloud import CloudLike, PointCloud
 from .render.rasterize import BACKENDS, resolve_backend
@@ -310,8 +310,10 @@ def describe(
 def warm_up(model: MVDescModel | LoadedModel, options: DescribeOptions | None = None) -> float:
     """Describe two keypoints of a small generated surface, so that what the first real call
     would pay once is paid now: the compiled rendering kernels load (or compile), the network's
-    engine is built (its export read from the disk cache, :mod:`mvdesc.engines`) and compiled.
-    The service runs it before it reports ready. Returns the seconds it took."""
+    engine is built (its export read from the disk cache, :mod:`mvdesc.engines`) and compiled;
+    and run the unit check every uploaded cloud gets (:func:`~mvdesc.ops.radii.scale_warning`,
+    a compiled kernel of its own: about 1 s on the first request otherwise). The service runs it
+    before it reports ready. Returns the seconds it took."""
     t0 = time.perf_counter()
     g = np.linspace(-0.5, 0.5, 41, dtype=np.float32)
     u, v = np.meshgrid(g, g)
@@ -319,4 +321,5 @@ def warm_up(model: MVDescModel | LoadedModel, options: DescribeOptions | None = 
     bump = np.stack([u.ravel() * 0.3, np.full(u.size, 0.2, np.float32), 1.2 + v.ravel() * 0.3], axis=1)
     cloud = np.concatenate([plane, bump])
     describe(cloud, [0, len(plane) // 2], model, options, progress=False)
+    scale_warning(cloud)
     return time.perf_counter() - t0
