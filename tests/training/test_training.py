@@ -106,6 +106,10 @@ def test_init_applies_what_the_user_wrote_even_at_the_default_value(tmp_path):
     assert given_keys(conf, ["epochs=2"]) == {"lr", "model.frame", "model.render.image_size", "epochs"}
     _, moved, _ = L.build_model(load_config(conf, []), local, given_keys(conf, []))
     assert moved.model.frame == "up"
+    # a written render setting the checkpoint does not have is refused, even at the default's value
+    written = ["model.render.image_size=64"]  # the default; the checkpoint draws 32x32 views
+    with pytest.raises(InputError, match="image_size"):
+        L.build_model(load_config(None, written), local, given_keys(None, written))
 
 
 @pytest.fixture(scope="module")

@@ -237,6 +237,16 @@ def build_model(cfg: TrainConfig, init: str | Path | None,
         raise InputError("bad_config", "with --init the model settings come from the checkpoint: drop the model.render.* "
                                        "and model.net.* settings (the input: model.voxel_size, default_radius, "
                                        "dist_factor, frame and frame_radius, and model.net.num_rotations, may be set)")
+    # a written model.render.* / model.net.* value the checkpoint does not have cannot apply: say so
+    # (without given, a value equal to the default cannot be told from an unset one)
+    mine, theirs = cfg.model.to_dict(), ck.to_dict()
+    for key in sorted(given or ()):
+        part, _, name = key.partition(".")[2].partition(".")
+        if part in ("render", "net") and key != "model.net.num_rotations" and name in mine[part] \
+                and mine[part][name] != theirs[part][name]:
+            raise InputError("bad_config", f"{key}={mine[part][name]!r}: the checkpoint has {theirs[part][name]!r}, "
+                                           "and with --init the model settings come from it (the input's and "
+                                           "model.net.num_rotations may be set)")
     # the input: what the config sets, else the checkpoint's (fine-tuning to a new input sampling or
     # frame, or to fewer in-plane rotations: the same weights on fewer rotated copies of each view)
     def wanted(key: str, value, default_value) -> bool:  # does cfg set this one?
