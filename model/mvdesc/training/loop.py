@@ -241,9 +241,10 @@ def build_model(cfg: TrainConfig, init: str | Path | None,
     # (without given, a value equal to the default cannot be told from an unset one)
     mine, theirs = cfg.model.to_dict(), ck.to_dict()
     for key in sorted(given or ()):
-        part, _, name = key.partition(".")[2].partition(".")
-        if part in ("render", "net") and key != "model.net.num_rotations" and name in mine[part] \
-                and mine[part][name] != theirs[part][name]:
+        if not key.startswith(("model.render.", "model.net.")) or key == "model.net.num_rotations":
+            continue
+        part, _, name = key.removeprefix("model.").partition(".")
+        if name in mine[part] and mine[part][name] != theirs[part][name]:
             raise InputError("bad_config", f"{key}={mine[part][name]!r}: the checkpoint has {theirs[part][name]!r}, "
                                            "and with --init the model settings come from it (the input's and "
                                            "model.net.num_rotations may be set)")
