@@ -6,6 +6,7 @@ Results go to stdout (JSON) or files; progress and messages go to stderr.
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from enum import Enum
@@ -453,10 +454,22 @@ def train_cmd(
         _fail(f"bad_checkpoint: {exc}")
     typer.echo(json.dumps({k: summary[k] for k in ("step", "total_steps", "interrupted", "elapsed_s", "train_loss_recent",
                                                    "validation", "checkpoint")}, indent=2))
+    code = 0
     if summary["interrupted"]:
         typer.echo(f"interrupted at step {summary['step']}: state saved; continue with "
                    f"mvdesc train {data} --out {out} --resume", err=True)
-        raise typer.Exit(130)
+        code = 130
+    if summary["processes"] > 1:
+        # Several processes: leave without the interpreter's finalization. torch keeps references
+        # to the gloo process group past destroy_process_group, so its worker threads outlive it,
+        # and one of them freeing a tensor while the interpreter shuts down aborts the process
+        # (SIGABRT, "terminate called without an active exception") after a finished run: 2-3 in
+        # 30 two-process runs. Everything is written by now (atomic writes, logs closed).
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    if code:
+        raise typer.Exit(code)
 
 
 class Bounds(str, Enum):
