@@ -54,7 +54,7 @@ class Podman:
 def timed(name: str, fn, *args, **kwargs):
     t0 = time.perf_counter()
     out = fn(*args, **kwargs)
-    TIMINGS[name] = round(time.perf_counter() - t0, 1)
+    TIMINGS[name] = round(time.perf_counter() - t0, 2)
     print(f"[image] {name}: {TIMINGS[name]} s", file=sys.stderr)
     return out
 
@@ -171,12 +171,22 @@ def served(podman, image, tmp_path_factory):
 
 
 def test_image_serves_like_the_library(served):
-    """The service test (SDK and raw HTTP against the library) on the container."""
+    """The service test (SDK and raw HTTP against the library) on the container; first the fresh
+    container's first describe request and the same request again, timed (issue 21: the first
+    should cost what the second does; recorded, not asserted) and required to agree."""
+    sys.path.insert(0, str(ROOT / "tests" / "service"))  # also when only this file is collected
     import test_service_live as live
     from mvdesc_client import Client
 
     url, ckpt = served
     points = synthetic_scene()[::4].astype(np.float32)
+    keypoints = np.linspace(0, len(points) - 1, 64).astype(int)
+    with Client(url) as c:
+        first = timed("first describe (64 keypoints)", c.describe, points, keypoints)
+        second = timed("second describe (the same request)", c.describe, points, keypoints)
+    np.testing.assert_array_equal(first.descriptors, second.descriptors)
+    TIMINGS["first / second describe"] = round(TIMINGS["first describe (64 keypoints)"]
+                                               / max(TIMINGS["second describe (the same request)"], 0.05), 2)
     t0 = time.perf_counter()
     with Client(url) as c:
         assert c.health() and c.ready()
