@@ -74,6 +74,13 @@ def pair_rows(scene, i: int, j: int, variant: Variant, cache: Path, sizes: list[
             if t is not None:
                 row.update(rotation_error_deg=rotation_error_deg(t, truth_v), translation_error_m=translation_error(t, truth_v))
                 row["correct"] = bool(row["rotation_error_deg"] <= WRONG_DEG and row["translation_error_m"] <= WRONG_M)
+            if reg.icp is not None and reg.ransac_fit is not None:  # the ICP stage, for icp_verdict_table
+                row["icp_cloud"], row["icp_reason"] = reg.icp["cloud"], reg.icp["reason"]
+                for stage, tr in (("ransac", reg.ransac_fit.transformation),
+                                  ("icp", reg.icp["keypoints"]["transformation"] if reg.icp["keypoints"] else None)):
+                    if tr is not None:
+                        row[f"{stage}_error"] = [rotation_error_deg(np.array(tr), truth_v),
+                                                 translation_error(np.array(tr), truth_v)]
             rows.append(row)
     return rows
 
@@ -123,6 +130,57 @@ def refinement_table(rows: list[dict]) -> list[dict]:
             out.append({"path": path, "max_refinement_deg": deg, "max_refinement_m": m,
                         "wrong as success": j["wrong_success"], "correct kept": j["correct_success"],
                         "of": base, "correct lost %": round(100 * (1 - j["correct_success"] / max(1, base)), 2)})
+    return out
+
+
+# Keep-or-reject rules for an ICP result weighed against each other (icp_verdict_table): the
+# library's (mvdesc.registration.icp_verdict: fitness at the RANSAC distance, a 0.005 slack), and
+# the fit at the last ICP scale's distance (the one it converged at) not lower, with the fitness
+# at the RANSAC distance allowed to drop by at most the given share.
+VERDICTS = [("library", None)] + [(f"fine, coarse drop <= {d:g}", d) for d in (0.005, 0.01, 0.02, 0.05, 1.0)]
+
+
+def keeps(cloud: dict, coarse_drop: float | None) -> bool:
+    """Whether a verdict of :data:`VERDICTS` keeps an ICP result with :func:`icp_refine`'s ``cloud``."""
+    if coarse_drop is None:
+        from mvdesc.registration import icp_verdict
+
+        return icp_verdict(np.eye(4), cloud) is None  # the transform checks passed already if it has a pose
+    before, after, fine = cloud["before"], cloud["after"], cloud["fine"]
+    if after["fitness"] <= 0 or before["fitness"] - after["fitness"] > coarse_drop + 1e-9:
+        return False
+    fb, fa = fine["before"], fine["after"]
+    return fa["fitness"] > fb["fitness"] + 1e-9 or (abs(fa["fitness"] - fb["fitness"]) <= 1e-9
+                                                    and fa["inlier_rmse"] <= fb["inlier_rmse"])
+
+
+def icp_verdict_table(rows: list[dict], better_deg: float = 0.25, better_m: float = 0.005) -> list[dict]:
+    """Per keep-or-reject rule, on the default path's pairs where both RANSAC's and ICP's poses are
+    known: how often it keeps a refinement that made the pose worse (by more than ``better_deg``
+    or ``better_m``), rejects one that made it better (as much, and no worse in the other
+    measure), and the returned pose's error among pairs whose RANSAC pose is right (15 degrees,
+    30 cm): median and 90th percentile."""
+    rs = [r for r in rows if r["path"] == "default" and "ransac_error" in r and "icp_error" in r]
+    out = []
+    for name, drop in VERDICTS:
+        kept_worse = rejected_better = kept = 0
+        errs = []
+        for r in rs:
+            (ra, rt), (ia, it) = r["ransac_error"], r["icp_error"]
+            keep = keeps(r["icp_cloud"], drop)
+            kept += keep
+            worse = ia > ra + better_deg or it > rt + better_m
+            better = (ia < ra - better_deg and it <= rt + better_m) or (it < rt - better_m and ia <= ra + better_deg)
+            kept_worse += keep and worse
+            rejected_better += (not keep) and better
+            if ra <= WRONG_DEG and rt <= WRONG_M:
+                errs.append((ia, it) if keep else (ra, rt))
+        e = np.array(errs) if errs else np.zeros((0, 2))
+        q = (lambda c, p: round(float(np.percentile(e[:, c], p)), 3) if len(e) else None)
+        out.append({"verdict": name, "pairs": len(rs), "kept": kept, "kept, pose worse": kept_worse,
+                    "rejected, pose better": rejected_better, "right poses": len(e), "deg p50": q(0, 50),
+                    "deg p90": q(0, 90), "cm p50": None if not len(e) else round(100 * q(1, 50), 2),
+                    "cm p90": None if not len(e) else round(100 * q(1, 90), 2)})
     return out
 
 
@@ -211,8 +269,11 @@ def main() -> None:
     print()
     refine = refinement_table(every)
     print_table(refine, list(refine[0]) if refine else [])
+    print()
+    verdicts = icp_verdict_table(every)
+    print_table(verdicts, list(verdicts[0]) if verdicts else [])
     write_json(args.out, {"seconds": time.perf_counter() - t0, "default_rule": vars(default), "table": table,
-                          "grid": grid, "refinement": refine, "rows": rows})
+                          "grid": grid, "refinement": refine, "icp_verdicts": verdicts, "rows": rows})
 
 
 if __name__ == "__main__":

@@ -331,9 +331,10 @@ def icp_refine(
     averaged per voxel, else estimated on the sample (30 neighbours).
 
     Returns the ICP transform and ``{"before": {fitness, inlier_rmse}, "after": {...}, voxel,
-    distance}``: Open3D's fitness (share of sampled source points with a target point within
-    ``distance``) and inlier RMSE (m) of ``init`` and of the result, on the same clouds at the
-    same distance, so the two can be compared.
+    distance, scales, "fine": {distance, before, after}}``: Open3D's fitness (share of sampled
+    source points with a target point within ``distance``) and inlier RMSE (m) of ``init`` and of
+    the result, on the same clouds at the same distance, so the two can be compared; ``fine``:
+    the same at the last (smallest) ICP scale's distance, where the refinement converged.
     """
     import open3d as o3d
 
@@ -356,11 +357,21 @@ def icp_refine(
         current = np.asarray(res.transformation, dtype=np.float64)
         if not np.isfinite(current).all():
             break
-    after = reg.evaluate_registration(src, tgt, opts.distance, current) if np.isfinite(current).all() else None
+    finite = bool(np.isfinite(current).all())
+    fine = opts.distance * min(opts.scales)
+
+    def fit(distance: float, transform: np.ndarray | None) -> dict:
+        if transform is None:
+            return {"fitness": 0.0, "inlier_rmse": 0.0}
+        r = reg.evaluate_registration(src, tgt, distance, transform)
+        return {"fitness": float(r.fitness), "inlier_rmse": float(r.inlier_rmse)}
+
+    after = current if finite else None
     info = {
         "before": {"fitness": float(before.fitness), "inlier_rmse": float(before.inlier_rmse)},
-        "after": {"fitness": float(after.fitness) if after else 0.0, "inlier_rmse": float(after.inlier_rmse) if after else 0.0},
+        "after": fit(opts.distance, after),
         "voxel": opts.voxel, "distance": opts.distance, "scales": list(opts.scales),
+        "fine": {"distance": fine, "before": fit(fine, init), "after": fit(fine, after)},
     }
     return current.copy(), info
 
