@@ -134,24 +134,34 @@ def refinement_table(rows: list[dict]) -> list[dict]:
 
 
 # Keep-or-reject rules for an ICP result weighed against each other (icp_verdict_table): the
-# library's (mvdesc.registration.icp_verdict: fitness at the RANSAC distance, a 0.005 slack), and
-# the fit at the last ICP scale's distance (the one it converged at) not lower, with the fitness
-# at the RANSAC distance allowed to drop by at most the given share.
-VERDICTS = [("library", None)] + [(f"fine, coarse drop <= {d:g}", d) for d in (0.005, 0.01, 0.02, 0.05, 1.0)]
+# library's (mvdesc.registration.icp_verdict), the rule before it (the fitness at the RANSAC
+# distance alone, a drop of at most 0.005 with a smaller RMSE), and the fit at the last ICP
+# scale's distance (the one it converged at) not lower, with the fitness at the RANSAC distance
+# allowed to drop by at most the given share (the library's is ICP_COARSE_SLACK of these).
+VERDICTS = [("library", "library"), ("5 cm only, drop <= 0.005 (before)", "before")] + [
+    (f"fine, coarse drop <= {d:g}", d) for d in (0.005, 0.01, 0.02, 0.05, 1.0)]
 
 
-def keeps(cloud: dict, coarse_drop: float | None) -> bool:
-    """Whether a verdict of :data:`VERDICTS` keeps an ICP result with :func:`icp_refine`'s ``cloud``."""
-    if coarse_drop is None:
+def keeps(cloud: dict, rule) -> bool:
+    """Whether a verdict of :data:`VERDICTS` keeps an ICP result with :func:`icp_refine`'s ``cloud``
+    (its transform passed the finite and rigid checks: it has a pose error)."""
+    before, after = cloud["before"], cloud["after"]
+    if rule == "library":
         from mvdesc.registration import icp_verdict
 
-        return icp_verdict(np.eye(4), cloud) is None  # the transform checks passed already if it has a pose
-    before, after, fine = cloud["before"], cloud["after"], cloud["fine"]
-    if after["fitness"] <= 0 or before["fitness"] - after["fitness"] > coarse_drop + 1e-9:
+        return icp_verdict(np.eye(4), cloud) is None
+    if after["fitness"] <= 0:
         return False
-    fb, fa = fine["before"], fine["after"]
-    return fa["fitness"] > fb["fitness"] + 1e-9 or (abs(fa["fitness"] - fb["fitness"]) <= 1e-9
-                                                    and fa["inlier_rmse"] <= fb["inlier_rmse"])
+    tol = 1e-9
+    drop = before["fitness"] - after["fitness"]
+    if rule == "before":
+        return not (drop > 0.005 + tol or (drop > tol and after["inlier_rmse"] >= before["inlier_rmse"])
+                    or (abs(drop) <= tol and after["inlier_rmse"] > before["inlier_rmse"] + tol))
+    if drop > rule + tol:
+        return False
+    fb, fa = cloud["fine"]["before"], cloud["fine"]["after"]
+    return fa["fitness"] > fb["fitness"] + tol or (abs(fa["fitness"] - fb["fitness"]) <= tol
+                                                   and fa["inlier_rmse"] <= fb["inlier_rmse"] + tol)
 
 
 def icp_verdict_table(rows: list[dict], better_deg: float = 0.25, better_m: float = 0.005) -> list[dict]:

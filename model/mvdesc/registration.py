@@ -376,21 +376,25 @@ def icp_refine(
     return current.copy(), info
 
 
-# Largest fitness drop (share of the source's canonical sample within the distance) an ICP result
-# may have and still be kept, when it also tightens the fit (icp_verdict).
-ICP_FITNESS_SLACK = 0.005
+# Largest drop of the fitness at the RANSAC distance (share of the source's canonical sample with
+# a target point within it) an ICP result may have and still be kept (icp_verdict). Set on the
+# validation rooms (benchmarks/success_rule.py, icp_verdict_table; docs/evaluation.md).
+ICP_COARSE_SLACK = 0.02
 
 
 def icp_verdict(transform: np.ndarray, cloud: dict) -> str | None:
     """Keep-or-reject rule for an ICP result: None (keep), ``icp_diverged`` or ``icp_worse``.
 
     ``cloud`` is :func:`icp_refine`'s info. Diverged: a non-finite or non-rigid transform, or no
-    point pair left within the distance. Worse, against RANSAC's transform on the same clouds at
-    the same distance: a fitness lower by more than :data:`ICP_FITNESS_SLACK`; a lower fitness
-    within it without a smaller inlier RMSE; or the same fitness with a larger inlier RMSE. The
-    slack is there because the last ICP scale pulls the surfaces together at a quarter of that
-    distance: a right pose can keep a few fewer points within 5 cm than a pose 1° off (the
-    redkitchen demo pair: fitness 0.8188 -> 0.8166, RMSE 19.8 -> 16.3 mm, 1.34° -> 0.02°).
+    point pair left within the distance. Worse, against RANSAC's transform on the same clouds:
+    at the last ICP scale's distance (``cloud["fine"]``, where the refinement converged) a lower
+    fitness, or the same fitness with a larger inlier RMSE; or at the RANSAC distance a fitness
+    lower by more than :data:`ICP_COARSE_SLACK`. The fine distance decides because a right
+    refinement pulls the surfaces together within it while a pose a degree or a few cm off can
+    hold a few more points within the coarse one (the redkitchen demo pair: fitness at 5 cm
+    0.8188 -> 0.8166 for 1.34° -> 0.02°; on the validation rooms the rule before, a 0.005 slack
+    at 5 cm alone, kept 38 right RANSAC poses at a median 1.2° / 4.5 cm whose refinements reached
+    0.04° / 0.16 cm, 37 of them closer in both measures).
     """
     rot = transform[:3, :3]
     rigid = np.allclose(rot.T @ rot, np.eye(3), atol=1e-6) and np.allclose(transform[3], [0, 0, 0, 1])
@@ -398,12 +402,12 @@ def icp_verdict(transform: np.ndarray, cloud: dict) -> str | None:
     if not np.isfinite(transform).all() or not rigid or after["fitness"] <= 0:
         return "icp_diverged"
     tol = 1e-9
-    drop = before["fitness"] - after["fitness"]
-    if drop > ICP_FITNESS_SLACK + tol:
+    if before["fitness"] - after["fitness"] > ICP_COARSE_SLACK + tol:
         return "icp_worse"
-    if drop > tol and after["inlier_rmse"] >= before["inlier_rmse"]:
+    fb, fa = cloud["fine"]["before"], cloud["fine"]["after"]
+    if fa["fitness"] < fb["fitness"] - tol:
         return "icp_worse"
-    if abs(after["fitness"] - before["fitness"]) <= tol and after["inlier_rmse"] > before["inlier_rmse"] + tol:
+    if abs(fa["fitness"] - fb["fitness"]) <= tol and fa["inlier_rmse"] > fb["inlier_rmse"] + tol:
         return "icp_worse"
     return None
 

@@ -173,7 +173,8 @@ def test_icp_that_makes_the_fit_worse_is_rejected(scene, monkeypatch):
         off[:3, 3] += [0.1, 0.0, 0.0]
         t, info = real_icp(source, target, normals, off, IcpOptions(distance=opts.distance, voxel=opts.voxel,
                                                                   max_iterations=1))
-        info["before"] = real_icp(source, target, normals, init, IcpOptions(opts.distance, opts.voxel, 0))[1]["before"]
+        start = real_icp(source, target, normals, init, IcpOptions(opts.distance, opts.voxel, 0))[1]
+        info["before"], info["fine"]["before"] = start["before"], start["fine"]["before"]  # RANSAC's own fits
         return t, info
 
     monkeypatch.setattr(R, "icp_refine", icp_from_a_wrong_start)
@@ -186,22 +187,29 @@ def test_icp_that_makes_the_fit_worse_is_rejected(scene, monkeypatch):
 
 
 def test_icp_verdict_rules():
-    from mvdesc.registration import icp_verdict
+    from mvdesc.registration import ICP_COARSE_SLACK, icp_verdict
 
-    good = {"before": {"fitness": 0.5, "inlier_rmse": 0.02}, "after": {"fitness": 0.6, "inlier_rmse": 0.03}}
+    def info(coarse, fine):  # (fitness, rmse) before and after, at the RANSAC distance and at the finest scale's
+        fit = lambda f, r: {"fitness": f, "inlier_rmse": r}  # noqa: E731
+        return {"before": fit(*coarse[0]), "after": fit(*coarse[1]),
+                "fine": {"distance": 0.0125, "before": fit(*fine[0]), "after": fit(*fine[1])}}
+
+    good = info(((0.5, 0.02), (0.6, 0.03)), ((0.2, 0.008), (0.4, 0.006)))
     assert icp_verdict(np.eye(4), good) is None
-    worse = {"before": {"fitness": 0.6, "inlier_rmse": 0.02}, "after": {"fitness": 0.5, "inlier_rmse": 0.01}}
+    worse = info(((0.6, 0.02), (0.5, 0.01)), ((0.3, 0.008), (0.35, 0.006)))  # fell by 0.1 at the RANSAC distance
     assert icp_verdict(np.eye(4), worse) == "icp_worse"
-    # the redkitchen demo pair: a few fewer points within the distance but a tighter fit (1.34 -> 0.02 deg)
-    tighter = {"before": {"fitness": 0.8188, "inlier_rmse": 0.0198}, "after": {"fitness": 0.8166, "inlier_rmse": 0.0163}}
+    # the redkitchen demo pair: a few fewer points within 5 cm, many more within 1.25 cm (1.34 -> 0.02 deg)
+    tighter = info(((0.8188, 0.0198), (0.8166, 0.0163)), ((0.30, 0.008), (0.55, 0.006)))
     assert icp_verdict(np.eye(4), tighter) is None
-    looser = {"before": {"fitness": 0.8188, "inlier_rmse": 0.0198}, "after": {"fitness": 0.8166, "inlier_rmse": 0.0199}}
+    looser = info(((0.8188, 0.0198), (0.8188, 0.0190)), ((0.55, 0.006), (0.50, 0.006)))  # fewer within 1.25 cm
     assert icp_verdict(np.eye(4), looser) == "icp_worse"
-    beyond = {"before": {"fitness": 0.8188, "inlier_rmse": 0.0198}, "after": {"fitness": 0.8130, "inlier_rmse": 0.0100}}
+    beyond = info(((0.8188, 0.0198), (0.8188 - ICP_COARSE_SLACK - 0.001, 0.0100)), ((0.30, 0.008), (0.60, 0.005)))
     assert icp_verdict(np.eye(4), beyond) == "icp_worse"
-    tie = {"before": {"fitness": 0.5, "inlier_rmse": 0.02}, "after": {"fitness": 0.5, "inlier_rmse": 0.03}}
+    within = info(((0.8188, 0.0198), (0.8188 - ICP_COARSE_SLACK + 0.001, 0.0100)), ((0.30, 0.008), (0.60, 0.005)))
+    assert icp_verdict(np.eye(4), within) is None
+    tie = info(((0.5, 0.02), (0.5, 0.02)), ((0.3, 0.006), (0.3, 0.007)))  # same share within 1.25 cm, looser
     assert icp_verdict(np.eye(4), tie) == "icp_worse"
-    lost = {"before": {"fitness": 0.5, "inlier_rmse": 0.02}, "after": {"fitness": 0.0, "inlier_rmse": 0.0}}
+    lost = info(((0.5, 0.02), (0.0, 0.0)), ((0.3, 0.006), (0.0, 0.0)))
     assert icp_verdict(np.eye(4), lost) == "icp_diverged"
     assert icp_verdict(np.full((4, 4), np.nan), good) == "icp_diverged"
     assert icp_verdict(2 * np.eye(4), good) == "icp_diverged"
