@@ -463,8 +463,8 @@ def train_cmd(
         # Several processes: leave without the interpreter's finalization. torch keeps references
         # to the gloo process group past destroy_process_group, so its worker threads outlive it,
         # and one of them freeing a tensor while the interpreter shuts down aborts the process
-        # (SIGABRT, "terminate called without an active exception") after a finished run: 2-3 in
-        # 30 two-process runs. Everything is written by now (atomic writes, logs closed).
+        # (SIGABRT, "terminate called without an active exception") after a finished run: 4 of
+        # about 87 two-process runs. Everything is written by now (atomic writes, logs closed).
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)

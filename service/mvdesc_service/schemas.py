@@ -43,7 +43,7 @@ class Stages(BaseModel):
     icp: dict[str, Any] | None = Field(
         None, description="ICP stage when requested: accepted, reason (icp_diverged / icp_worse / a failure that "
                           "skipped it), keypoints (its StageFit), cloud (fitness and inlier_rmse before/after on the "
-                          "downsampled clouds at the ICP distance)")
+                          "downsampled clouds at the ICP distance, and under 'fine' at the last ICP scale's)")
 
 
 class RegisterResponse(BaseModel):
