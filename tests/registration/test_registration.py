@@ -133,6 +133,15 @@ def test_icp_refines_on_full_clouds(scene):
     assert translation_error(refined, truth) < 0.002 < translation_error(rough, truth)
     assert info["after"]["fitness"] > 0.9
     assert info["after"]["inlier_rmse"] < info["before"]["inlier_rmse"]
+    # the fits at the last scale's distance (1.25 cm), where the verdict looks: the 1.4 cm start
+    # holds far fewer points within it than the refined pose
+    fine = info["fine"]
+    assert fine["distance"] == pytest.approx(0.05 * 0.25)
+    assert fine["after"]["fitness"] > fine["before"]["fitness"] + 0.2
+    assert fine["after"]["inlier_rmse"] <= fine["distance"] and fine["before"]["inlier_rmse"] <= fine["distance"]
+    from mvdesc.registration import icp_verdict
+
+    assert icp_verdict(refined, info) is None
 
 
 def keypoint_problem(scene, seed=5, n=200):
