@@ -35,4 +35,6 @@ def test_readme_python_snippet_runs_verbatim():
                           timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     first = proc.stdout.splitlines()[0].split()
-    assert first[0] in ("True", "False") and first[2] in ("ransac", "none"), proc.stdout
+    # success, reason, transform_source: ICP's pose ("icp") by default, RANSAC's when ICP was set aside
+    assert first[0] in ("True", "False") and first[2] in ("icp", "ransac", "none"), proc.stdout
+    assert (first[0] == "True") == (first[1] == "None"), proc.stdout
