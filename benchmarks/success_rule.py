@@ -39,6 +39,7 @@ from mvdesc.registration import (  # noqa: E402
     IcpOptions,
     RansacOptions,
     SuccessRule,
+    icp_verdict,
     register,
     rotation_error_deg,
     rule_failure,
@@ -145,23 +146,16 @@ VERDICTS = [("library", "library"), ("5 cm only, drop <= 0.005 (before)", "befor
 def keeps(cloud: dict, rule) -> bool:
     """Whether a verdict of :data:`VERDICTS` keeps an ICP result with :func:`icp_refine`'s ``cloud``
     (its transform passed the finite and rigid checks: it has a pose error)."""
-    before, after = cloud["before"], cloud["after"]
     if rule == "library":
-        from mvdesc.registration import icp_verdict
-
         return icp_verdict(np.eye(4), cloud) is None
-    if after["fitness"] <= 0:
-        return False
+    if rule != "before":  # the library's rule with another slack at the RANSAC distance
+        return icp_verdict(np.eye(4), cloud, coarse_slack=rule) is None
+    before, after = cloud["before"], cloud["after"]
     tol = 1e-9
     drop = before["fitness"] - after["fitness"]
-    if rule == "before":
-        return not (drop > 0.005 + tol or (drop > tol and after["inlier_rmse"] >= before["inlier_rmse"])
-                    or (abs(drop) <= tol and after["inlier_rmse"] > before["inlier_rmse"] + tol))
-    if drop > rule + tol:
-        return False
-    fb, fa = cloud["fine"]["before"], cloud["fine"]["after"]
-    return fa["fitness"] > fb["fitness"] + tol or (abs(fa["fitness"] - fb["fitness"]) <= tol
-                                                   and fa["inlier_rmse"] <= fb["inlier_rmse"] + tol)
+    return after["fitness"] > 0 and not (
+        drop > 0.005 + tol or (drop > tol and after["inlier_rmse"] >= before["inlier_rmse"])
+        or (abs(drop) <= tol and after["inlier_rmse"] > before["inlier_rmse"] + tol))
 
 
 def icp_verdict_table(rows: list[dict], better_deg: float = 0.25, better_m: float = 0.005) -> list[dict]:

@@ -349,7 +349,13 @@ def icp_refine(
     else:
         tgt.normalize_normals()
     init = np.asarray(init, dtype=np.float64)
-    before = reg.evaluate_registration(src, tgt, opts.distance, init)
+
+    def fit(distance: float, transform: np.ndarray | None) -> dict:
+        if transform is None:  # ICP diverged: no fit to speak of
+            return {"fitness": 0.0, "inlier_rmse": 0.0}
+        r = reg.evaluate_registration(src, tgt, distance, transform)
+        return {"fitness": float(r.fitness), "inlier_rmse": float(r.inlier_rmse)}
+
     current = init
     for scale in opts.scales:
         res = reg.registration_icp(src, tgt, opts.distance * scale, current, reg.TransformationEstimationPointToPlane(),
@@ -357,19 +363,10 @@ def icp_refine(
         current = np.asarray(res.transformation, dtype=np.float64)
         if not np.isfinite(current).all():
             break
-    finite = bool(np.isfinite(current).all())
+    after = current if np.isfinite(current).all() else None
     fine = opts.distance * min(opts.scales)
-
-    def fit(distance: float, transform: np.ndarray | None) -> dict:
-        if transform is None:
-            return {"fitness": 0.0, "inlier_rmse": 0.0}
-        r = reg.evaluate_registration(src, tgt, distance, transform)
-        return {"fitness": float(r.fitness), "inlier_rmse": float(r.inlier_rmse)}
-
-    after = current if finite else None
     info = {
-        "before": {"fitness": float(before.fitness), "inlier_rmse": float(before.inlier_rmse)},
-        "after": fit(opts.distance, after),
+        "before": fit(opts.distance, init), "after": fit(opts.distance, after),
         "voxel": opts.voxel, "distance": opts.distance, "scales": list(opts.scales),
         "fine": {"distance": fine, "before": fit(fine, init), "after": fit(fine, after)},
     }
@@ -382,14 +379,14 @@ def icp_refine(
 ICP_COARSE_SLACK = 0.02
 
 
-def icp_verdict(transform: np.ndarray, cloud: dict) -> str | None:
+def icp_verdict(transform: np.ndarray, cloud: dict, coarse_slack: float = ICP_COARSE_SLACK) -> str | None:
     """Keep-or-reject rule for an ICP result: None (keep), ``icp_diverged`` or ``icp_worse``.
 
     ``cloud`` is :func:`icp_refine`'s info. Diverged: a non-finite or non-rigid transform, or no
     point pair left within the distance. Worse, against RANSAC's transform on the same clouds:
     at the last ICP scale's distance (``cloud["fine"]``, where the refinement converged) a lower
     fitness, or the same fitness with a larger inlier RMSE; or at the RANSAC distance a fitness
-    lower by more than :data:`ICP_COARSE_SLACK`. The fine distance decides because a right
+    lower by more than ``coarse_slack`` (:data:`ICP_COARSE_SLACK`). The fine distance decides because a right
     refinement pulls the surfaces together within it while a pose a degree or a few cm off can
     hold a few more points within the coarse one (the redkitchen demo pair: fitness at 5 cm
     0.8188 -> 0.8166 for 1.34° -> 0.02°; on the validation rooms the rule before, a 0.005 slack
@@ -402,7 +399,7 @@ def icp_verdict(transform: np.ndarray, cloud: dict) -> str | None:
     if not np.isfinite(transform).all() or not rigid or after["fitness"] <= 0:
         return "icp_diverged"
     tol = 1e-9
-    if before["fitness"] - after["fitness"] > ICP_COARSE_SLACK + tol:
+    if before["fitness"] - after["fitness"] > coarse_slack + tol:
         return "icp_worse"
     fb, fa = cloud["fine"]["before"], cloud["fine"]["after"]
     if fa["fitness"] < fb["fitness"] - tol:
