@@ -262,6 +262,33 @@ print(json.dumps({"import cli": t1 - t0, "import torch + library": t2 - t1, "loa
 """
 
 
+STARTUP_LIGHT = r"""
+import json, sys, time
+t0 = time.perf_counter()
+import mvdesc.cli  # noqa: F401
+t1 = time.perf_counter()
+import numpy as np
+from mvdesc.engines import model_file_engine
+from mvdesc.inference import DescribeStats, describe
+from mvdesc.model_file import read_model_file
+t2 = time.perf_counter()
+mf = read_model_file(sys.argv[1] or None)
+t3 = time.perf_counter()
+model_file_engine(mf)  # the OpenVINO export read from MVDESC_CACHE_DIR, compiled; no torch
+t4 = time.perf_counter()
+from mvdesc.io import read_cloud
+pc = read_cloud(sys.argv[2])
+t5 = time.perf_counter()
+st = DescribeStats()
+describe(pc, [int(sys.argv[3])], mf, progress=False, stats=st)
+t6 = time.perf_counter()
+assert st.extra["torch_free"] and "torch" not in sys.modules, "the warm path imported torch"
+print(json.dumps({"import cli": t1 - t0, "import library (no torch)": t2 - t1, "read checkpoint": t3 - t2,
+                  "network engine": t4 - t3, "read cloud": t5 - t4, "describe 1 keypoint": t6 - t5,
+                  "renderer": st.extra["renderer"]}))
+"""
+
+
 def startup_rows(checkpoint: str, cloud: Path, keypoint: int, repeats: int) -> list[dict]:
     """The fixed cost of a fresh process by stage, with an empty export cache (the first run on a
     machine) and with the cache the first run left (every later run); and the whole one-keypoint
@@ -272,12 +299,14 @@ def startup_rows(checkpoint: str, cloud: Path, keypoint: int, repeats: int) -> l
     cache = Path(tempfile.mkdtemp(prefix="mvdesc-speed-cache-"))
     env = {**os.environ, "MVDESC_CACHE_DIR": str(cache)}
     rows = []
-    for label in ("cold export cache", "warm export cache"):
-        out = subprocess.run([sys.executable, "-c", STARTUP, checkpoint or "", str(cloud), str(keypoint)], env=env,
+    for label, script in (("cold export cache", STARTUP), ("warm export cache", STARTUP),
+                          ("warm caches, torch-free (a ModelFile)", STARTUP_LIGHT)):
+        out = subprocess.run([sys.executable, "-c", script, checkpoint or "", str(cloud), str(keypoint)], env=env,
                              check=True, capture_output=True, text=True)
         stages = json.loads(out.stdout.strip().splitlines()[-1])
-        rows.append({"part": "startup", "what": label, **{k: round(v, 2) for k, v in stages.items()},
-                     "total_s": round(sum(stages.values()), 2)})
+        times = {k: round(v, 2) for k, v in stages.items() if isinstance(v, float)}
+        rows.append({"part": "startup", "what": label, **times, "total_s": round(sum(times.values()), 2),
+                     **{k: v for k, v in stages.items() if not isinstance(v, float)}})
     exe = str(Path(sys.executable).with_name("mvdesc"))
     kp_file = cache / "kp1.txt"
     kp_file.write_text(f"{keypoint}\n")

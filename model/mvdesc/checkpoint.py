@@ -22,77 +22,28 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
-from safetensors import safe_open
-from safetensors.torch import load_file, save_file
+from safetensors.torch import save_file
 
-from . import CHECKPOINT_ENV, __version__
-from .config import ModelConfig
+from . import __version__
 from .devices import resolve_device
 from .io.atomic import atomic_write
+from .config import ModelConfig
+from .model_file import (  # noqa: F401  (re-exported: the checkpoint API predates model_file)
+    BUNDLED, BUNDLED_DIR, DEFAULT_CHECKPOINT, FORMAT, FORMAT_VERSION, CheckpointError, ModelFile, NoCheckpoint,
+    default_checkpoint, digest_tensors, read_header, read_model_file, resolve_checkpoint)
 from .network import MVDescModel
 
-FORMAT = "mvdesc-checkpoint"
-FORMAT_VERSION = 1
 PUBLISHED_PARTS = ("renderer", "cnn", "pool", "embed")
 # published part -> (our submodule prefix)
 PUBLISHED_PREFIX = {"renderer": "renderer.", "cnn": "cnn.", "pool": "fusion.", "embed": "embed."}
-BUNDLED_DIR = Path(__file__).resolve().parent / "weights"
-DEFAULT_CHECKPOINT = BUNDLED_DIR / "default.safetensors"
-# the checkpoints the package ships, by name (``--checkpoint NAME``): the default (local keypoint
-# frame, 2 in-plane rotations: fast, any orientation), local-frame (the same frame, 4 rotations: a
-# little more accurate at twice the network's work) and upright (the checkpoint's up frame, 4
-# rotations: the most accurate on upright scans, weaker on turned ones)
-BUNDLED = {"default": DEFAULT_CHECKPOINT, "local-frame": BUNDLED_DIR / "local-frame.safetensors",
-           "upright": BUNDLED_DIR / "upright.safetensors"}
 FILE_MODE = 0o644
-
-
-class CheckpointError(ValueError):
-    """A checkpoint that cannot be read, fails its checksum, or does not fit the model.
-    ``code``: a stable reason (``checkpoint_invalid``, ``no_checkpoint``)."""
-
-    code = "checkpoint_invalid"
-
-
-class NoCheckpoint(CheckpointError):
-    """No checkpoint was given and the package carries no default one."""
-
-    code = "no_checkpoint"
-
-
-def default_checkpoint() -> Path | None:
-    """The bundled default checkpoint (``mvdesc/weights/default.safetensors``), or None when
-    this installation carries none."""
-    return DEFAULT_CHECKPOINT if DEFAULT_CHECKPOINT.is_file() else None
-
-
-def resolve_checkpoint(path: str | Path | None = None) -> Path:
-    """The checkpoint to load: ``path``, else ``$MVDESC_CHECKPOINT``, else :func:`default_checkpoint`.
-    A value that names no file or folder but a bundled checkpoint (:data:`BUNDLED`: ``default``,
-    ``local-frame``, ``upright``) is that checkpoint. Raises :class:`NoCheckpoint` when there is none."""
-    for given in (path, os.environ.get(CHECKPOINT_ENV)):
-        name = "" if given is None else str(given)
-        if name == "":
-            continue
-        if Path(name).exists() or name not in BUNDLED:
-            return Path(given)
-        if not BUNDLED[name].is_file():
-            raise NoCheckpoint(f"this installation has no bundled {name!r} checkpoint")
-        return BUNDLED[name]
-    default = default_checkpoint()
-    if default is None:
-        raise NoCheckpoint(
-            f"no checkpoint given and this installation has no bundled default ({DEFAULT_CHECKPOINT} is absent): "
-            f"pass --checkpoint PATH (a .safetensors file or the published weights folder) or set {CHECKPOINT_ENV}"
-        )
-    return default
 
 
 @dataclass
@@ -110,15 +61,13 @@ class LoadedModel:
 
 
 def state_sha256(state: dict[str, torch.Tensor]) -> str:
-    """Digest of a state dict: names, dtypes, shapes and raw bytes, in name order."""
-    h = hashlib.sha256()
-    for name in sorted(state):
-        t = state[name].detach().cpu().contiguous()
-        h.update(name.encode())
-        h.update(str(t.dtype).encode())
-        h.update(json.dumps(list(t.shape)).encode())
-        h.update(t.view(torch.uint8).numpy().tobytes() if t.numel() else b"")
-    return h.hexdigest()
+    """Digest of a state dict: names, dtypes, shapes and raw bytes, in name order
+    (:func:`~mvdesc.model_file.digest_tensors`)."""
+    entries = []
+    for name, t in state.items():
+        t = t.detach().cpu().contiguous()
+        entries.append((name, str(t.dtype), tuple(t.shape), t.view(torch.uint8).numpy().tobytes() if t.numel() else b""))
+    return digest_tensors(entries)
 
 
 def save_checkpoint(model: MVDescModel, path: str | Path, meta: dict[str, Any] | None = None) -> str:
@@ -143,37 +92,26 @@ def save_checkpoint(model: MVDescModel, path: str | Path, meta: dict[str, Any] |
 
 
 def read_checkpoint_header(path: str | Path) -> dict[str, str]:
-    try:
-        with safe_open(str(path), framework="pt") as f:
-            return dict(f.metadata() or {})
-    except Exception as exc:
-        raise CheckpointError(f"{path}: not a readable safetensors checkpoint ({exc})") from exc
+    """A checkpoint's header metadata (strings), checked (:func:`~mvdesc.model_file.read_header`)."""
+    return read_header(path)[0]
 
 
-def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> LoadedModel:
-    """Rebuild a model from a checkpoint file alone, verifying format and checksum."""
-    header = read_checkpoint_header(path)
-    if header.get("format") != FORMAT:
-        raise CheckpointError(f"{path}: not an mvdesc checkpoint (format={header.get('format')!r})")
-    version = int(header.get("format_version", "0"))
-    if version > FORMAT_VERSION:
-        raise CheckpointError(f"{path}: format version {version} is newer than this mvdesc ({FORMAT_VERSION})")
-    try:
-        cfg = ModelConfig.from_dict(json.loads(header["config"]))
-        meta = json.loads(header.get("meta", "{}"))
-    except (KeyError, ValueError, TypeError) as exc:
-        raise CheckpointError(f"{path}: bad config in header ({exc})") from exc
-    state = load_file(str(path), device="cpu")
-    digest = state_sha256(state)
-    if header.get("sha256") != digest:
-        raise CheckpointError(f"{path}: checksum mismatch (header {header.get('sha256')}, tensors {digest})")
-    model = MVDescModel(cfg)
+def model_from_file(mf: ModelFile, map_location: str | torch.device = "cpu") -> "LoadedModel":
+    """The torch model of a :class:`~mvdesc.model_file.ModelFile`'s config and tensors, in eval mode."""
+    model = MVDescModel(mf.cfg)
+    state = {k: torch.from_numpy(np.array(v)) for k, v in mf.tensors.items()}  # writable copies
     try:
         model.load_state_dict(state, strict=True)
     except RuntimeError as exc:
-        raise CheckpointError(f"{path}: tensors do not fit the model config ({exc})") from exc
+        raise CheckpointError(f"{mf.path}: tensors do not fit the model config ({exc})") from exc
     model.to(map_location).eval()
-    return LoadedModel(model=model, sha256=digest, meta=meta, path=str(path))
+    return LoadedModel(model=model, sha256=mf.sha256, meta=mf.meta, path=mf.path)
+
+
+def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> LoadedModel:
+    """Rebuild a model from a checkpoint file alone, verifying format and checksum
+    (:func:`~mvdesc.model_file.read_model_file`)."""
+    return model_from_file(read_model_file(Path(path)), map_location)
 
 
 def _published_files(folder: Path) -> dict[str, Path]:

@@ -82,6 +82,21 @@ def _load(checkpoint: Optional[Path], device: str):
         _fail(f"{exc.code}: {exc.message}")
 
 
+def _load_file(checkpoint: Optional[Path]):
+    """The checkpoint read without torch (:func:`~mvdesc.model_file.read_model_file`: describe
+    then imports torch only if it must), or, for what that reader does not take (the published
+    weights' folder), the torch model (:func:`_load`); failures as :func:`_load`'s."""
+    from .model_file import CheckpointError, read_model_file, resolve_checkpoint
+
+    try:
+        path = resolve_checkpoint(checkpoint)
+        if path.is_dir():
+            return _load(checkpoint, "cpu")
+        return read_model_file(path)
+    except CheckpointError as exc:
+        _fail(f"{exc.code}: {exc}")
+
+
 def _options(**kwargs):
     """A checked :class:`~mvdesc.inference.DescribeOptions`; a bad value is one error line and exit 2."""
     from .errors import InputError
@@ -155,12 +170,14 @@ def describe(
     options = _options(radius=_radius(radius), dist_factor=dist_factor, voxel_size=voxel_size, knn=knn,
                        sensor_origin=_origin(sensor_origin), batch_size=batch_size, device=device.value,
                        precision=precision.value, engine=engine.value, exact=exact, frame=frame and frame.value)
-    lm = _load(checkpoint, device.value)
+    # on the CPU the checkpoint is read without torch: the default path then needs none
+    lm = _load_file(checkpoint) if device.value == "cpu" else _load(checkpoint, device.value)
     try:
         stats = DescribeStats()
         t0 = time.perf_counter()
         desc, prep = describe_cloud(pc, lm, options, keypoints=kp, num_keypoints=num_keypoints, seed=seed, stats=stats)
-        scale = scale_warning(prep.cloud.points)
+        # numpy where describe drew in numpy: the same check without numba's set-up
+        scale = scale_warning(prep.cloud.points, compiled=stats.extra.get("renderer") != "numpy")
         _warn(prep.warnings + ([f"{cloud}: {scale}"] if scale else []))
     except InputError as exc:
         _fail(f"{exc.code}: {exc.message}")
@@ -234,7 +251,7 @@ def register(
                        sensor_origin=_origin(sensor_origin), precision=precision.value, engine=engine.value, exact=exact,
                        frame=frame and frame.value)
     rule = SuccessRule() if free_space else SuccessRule(max_free_space=None)
-    lm = _load(checkpoint, device.value)
+    lm = _load_file(checkpoint) if device.value == "cpu" else _load(checkpoint, device.value)  # as describe
     t0 = time.perf_counter()
     try:
         opts = RansacOptions(distance=distance, max_iterations=max_iterations, confidence=confidence, seed=seed)

@@ -39,18 +39,22 @@ import hashlib
 import json
 import os
 import shutil
+import sys
 import tempfile
 import threading
 import warnings
 import weakref
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
-import torch
-import torch.nn.functional as F
-from torch import nn
+import numpy as np
 
 from .errors import InputError
+from .model_file import ModelFile, part_sha256
+
+if TYPE_CHECKING:  # torch is imported where a torch model is used, never for a ModelFile
+    import torch
+    from torch import nn
 
 ENGINES = ("auto", "torch", "openvino")
 PRECISIONS = ("auto", "fp32", "bf16")
@@ -90,16 +94,18 @@ def _openvino_native_bf16(core) -> bool:
         return cpu_features()["native_bf16"]
 
 
-def resolve_engine(engine: str, precision: str, device: torch.device) -> tuple[str, str]:
-    """``(engine, precision)`` after resolving ``auto`` for ``device``; validates both."""
+def resolve_engine(engine: str, precision: str, device) -> tuple[str, str]:
+    """``(engine, precision)`` after resolving ``auto`` for ``device`` (a ``torch.device`` or
+    ``"cpu"``/``"cuda"``); validates both."""
+    kind = getattr(device, "type", str(device).split(":")[0])
     if engine not in ENGINES:
         raise InputError("bad_parameter", f"engine must be one of {ENGINES}, got {engine!r}")
     if precision not in PRECISIONS:
         raise InputError("bad_parameter", f"precision must be one of {PRECISIONS[1:]}, got {precision!r}")
     if engine == "auto":
-        engine = "openvino" if device.type == "cpu" and openvino_available() else "torch"
+        engine = "openvino" if kind == "cpu" and openvino_available() else "torch"
     if engine == "openvino":
-        if device.type != "cpu":
+        if kind != "cpu":
             raise InputError("bad_parameter", "engine 'openvino' runs on the CPU only; use engine 'torch' on CUDA")
         if not openvino_available():
             raise InputError("engine_unavailable", "engine 'openvino' was requested but the openvino package is not installed")
@@ -108,12 +114,15 @@ def resolve_engine(engine: str, precision: str, device: torch.device) -> tuple[s
     return engine, precision
 
 
-def _fingerprint(net: nn.Module) -> tuple:
-    """Changes whenever a parameter or buffer is replaced or modified in place."""
+def _fingerprint(net) -> tuple:
+    """Changes whenever a parameter or buffer is replaced or modified in place (a torch model);
+    a :class:`~mvdesc.model_file.ModelFile`'s tensors are read-only: its digest."""
+    if isinstance(net, ModelFile):
+        return (net.sha256,)
     return tuple((t.data_ptr(), t._version, t.device.type) for t in net.state_dict(keep_vars=True).values())
 
 
-def _cached(net: nn.Module, key: tuple, build: Callable[[], object]):
+def _cached(net, key: tuple, build: Callable[[], object]):
     fp = _fingerprint(net)
     with _lock:
         entries = _cache.setdefault(net, {})
@@ -125,14 +134,14 @@ def _cached(net: nn.Module, key: tuple, build: Callable[[], object]):
         return value
 
 
-_MODE_DEPENDENT = (nn.modules.batchnorm._BatchNorm, nn.modules.dropout._DropoutNd, nn.Dropout)
-
-
 def _mode_matters(net: nn.Module) -> bool:
     """Whether ``net.training`` can change the network's output (batch norm, dropout,
     instance norm with running statistics). The MVDesc network has none of these."""
+    from torch import nn
+
+    mode_dependent = (nn.modules.batchnorm._BatchNorm, nn.modules.dropout._DropoutNd, nn.Dropout)
     for mod in net.modules():
-        if isinstance(mod, _MODE_DEPENDENT):
+        if isinstance(mod, mode_dependent):
             return True
         if isinstance(mod, nn.modules.instancenorm._InstanceNorm) and mod.track_running_stats:
             return True
@@ -155,19 +164,26 @@ def inference_model(net: nn.Module, device: torch.device) -> nn.Module:
     return _cached(net, ("model", str(device)), build)
 
 
-class _Embedder(nn.Module):
+def _embedder(net: nn.Module) -> nn.Module:
     """The network part of a model as a module of its own (for export):
     (B, V, S, S) float32 -> (B, D) float32 unit descriptors."""
+    import torch.nn.functional as F
+    from torch import nn
 
-    def __init__(self, net: nn.Module):
-        super().__init__()
-        self.net = net
+    class Embedder(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.net = net
 
-    def forward(self, images: torch.Tensor) -> torch.Tensor:
-        return F.normalize(self.net.embed_views(images).float(), dim=1)
+        def forward(self, images):
+            return F.normalize(self.net.embed_views(images).float(), dim=1)
+
+    return Embedder()
 
 
 class TorchEngine:
+    """The model itself: (B, V, S, S) images -> (B, D) unit descriptors, fp32 or bf16 autocast."""
+
     name = "torch"
 
     def __init__(self, net: nn.Module, precision: str, device: torch.device):
@@ -176,11 +192,20 @@ class TorchEngine:
         self.device = device
 
     def __call__(self, images: torch.Tensor) -> torch.Tensor:
+        import torch
+        import torch.nn.functional as F
+
         cast = (torch.autocast(self.device.type, dtype=torch.bfloat16) if self.precision == "bf16"
                 else contextlib.nullcontext())
         with torch.inference_mode(), cast:
             desc = self.net.embed_views(images.to(self.device))
         return F.normalize(desc.float(), dim=1)
+
+    def embed(self, images: np.ndarray) -> np.ndarray:
+        """:meth:`__call__` on a numpy (B, V, S, S) float32 array -> (B, D) float32."""
+        import torch
+
+        return self(torch.from_numpy(np.ascontiguousarray(images))).cpu().numpy()
 
 
 CACHE_ENV = "MVDESC_CACHE_DIR"
@@ -196,37 +221,117 @@ def cache_dir() -> Path:
     return Path(base) / "mvdesc"
 
 
-def _network_sha256(net: nn.Module) -> str:
-    """Digest of the tensors the exported network depends on (everything but the renderer)."""
-    h = hashlib.sha256()
-    for name, t in sorted(net.state_dict().items()):
-        if name.startswith("renderer."):
-            continue
-        t = t.detach().cpu().contiguous()
-        h.update(f"{name}:{t.dtype}:{tuple(t.shape)}".encode())
-        h.update(t.view(-1).view(torch.uint8).numpy().tobytes() if t.numel() else b"")
-    return h.hexdigest()
+def _numpy_state(net: nn.Module) -> dict[str, np.ndarray]:
+    return {k: v.detach().cpu().contiguous().numpy() for k, v in net.state_dict().items()}
 
 
-def export_key(net: nn.Module, image_size: int, views: int) -> dict:
-    """Everything an exported network depends on; its digest names the cache entry."""
+def _torch_version() -> str:
+    """torch's version, without importing torch (the torch-free path checks the caches' keys)."""
+    if "torch" in sys.modules:
+        return sys.modules["torch"].__version__
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("torch")
+    except PackageNotFoundError:
+        return "none"
+
+
+def export_key_of(network_sha256: str, cfg, image_size: int, views: int) -> dict:
+    """Everything an exported network depends on (its tensors' digest, ``cfg`` a
+    :class:`~mvdesc.config.ModelConfig`, the input shape, the versions); its digest names the
+    cache entry."""
     import openvino as ov
 
     from . import __version__
 
-    return {"format": CACHE_FORMAT, "network_sha256": _network_sha256(net), "input": [views, image_size, image_size],
-            "rotations": net.cfg.net.num_rotations, "fusion": net.cfg.net.fusion, "mvdesc": __version__,
-            "torch": torch.__version__, "openvino": ov.__version__}
+    return {"format": CACHE_FORMAT, "network_sha256": network_sha256, "input": [views, image_size, image_size],
+            "rotations": cfg.net.num_rotations, "fusion": cfg.net.fusion, "mvdesc": __version__,
+            "torch": _torch_version(), "openvino": ov.__version__}
+
+
+def _network_sha256(net: nn.Module) -> str:
+    """Digest of the tensors the exported network depends on (everything but the renderer)."""
+    return part_sha256(_numpy_state(net), renderer=False)
+
+
+def export_key(net: nn.Module, image_size: int, views: int) -> dict:
+    """:func:`export_key_of` a torch model (the digest of its tensors but the renderer's)."""
+    return export_key_of(_network_sha256(net), net.cfg, image_size, views)
+
+
+def _entry(folder: Path | None, kind: str, key: dict) -> Path:
+    digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:32]
+    return (folder or cache_dir()) / kind / digest
+
+
+def cached_export(key: dict, folder: Path | None = None):
+    """The OpenVINO model of the disk-cache entry with ``key`` (:func:`export_key_of`), or None
+    when there is none (missing, corrupt or written for another key)."""
+    import openvino as ov
+
+    entry = _entry(folder, "openvino", key)
+    try:
+        if json.loads((entry / "key.json").read_text()) == key:
+            return ov.Core().read_model(str(entry / "network.xml"))
+    except Exception:  # noqa: BLE001 - missing, corrupt or foreign
+        pass
+    return None
+
+
+TRIG_FORMAT = 1
+
+
+def _trig_key(renderer_sha256: str) -> dict:
+    return {"format": TRIG_FORMAT, "renderer_sha256": renderer_sha256, "torch": _torch_version()}
+
+
+def write_viewpoint_trig(net: nn.Module, folder: Path | None = None) -> None:
+    """Keep ``net``'s :meth:`~mvdesc.render.renderer.MultiViewRenderer.viewpoint_trig` in the
+    disk cache, keyed by the renderer's tensors and torch's version, for processes that build
+    their cameras without torch (:func:`read_viewpoint_trig`). Written atomically; an
+    unwritable cache is skipped (those processes then load torch)."""
+    key = _trig_key(part_sha256(_numpy_state(net), renderer=True))
+    path = _entry(folder, "cameras", key).with_suffix(".npz")
+    if read_viewpoint_trig_entry(path, key) is not None:
+        return
+    trig = net.renderer.viewpoint_trig()
+    tmp = path.with_name(f"{path.stem}.{os.getpid()}.{threading.get_ident()}.tmp.npz")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(tmp, key=np.array(json.dumps(key, sort_keys=True)), **trig)
+        os.replace(tmp, path)
+    except OSError:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+
+
+def read_viewpoint_trig_entry(path: Path, key: dict) -> dict[str, np.ndarray] | None:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if json.loads(str(z["key"])) != key:
+                return None
+            return {k: z[k] for k in z.files if k != "key"}
+    except Exception:  # noqa: BLE001 - missing, corrupt or foreign
+        return None
+
+
+def read_viewpoint_trig(mf: ModelFile, folder: Path | None = None) -> dict[str, np.ndarray] | None:
+    """The viewpoint trigonometry :func:`write_viewpoint_trig` kept for ``mf``'s renderer, or
+    None when this torch version has not written it yet."""
+    key = _trig_key(part_sha256(mf.tensors, renderer=True))
+    return read_viewpoint_trig_entry(_entry(folder, "cameras", key).with_suffix(".npz"), key)
 
 
 def _convert(net: nn.Module, image_size: int, views: int):
     import openvino as ov
+    import torch
 
     example = torch.zeros(2, views, image_size, image_size)
     with torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore")  # tracer chatter about shape checks
         # export a copy: tracing must not touch the shared model (its mode, its tensors)
-        model = ov.convert_model(_Embedder(copy.deepcopy(net)).eval(), example_input=example)
+        model = ov.convert_model(_embedder(copy.deepcopy(net)).eval(), example_input=example)
     model.reshape([-1, views, image_size, image_size])
     return model
 
@@ -242,14 +347,11 @@ def _openvino_model(net: nn.Module, image_size: int, views: int, folder: Path | 
     import openvino as ov
 
     key = export_key(net, image_size, views)
-    digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:32]
-    entry = (folder or cache_dir()) / "openvino" / digest
+    entry = _entry(folder, "openvino", key)
     core = ov.Core()
-    try:
-        if json.loads((entry / "key.json").read_text()) == key:
-            return core.read_model(str(entry / "network.xml"))
-    except Exception:  # noqa: BLE001 - missing, corrupt or foreign: rebuild below
-        pass
+    cached = cached_export(key, folder)
+    if cached is not None:
+        return cached
     model = _convert(net, image_size, views)
     tmp = entry.with_name(f"{entry.name}.{os.getpid()}.{threading.get_ident()}.tmp")
     try:
@@ -291,15 +393,23 @@ class OpenVINOEngine:
         self.compiled = core.compile_model(model, "CPU", {"INFERENCE_PRECISION_HINT": hint, "PERFORMANCE_HINT": "LATENCY"})
 
     def __call__(self, images: torch.Tensor) -> torch.Tensor:
-        x = images.detach().to(torch.float32).cpu().contiguous().numpy()
+        import torch
+
+        return torch.from_numpy(self.embed(images.detach().to(torch.float32).cpu().numpy()))
+
+    def embed(self, images: np.ndarray) -> np.ndarray:
+        """(B, V, S, S) float32 depth images -> (B, D) float32 unit descriptors (a new array)."""
         request = self.compiled.create_infer_request()
-        out = request.infer({0: x})[0]
-        return torch.from_numpy(out.copy())
+        return request.infer({0: np.ascontiguousarray(images, dtype=np.float32)})[0].copy()
 
 
 def network_engine(net: nn.Module, engine: str = "auto", precision: str = "auto",
                    device: torch.device | str = "cpu") -> TorchEngine | OpenVINOEngine:
-    """The engine that runs ``net``'s network on ``device`` (see the module docstring)."""
+    """The engine that runs ``net``'s network on ``device`` (see the module docstring). Building
+    the OpenVINO engine also keeps the viewpoints' trigonometry on disk
+    (:func:`write_viewpoint_trig`), so that later processes can run without torch."""
+    import torch
+
     dev = torch.device(device)
     name, prec = resolve_engine(engine, precision, dev)
     model = inference_model(net, dev)
@@ -309,6 +419,24 @@ def network_engine(net: nn.Module, engine: str = "auto", precision: str = "auto"
 
     def build():
         converted = _cached(net, ("openvino-model",), lambda: _openvino_model(model, cfg.image_size, cfg.num_views))
+        write_viewpoint_trig(model)
         return OpenVINOEngine(converted, prec)
 
     return _cached(net, ("openvino", prec), build)
+
+
+def model_file_engine(mf: ModelFile, engine: str = "auto", precision: str = "auto") -> OpenVINOEngine | None:
+    """The OpenVINO engine of a checkpoint read without torch, from the disk cache (CPU), or None
+    when torch is needed: the engine resolves to torch, OpenVINO is not installed, or this
+    network has not been exported yet (the first run of a checkpoint exports it)."""
+    name, prec = resolve_engine(engine, precision, "cpu")
+    if name != "openvino":
+        return None
+    cfg = mf.cfg.render
+
+    def build():
+        model = cached_export(export_key_of(part_sha256(mf.tensors, renderer=False), mf.cfg, cfg.image_size,
+                                            cfg.num_views))
+        return None if model is None else OpenVINOEngine(model, prec)
+
+    return _cached(mf, ("openvino", prec), build)

@@ -1,6 +1,14 @@
 """The one inference path: ``describe(cloud, keypoints, model) -> (K, D) float32``.
 
 Used by the CLI, the evaluation, the service and the tests.
+
+Its default path on the CPU needs no torch: the cameras are built in numpy
+(:mod:`mvdesc.render.numpy_cameras`, torch's bits), the compiled culled renderer draws them
+(:func:`~mvdesc.render.culling.render_culled_np`) and the network runs on OpenVINO. Given a
+:class:`~mvdesc.model_file.ModelFile` (a checkpoint read without torch: what ``mvdesc describe``
+loads) that path imports torch only when it must: another engine, device or backend, the
+reference path, or a network not exported yet (the export, and the viewpoints' trigonometry
+that torch computes, are kept in the disk cache by the first run, :mod:`mvdesc.engines`).
 """
 
 from __future__ import annotations
@@ -9,29 +17,39 @@ import math
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 
-from .checkpoint import LoadedModel
 from .config import FRAMES, ModelConfig
-from .devices import resolve_device
-from .engines import ENGINES, PRECISIONS, TorchEngine, inference_model, network_engine
+from .engines import ENGINES, PRECISIONS, model_file_engine, read_viewpoint_trig
 from .errors import InputError
 from .io import as_cloud
-from .network import MVDescModel
+from .model_file import ModelFile
 from .ops.frames import tangent_axes
 from .ops.keypoints import check_keypoints
-from .ops.normals import DEFAULT_KNN, normals_near, point_tree, with_normals
+from .ops.neighbours import NeighbourSearch
+from .ops.normals import DEFAULT_KNN, normals_near, with_normals
 from .ops.radii import point_radii, scale_warning
 from .ops.sampling import voxel_centroids
 from .pointcloud import CloudLike, PointCloud
-from .render.rasterize import BACKENDS, resolve_backend
+from .render.culling import build_index, kernels_loaded, render_culled_np
+from .render.zbuffer import BACKENDS, resolve_backend
+from .render.numpy_cameras import camera_matrices, eye_positions
+from .render.numpy_raster import render_points_np
+
+if TYPE_CHECKING:
+    from .checkpoint import LoadedModel
+    from .network import MVDescModel
 
 __all__ = ["DescribeOptions", "DescribeStats", "DeadlineExceeded", "ViewInput", "describe", "view_input", "warm_up",
-           "resolve_device", "ENGINES", "PRECISIONS"]
+           "ENGINES", "PRECISIONS"]
 
 DEFAULT_BATCH = 32
+# keypoints up to which a process that has not loaded the compiled kernels draws in numpy instead
+# (measured on cloud_bin_0 at 2.5 cm: about 30-50 ms per keypoint in numpy, against 0.5-0.9 s
+# of numba set-up on its first compiled call; README, speed section)
+NUMPY_KEYPOINTS = 8
 
 
 class DeadlineExceeded(TimeoutError):
@@ -61,7 +79,7 @@ class DescribeOptions:
     Execution: ``batch_size`` keypoints per network call; ``device`` ``cpu``/``cuda``;
       ``engine`` ``auto``/``torch``/``openvino`` and ``precision`` ``auto``/``fp32``/``bf16``
       (:mod:`mvdesc.engines`); ``backend`` the rasteriser (``auto``, see
-      :func:`~mvdesc.render.rasterize.resolve_backend`).
+      :func:`~mvdesc.render.zbuffer.resolve_backend`).
     ``exact``: the reference path -- no sampling, normals of the whole cloud, whole-cloud
       rendering, torch fp32, one batch after the other; engine, precision and voxel_size must
       then be left unset.
@@ -129,8 +147,11 @@ class DescribeStats:
 
     ``prepare_s``: reading, validation, sampling, normals, radii; ``index_s``: building the culling
     index; ``render_s`` and ``network_s``: the two stages' own time (they overlap in the
-    default path, so their sum can exceed the wall time); ``extra``: engine, precision and
-    the sampled cloud's size."""
+    default path, so their sum can exceed the wall time); ``extra``: engine, precision, the
+    sampled cloud's size, ``torch_free`` (the checkpoint was a ModelFile and torch was not
+    needed) and ``renderer`` (``culled``: the compiled culled renderer; ``numpy``: a few
+    keypoints drawn in numpy in a process without the compiled kernels; ``torch``: the torch
+    renderer module of the reference path, the torch rasteriser or CUDA)."""
 
     prepare_s: float = 0.0
     render_s: float = 0.0
@@ -166,7 +187,7 @@ def frame_radius(cfg: ModelConfig, frame: str | None = None, radius: float | Non
 
 def view_input(cloud: PointCloud, keypoints: np.ndarray, *, voxel_size: float, radius: float | str,
                knn: int = DEFAULT_KNN, sensor_origin=(0.0, 0.0, 0.0), whole_cloud_normals: bool = False,
-               frame_radius: float | None = None) -> ViewInput:
+               frame_radius: float | None = None, compiled: bool = True) -> ViewInput:
     """The renderer's input for ``keypoints`` (K,) (checked indices) of ``cloud``; the one
     function :func:`describe` and training use.
 
@@ -177,12 +198,13 @@ def view_input(cloud: PointCloud, keypoints: np.ndarray, *, voxel_size: float, r
     :func:`~mvdesc.ops.normals.estimate_normals` gives that point). ``whole_cloud_normals`` estimates
     every point's normal first (the reference path; needs ``voxel_size`` 0). ``frame_radius``
     (metres): also each keypoint's own frame reference ``ups`` (K, 3) float32,
-    :func:`~mvdesc.ops.frames.tangent_axes` of the drawn points (None: the checkpoint's up)."""
+    :func:`~mvdesc.ops.frames.tangent_axes` of the drawn points (None: the checkpoint's up).
+    ``compiled`` False samples with the numpy path (the same bits, no numba set-up)."""
     kp = np.asarray(keypoints, dtype=np.int64)
     centres = np.ascontiguousarray(cloud.points[kp], dtype=np.float32)
-    drawn = voxel_centroids(cloud.points, voxel_size) if voxel_size > 0 else cloud.points
-    # one KD-tree of the drawn points when both the normals and the frames search them
-    tree = point_tree(drawn) if frame_radius is not None else None
+    drawn = voxel_centroids(cloud.points, voxel_size, compiled=compiled) if voxel_size > 0 else cloud.points
+    # one search of the drawn points for both the normals and the frames
+    tree = NeighbourSearch(drawn)
     if whole_cloud_normals:
         if voxel_size > 0:
             raise ValueError("whole-cloud normals are the unsampled reference path")
@@ -196,10 +218,26 @@ def view_input(cloud: PointCloud, keypoints: np.ndarray, *, voxel_size: float, r
     return ViewInput(np.ascontiguousarray(drawn, dtype=np.float32), point_radii(drawn, radius), centres, normals, ups)
 
 
+def _compiled_cpu_path(opts: DescribeOptions) -> bool:
+    """Whether ``opts`` take the default path: the compiled culled renderer on the CPU."""
+    return (not opts.exact and str(opts.device) == "cpu"
+            and resolve_backend(opts.backend, "cpu") == "numba")
+
+
+def _torch_free(mf: ModelFile, opts: DescribeOptions):
+    """``(engine, viewpoint trig)`` for describing with ``mf`` without torch, or None when
+    these options or this machine's caches need torch (:mod:`mvdesc.engines`)."""
+    if not _compiled_cpu_path(opts):
+        return None
+    engine = model_file_engine(mf, opts.engine, opts.precision)  # validates engine and precision
+    trig = read_viewpoint_trig(mf) if engine is not None else None
+    return None if trig is None else (engine, trig)
+
+
 def describe(
     cloud: CloudLike,
     keypoints,
-    model: MVDescModel | LoadedModel,
+    model: MVDescModel | LoadedModel | ModelFile,
     options: DescribeOptions | None = None,
     *,
     progress: bool | None = None,
@@ -211,17 +249,19 @@ def describe(
 
     ``cloud``: a path (PLY/PCD/XYZ/PTS), an (N, 3) array in metres or a :class:`PointCloud`.
     ``keypoints``: (K,) distinct 0-based indices, at least one
-    (:func:`~mvdesc.ops.keypoints.check_keypoints`). ``options``: a :class:`DescribeOptions` (default:
-    the model's input scale, default path); keyword ``overrides`` replace its fields
-    (``describe(c, kp, m, radius=0.05)``).
+    (:func:`~mvdesc.ops.keypoints.check_keypoints`). ``model``: a torch model, a
+    :class:`~mvdesc.checkpoint.LoadedModel`, or a :class:`~mvdesc.model_file.ModelFile` (torch
+    is then imported only where the module docstring says). ``options``: a
+    :class:`DescribeOptions` (default: the model's input scale, default path); keyword
+    ``overrides`` replace its fields (``describe(c, kp, m, radius=0.05)``).
 
     Default path: the model's canonical sampling (``voxel_size``), normals at the keypoints
     alone, culled rendering (bit-identical images to the whole-cloud renderer), the network
     on the fastest engine that meets the fidelity bar (:mod:`mvdesc.engines`: OpenVINO fp32 on
     CPU when installed, else torch fp32; bf16 is opt-in), rendering of the next batch
-    overlapped with the network. ``model`` is never modified (safe to share across threads).
-    ``deadline`` (a ``time.monotonic()`` value) stops the work between batches with
-    :class:`DeadlineExceeded`. Returns (K, D) float32 unit vectors.
+    overlapped with the network. Every kind of ``model`` gives the same bits. ``model`` is never
+    modified (safe to share across threads). ``deadline`` (a ``time.monotonic()`` value) stops
+    the work between batches with :class:`DeadlineExceeded`. Returns (K, D) float32 unit vectors.
     """
     opts = options if options is not None else DescribeOptions()
     if overrides:
@@ -229,38 +269,45 @@ def describe(
         if unknown:
             raise TypeError(f"describe() got unexpected keyword arguments {unknown}")
         opts = replace(opts, **overrides)
-    net = model.model if isinstance(model, LoadedModel) else model
-    dev = resolve_device(opts.device)
-    engine, precision = ("torch", "fp32") if opts.exact else (opts.engine, opts.precision)
-    run_net = network_engine(net, engine, precision, dev)  # validates both before any work
     st = stats if stats is not None else DescribeStats()
-    cfg = net.cfg
+    light = _torch_free(model, opts) if isinstance(model, ModelFile) else None
+    if light is not None:
+        cfg, (run_net, trig), net = model.cfg, light, None
+        engine_name, engine_precision = run_net.name, run_net.precision
+    else:
+        from .devices import resolve_device
+        from .engines import network_engine
+
+        dev = resolve_device(opts.device)
+        if isinstance(model, ModelFile):
+            model = model.load(dev)
+        net = getattr(model, "model", model)  # a LoadedModel's, or the model itself
+        engine, precision = ("torch", "fp32") if opts.exact else (opts.engine, opts.precision)
+        run_net = network_engine(net, engine, precision, dev)  # validates both before any work
+        cfg, trig = net.cfg, None
+        engine_name, engine_precision = run_net.name, run_net.precision
     voxel = 0.0 if opts.exact else (cfg.voxel_size if opts.voxel_size is None else float(opts.voxel_size))
-    st.extra.update(engine=run_net.name, precision=run_net.precision, exact=bool(opts.exact), voxel_size=voxel)
+    st.extra.update(engine=engine_name, precision=engine_precision, exact=bool(opts.exact), voxel_size=voxel,
+                    torch_free=light is not None)
     t0 = time.perf_counter()
     pc = as_cloud(cloud)
     kp = check_keypoints(keypoints, len(pc))
+    # a few keypoints in a process without the compiled kernels: numpy (the same bits)
+    in_numpy = _compiled_cpu_path(opts) and len(kp) <= NUMPY_KEYPOINTS and not kernels_loaded()
     vi = view_input(pc, kp, voxel_size=voxel, radius=cfg.default_radius if opts.radius is None else opts.radius,
                     knn=opts.knn, sensor_origin=opts.sensor_origin, whole_cloud_normals=opts.exact,
-                    frame_radius=frame_radius(cfg, opts.frame, opts.frame_radius))
-    st.extra.update(drawn_points=len(vi.points))
+                    frame_radius=frame_radius(cfg, opts.frame, opts.frame_radius), compiled=not in_numpy)
+    renderer = "numpy" if in_numpy else "culled" if _compiled_cpu_path(opts) else "torch"
+    st.extra.update(drawn_points=len(vi.points), renderer=renderer)
     df = cfg.dist_factor if opts.dist_factor is None else float(opts.dist_factor)
-    exact, batch_size, backend = opts.exact, opts.batch_size, opts.backend
-    out = np.zeros((len(kp), net.desc_dim), dtype=np.float32)
+    batch_size = opts.batch_size
+    out = np.zeros((len(kp), cfg.net.desc_dim), dtype=np.float32)
     st.keypoints = len(kp)
-    renderer_net = run_net.net if isinstance(run_net, TorchEngine) else inference_model(net, torch.device("cpu"))
-    render_dev = dev if isinstance(run_net, TorchEngine) else torch.device("cpu")
-    points = torch.from_numpy(vi.points).to(render_dev)
-    radii_t = torch.from_numpy(vi.radii).to(render_dev)
-    centres = torch.from_numpy(vi.centres).to(render_dev)
-    normals = torch.from_numpy(vi.normals).to(render_dev)
-    ups = None if vi.ups is None else torch.from_numpy(vi.ups).to(render_dev)
     st.prepare_s += time.perf_counter() - t0
-    index = None
-    if not exact and resolve_backend(backend, render_dev) == "numba":
-        t1 = time.perf_counter()
-        index = renderer_net.renderer.cloud_index(points, radii_t)
-        st.index_s += time.perf_counter() - t1
+    if _compiled_cpu_path(opts):
+        render, embed = _compiled_stages(vi, cfg, net, trig, df, batch_size, run_net, st, in_numpy)
+    else:
+        render, embed = _torch_stages(vi, net, dev, df, batch_size, opts.backend, run_net)
     show = progress if progress is not None else len(kp) >= 500
     bar = None
     if show:
@@ -268,12 +315,9 @@ def describe(
 
         bar = tqdm(total=len(kp), unit="kp", desc=f"describe {len(kp)} keypoints")
 
-    def render(a: int) -> torch.Tensor:
+    def timed_render(a: int):
         t = time.perf_counter()
-        with torch.inference_mode():
-            images = renderer_net.render(points, radii_t, centres[a:a + batch_size], normals[a:a + batch_size],
-                                         dist_factor=df, backend=backend, index=index,
-                                         ups=None if ups is None else ups[a:a + batch_size])
+        images = render(a)
         st.render_s += time.perf_counter() - t
         return images
 
@@ -284,18 +328,19 @@ def describe(
     starts = list(range(0, len(kp), batch_size))
     # Overlap: render batch i+1 on a worker thread (the numba kernel releases the GIL) while
     # the network runs batch i. The exact path runs the stages one after the other.
-    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mvdesc-render") if not exact and len(starts) > 1 else None
+    pool = (ThreadPoolExecutor(max_workers=1, thread_name_prefix="mvdesc-render")
+            if not opts.exact and len(starts) > 1 else None)
     try:
         pending = None
         for i, a in enumerate(starts):
             check_deadline(a)
-            images = pending.result() if pending is not None else render(a)
+            images = pending.result() if pending is not None else timed_render(a)
             pending = None
             if pool is not None and i + 1 < len(starts):
-                pending = pool.submit(render, starts[i + 1])
+                pending = pool.submit(timed_render, starts[i + 1])
             t2 = time.perf_counter()
-            desc = run_net(images)
-            out[a:a + len(desc)] = desc.cpu().numpy()
+            desc = embed(images)
+            out[a:a + len(desc)] = desc
             st.network_s += time.perf_counter() - t2
             if bar is not None:
                 bar.update(len(desc))
@@ -307,8 +352,63 @@ def describe(
     return out
 
 
-def warm_up(model: MVDescModel | LoadedModel, options: DescribeOptions | None = None) -> float:
-    """Describe two keypoints of a small generated surface, so that what the first real call
+def _compiled_stages(vi: ViewInput, cfg: ModelConfig, net, trig, df: float, batch_size: int, run_net,
+                     st: DescribeStats, in_numpy: bool = False):
+    """The default path's two stages, torch-free: ``render(a)`` -> (B, V, S, S) float32 depth
+    images of keypoints ``a .. a + batch_size`` (numpy cameras, culled compiled renderer, or
+    with ``in_numpy`` the numpy renderer: the same images) and ``embed(images)`` -> (B, D)
+    float32. ``trig``: the viewpoints' trigonometry (None: ``net``'s renderer computes it, as
+    its own cameras do)."""
+    rc = cfg.render
+    t = net.renderer.viewpoint_trig() if trig is None else trig
+    eye = eye_positions(t["rho"], t["sin_phi"], t["cos_phi"], t["sin_theta"], t["cos_theta"], df)
+    tan_half_fov = math.tan(math.radians(rc.fov_deg) / 2.0)
+    # the world disc radii as the torch renderer scales them (float32 times the float32 ratio)
+    world_r = vi.radii.astype(np.float32) * np.float32(rc.radius_ratio)
+    t1 = time.perf_counter()
+    index = None if in_numpy else build_index(vi.points, world_r, dtype=np.float32)
+    st.index_s += time.perf_counter() - t1
+
+    def render(a: int) -> np.ndarray:
+        b = min(a + batch_size, len(vi.centres))
+        up = t["up"] if vi.ups is None else vi.ups[a:b]
+        mvp = camera_matrices(vi.centres[a:b], vi.normals[a:b], eye, up, t["proj_mat"]).reshape(-1, 4, 4)
+        if index is None:
+            images = render_points_np(vi.points, world_r, mvp, rc.image_size, rc.znear, rc.zfar, tan_half_fov)
+        else:
+            images = render_culled_np(index, mvp, rc.image_size, rc.znear, rc.zfar, tan_half_fov)
+        return images.reshape(b - a, rc.num_views, rc.image_size, rc.image_size)
+
+    return render, run_net.embed
+
+
+def _torch_stages(vi: ViewInput, net, dev, df: float, batch_size: int, backend: str, run_net):
+    """The other paths' stages (the reference path, the torch rasteriser, CUDA): the torch
+    renderer module (whole cloud), then the engine."""
+    import torch
+
+    from .engines import TorchEngine, inference_model
+
+    renderer_net = run_net.net if isinstance(run_net, TorchEngine) else inference_model(net, torch.device("cpu"))
+    render_dev = dev if isinstance(run_net, TorchEngine) else torch.device("cpu")
+    points, radii_t, centres, normals = (torch.from_numpy(x).to(render_dev)
+                                         for x in (vi.points, vi.radii, vi.centres, vi.normals))
+    ups = None if vi.ups is None else torch.from_numpy(vi.ups).to(render_dev)
+
+    def render(a: int):
+        with torch.inference_mode():
+            return renderer_net.render(points, radii_t, centres[a:a + batch_size], normals[a:a + batch_size],
+                                       dist_factor=df, backend=backend,
+                                       ups=None if ups is None else ups[a:a + batch_size])
+
+    def embed(images) -> np.ndarray:
+        return run_net(images).cpu().numpy()
+
+    return render, embed
+
+
+def warm_up(model: MVDescModel | LoadedModel | ModelFile, options: DescribeOptions | None = None) -> float:
+    """Describe a few keypoints of a small generated surface, so that what the first real call
     would pay once is paid now: the compiled rendering kernels load (or compile), the network's
     engine is built (its export read from the disk cache, :mod:`mvdesc.engines`) and compiled;
     and run the unit check every uploaded cloud gets (:func:`~mvdesc.ops.radii.scale_warning`,
@@ -320,6 +420,7 @@ def warm_up(model: MVDescModel | LoadedModel, options: DescribeOptions | None = 
     plane = np.stack([u.ravel(), v.ravel(), np.full(u.size, 1.5, np.float32)], axis=1)
     bump = np.stack([u.ravel() * 0.3, np.full(u.size, 0.2, np.float32), 1.2 + v.ravel() * 0.3], axis=1)
     cloud = np.concatenate([plane, bump])
-    describe(cloud, [0, len(plane) // 2], model, options, progress=False)
+    # more keypoints than a cold process draws in numpy: the compiled renderer is what must load
+    describe(cloud, np.arange(NUMPY_KEYPOINTS + 1) * 97, model, options, progress=False)
     scale_warning(cloud)
     return time.perf_counter() - t0

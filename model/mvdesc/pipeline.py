@@ -8,16 +8,20 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .checkpoint import LoadedModel
 from .inference import DescribeOptions, DescribeStats, describe
 from .io import as_cloud
-from .network import MVDescModel
+from .model_file import ModelFile
 from .ops.keypoints import check_keypoints, sample_keypoints, sample_warning
 from .pointcloud import CloudLike, PointCloud
 from .registration import IcpOptions, RansacOptions, Registration, SuccessRule, register
+
+if TYPE_CHECKING:
+    from .checkpoint import LoadedModel
+    from .network import MVDescModel
 
 DEFAULT_NUM_KEYPOINTS = 1000
 DEFAULT_VOXEL = 0.025  # metres: the canonical sample of models drawing the cloud as given (ICP, overlap)
@@ -54,7 +58,7 @@ def prepare(
 
 
 def describe_cloud(
-    cloud: CloudLike, model: MVDescModel | LoadedModel, options: DescribeOptions | None = None, *, keypoints=None,
+    cloud: CloudLike, model: MVDescModel | LoadedModel | ModelFile, options: DescribeOptions | None = None, *, keypoints=None,
     num_keypoints: int | None = None, seed: int = 0, progress: bool | None = None, stats: DescribeStats | None = None,
     deadline: float | None = None,
 ) -> tuple[np.ndarray, PreparedCloud]:
@@ -68,7 +72,7 @@ def describe_cloud(
 def register_clouds(
     source: CloudLike,
     target: CloudLike,
-    model: MVDescModel | LoadedModel,
+    model: MVDescModel | LoadedModel | ModelFile,
     options: DescribeOptions | None = None,
     *,
     source_keypoints=None,
@@ -112,10 +116,10 @@ def register_clouds(
     return result, src, tgt
 
 
-def canonical_voxel(model: MVDescModel | LoadedModel, options: DescribeOptions | None = None) -> float:
+def canonical_voxel(model: MVDescModel | LoadedModel | ModelFile, options: DescribeOptions | None = None) -> float:
     """The voxel (metres) of the clouds' canonical samples in registration: the one the model
     draws (``options.voxel_size`` when set, else the checkpoint's), or :data:`DEFAULT_VOXEL`
     for a model that draws the cloud as given."""
-    net = model.model if isinstance(model, LoadedModel) else model
-    v = options.voxel_size if options is not None and options.voxel_size is not None else net.cfg.voxel_size
+    cfg = model.cfg if isinstance(model, ModelFile) else getattr(model, "model", model).cfg
+    v = options.voxel_size if options is not None and options.voxel_size is not None else cfg.voxel_size
     return float(v) if v and v > 0 else DEFAULT_VOXEL

@@ -70,7 +70,7 @@ def test_describe_sampled_keypoints_are_saved(tmp_path, scene_ply, tiny_checkpoi
 
 
 def test_describe_errors_are_clear(tmp_path, scene_ply, tiny_checkpoint, monkeypatch):
-    import mvdesc.checkpoint as C
+    import mvdesc.model_file as C
 
     monkeypatch.setattr(C, "DEFAULT_CHECKPOINT", tmp_path / "no-bundled-default.safetensors")
     (tmp_path / "oob.txt").write_text("0\n99999999\n")

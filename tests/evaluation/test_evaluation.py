@@ -383,7 +383,7 @@ def test_official_ground_truth_files_parse():
 def test_eval_cli_model_choice(tmp_path, tiny_checkpoint, monkeypatch):
     """Without --checkpoint, eval evaluates $MVDESC_CHECKPOINT (else the bundled default) beside
     any --baseline and says which model; --no-model asks for the baselines alone."""
-    from mvdesc import checkpoint as C
+    from mvdesc import model_file as C
 
     make_benchmark(tmp_path / "data", n_fragments=2)
     args = ["eval", str(tmp_path / "data"), "--keypoints", "8", "--baseline", "fpfh", "--no-plots"]

@@ -102,7 +102,8 @@ def test_auto_engine_is_openvino_fp32_on_cpu(model, cloud):
     assert st.extra["engine"] == "openvino" and st.extra["precision"] == "fp32"
     st = DescribeStats()
     describe(cloud, KP[:2], model, stats=st, exact=True)
-    assert st.extra == {"engine": "torch", "precision": "fp32", "exact": True, "voxel_size": 0.0, "drawn_points": len(cloud)}
+    assert st.extra == {"engine": "torch", "precision": "fp32", "exact": True, "voxel_size": 0.0, "drawn_points": len(cloud),
+                        "torch_free": False, "renderer": "torch"}
     with pytest.raises(InputError):
         describe(cloud, KP[:2], model, exact=True, engine="openvino")
 

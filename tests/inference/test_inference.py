@@ -133,17 +133,19 @@ def test_cuda_matches_cpu(model, cloud):
 
 
 def test_warm_up_compiles_the_upload_unit_check_too(tiny_checkpoint):
-    """The first request of a warmed-up service pays no kernel compile: warm_up() also runs the
+    """The first request of a warmed-up service pays no kernel compile: warm_up() loads the
+    compiled renderer (not the numpy one a cold process uses for a few keypoints), and runs the
     units check every uploaded cloud gets (``scale_warning``, its own compiled kernels, about 1 s
     to compile or load), for float32 clouds as the readers give them. A fresh interpreter, so no
     other test has called those kernels first."""
     import subprocess
     import sys
 
-    code = ("import sys; from mvdesc.ops import radii; from mvdesc.checkpoint import load_checkpoint; "
-            "from mvdesc.inference import warm_up; "
-            "assert not radii._nearest_other_kernel.signatures; warm_up(load_checkpoint(sys.argv[1])); "
-            "sigs = radii._nearest_other_kernel.signatures + radii._project_kernel.signatures; "
+    code = ("import sys; from mvdesc.ops import radii_kernels as k; from mvdesc.checkpoint import load_checkpoint; "
+            "from mvdesc.inference import warm_up; from mvdesc.render.culling import kernels_loaded; "
+            "assert not k._nearest_other_kernel.signatures and not kernels_loaded(); "
+            "warm_up(load_checkpoint(sys.argv[1])); assert kernels_loaded(); "
+            "sigs = k._nearest_other_kernel.signatures + k._project_kernel.signatures; "
             "print(sorted({str(s[0].dtype) for s in sigs}))")
     res = subprocess.run([sys.executable, "-c", code, str(tiny_checkpoint)], capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr[-2000:]

@@ -144,7 +144,7 @@ def test_import_weights_writes_a_world_readable_file(tmp_path):
 @pytest.fixture
 def bundled(tmp_path, monkeypatch):
     """Point the bundled-default location at a temporary path (absent until a test writes it)."""
-    import mvdesc.checkpoint as C
+    import mvdesc.model_file as C
 
     path = tmp_path / "weights" / "default.safetensors"
     monkeypatch.setattr(C, "DEFAULT_CHECKPOINT", path)

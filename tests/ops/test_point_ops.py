@@ -48,21 +48,27 @@ def test_scale_warning_for_millimetres(scene):
 
 
 def test_nearest_other_distance_is_the_kd_tree_s(scene):
-    """The units check's compiled nearest-neighbour scan gives scipy's KD-tree distances, bit for
-    bit, also where its sort axis is degenerate (a plane across it, a line, duplicates)."""
+    """The units check's compiled nearest-neighbour scan and its numpy path give scipy's KD-tree
+    distances, bit for bit, also where the sort axis is degenerate (a plane across it, a line,
+    duplicates) and on clouds far from uniform (a dense cluster and a few far points)."""
     g = np.random.default_rng(3)
     pts = g.uniform(-1, 1, (3000, 3)).astype(np.float32)
     pts[5] = pts[6]  # a duplicate: distance 0 for both
     plane = np.c_[np.zeros(2000), g.uniform(0, 1, (2000, 2))].astype(np.float32)
     line = np.c_[g.uniform(0, 1, 2000), np.zeros((2000, 2))].astype(np.float32)
     same = np.zeros((500, 3), np.float32)
-    for cloud in (scene, pts, pts.astype(np.float64), plane, line, same, pts[:2]):
+    clustered = np.r_[g.uniform(0, 0.01, (1000, 3)), g.uniform(50, 150, (10, 3))].astype(np.float32)
+    for cloud in (scene, pts, pts.astype(np.float64), plane, line, same, pts[:2], clustered, scene * 1000.0):
         q = g.choice(len(cloud), size=min(300, len(cloud)), replace=False)
         q[0] = 5 if cloud is pts else q[0]
-        got = nearest_other_distance(cloud, q)
-        assert got.dtype == np.float64 and got.shape == (len(q),)
-        np.testing.assert_array_equal(got, nearest_other_distance_reference(cloud, q))
+        q[-1] = len(cloud) - 1  # one of the far points of the clustered cloud
+        want = nearest_other_distance_reference(cloud, q)
+        for compiled in (None, False):
+            got = nearest_other_distance(cloud, q, compiled=compiled)
+            assert got.dtype == np.float64 and got.shape == (len(q),)
+            np.testing.assert_array_equal(got, want)
     assert nearest_other_distance(pts, [5, 6]).tolist() == [0.0, 0.0]
+    assert nearest_other_distance(pts, [5, 6], compiled=False).tolist() == [0.0, 0.0]
 
 
 def test_one_keypoint_rule():

@@ -75,6 +75,8 @@ def test_compiled_sampling_gives_the_numpy_bits(scene, dense):
             got = voxel_means(pts, voxel, values, dense=dense)
             want = _numpy_voxel_means(pts, voxel, values)
             assert got[0].tobytes() == want[0].tobytes() and got[1].tobytes() == want[1].tobytes()
+            uncompiled = voxel_means(pts, voxel, values, dense=dense, compiled=False)  # describe's few-keypoint path
+            assert uncompiled[0].tobytes() == want[0].tobytes() and uncompiled[1].tobytes() == want[1].tobytes()
 
 
 def test_sampling_refuses_a_grid_it_cannot_index():
@@ -127,9 +129,10 @@ def test_sampling_never_changes_which_keypoints_or_their_order(sampled_model, sc
 
 @pytest.mark.parametrize("frame", ["up", "local"])
 def test_training_draws_what_describe_draws(sampled_model, scene, monkeypatch, frame):
-    """render_views (training) and describe() render the same images for the same keypoints, in
-    the keypoint frame the model's config names (``ModelConfig.frame``)."""
-    from mvdesc.render.renderer import MultiViewRenderer
+    """render_views (training: torch cameras) and describe() (numpy cameras) render the same
+    images for the same keypoints, bit for bit, in the keypoint frame the model's config names
+    (``ModelConfig.frame``)."""
+    from mvdesc import inference
     from mvdesc.training import loop as L
     from mvdesc.training.config import TrainConfig
     from mvdesc.training.pairs import Fragment
@@ -142,16 +145,16 @@ def test_training_draws_what_describe_draws(sampled_model, scene, monkeypatch, f
     with torch.no_grad():
         train_images = L.render_views(net, Fragment(pts, None), kp, TrainConfig(model=net.cfg), "cpu")
     captured = []
-    original = MultiViewRenderer.forward
+    original = inference.render_culled_np
 
-    def spy(self, *args, **kwargs):
-        out = original(self, *args, **kwargs)
-        captured.append(out.clone())
+    def spy(*args, **kwargs):
+        out = original(*args, **kwargs)
+        captured.append(out.copy())
         return out
 
-    monkeypatch.setattr(MultiViewRenderer, "forward", spy)
+    monkeypatch.setattr(inference, "render_culled_np", spy)
     describe(pts, kp, sampled_model)  # the default path: culled rendering, OpenVINO or torch network
-    np.testing.assert_array_equal(torch.cat(captured).numpy(), train_images.numpy())
+    np.testing.assert_array_equal(np.concatenate(captured).reshape(train_images.shape), train_images.numpy())
 
 
 def test_describe_options_are_checked_once():

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .normals import point_tree
+from .neighbours import NeighbourSearch
 
 
 def tangent_axes(points: np.ndarray, positions: np.ndarray, normals: np.ndarray, radius: float,
@@ -20,17 +20,17 @@ def tangent_axes(points: np.ndarray, positions: np.ndarray, normals: np.ndarray,
     major axis (PCA, float64) of the offsets to the ``points`` (N, 3) within ``radius`` metres,
     projected on the tangent plane, signed toward the side with the larger sum of projections
     (as SHOT's frame is). Fewer than 3 neighbours: the tangent direction nearest the world axis
-    least aligned with the normal (a fixed choice). ``tree``: :func:`~mvdesc.ops.normals.point_tree`
-    of ``points`` when the caller has one."""
+    least aligned with the normal (a fixed choice). The neighbours are Open3D's KD-tree's, nearest
+    first (:class:`~mvdesc.ops.neighbours.NeighbourSearch`); ``tree``: one of ``points``, or
+    :func:`~mvdesc.ops.normals.point_tree`'s, when the caller has one."""
     pos = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
     nrm = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
     out = np.zeros_like(pos)
     if len(pos) == 0:
         return out.astype(np.float32)
     pts = np.asarray(points, dtype=np.float64)
-    tree = tree if tree is not None else point_tree(pts)
-    for k in range(len(pos)):
-        near = np.asarray(tree.search_radius_vector_3d(pos[k], radius)[1], dtype=np.int64)
+    search = tree if isinstance(tree, NeighbourSearch) else NeighbourSearch(pts, tree)
+    for k, near in enumerate(search.radius(pos, radius)):
         q = pts[near] - pos[k]
         q -= np.outer(q @ nrm[k], nrm[k])
         if len(q) >= 3:

@@ -10,6 +10,7 @@ import numpy as np
 from .._open3d import open3d
 from ..errors import InputError
 from ..pointcloud import PointCloud
+from .neighbours import NeighbourSearch
 
 DEFAULT_KNN = 30
 
@@ -64,10 +65,11 @@ def normals_near(
     """Surface normals of the cloud ``points`` at ``positions``: PCA of the ``knn`` points
     nearest to each position (float64), the eigenvector of the smallest eigenvalue, turned to
     face ``sensor_origin``. A position that is a point of the cloud gets exactly
-    :func:`estimate_normals`'s normal of that point. The neighbours come from Open3D's own
-    KD-tree: on gridded scans many neighbours are tied in distance, and another tree would
-    break the ties differently (and tilt some normals). ``tree``: :func:`point_tree` of ``points``
-    when the caller has one.
+    :func:`estimate_normals`'s normal of that point. The neighbours are Open3D's KD-tree's
+    (:class:`~mvdesc.ops.neighbours.NeighbourSearch`): on gridded scans many neighbours are tied
+    in distance, and another tree would break the ties differently (and tilt some normals).
+    ``tree``: a :class:`~mvdesc.ops.neighbours.NeighbourSearch` or :func:`point_tree` of
+    ``points`` when the caller has one.
     ``points`` (N, 3) metres, ``positions`` (K, 3) metres -> (K, 3) float32 unit vectors."""
     if knn < 3:
         raise InputError("bad_parameter", "knn must be at least 3")
@@ -75,8 +77,8 @@ def normals_near(
     if query.shape[0] == 0:
         return np.zeros((0, 3), dtype=np.float32)
     k = min(knn, points.shape[0])
-    tree = tree if tree is not None else point_tree(points)
-    nb = np.stack([np.asarray(tree.search_knn_vector_3d(q, k)[1], dtype=np.int64) for q in query])
+    search = tree if isinstance(tree, NeighbourSearch) else NeighbourSearch(points, tree)
+    nb = search.knn(query, k)
     nbr = points[nb].astype(np.float64)  # (K, k, 3)
     centred = nbr - nbr.mean(axis=1, keepdims=True)
     cov = np.einsum("kni,knj->kij", centred, centred) / k

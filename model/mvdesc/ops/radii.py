@@ -6,27 +6,23 @@ import math
 
 import numpy as np
 
+from .. import _numba
 from ..errors import InputError
-
-try:  # numba is a dependency; scipy does the same work where its import breaks
-    import numba
-except Exception:  # pragma: no cover - exercised only where numba is broken
-    numba = None
 
 RADIUS_NEIGHBOURHOOD = 0.075  # metres, for per-point radii (published preprocessing)
 
 
-def scale_warning(points: np.ndarray, sample: int = 2000, seed: int = 0) -> str | None:
+def scale_warning(points: np.ndarray, sample: int = 2000, seed: int = 0, compiled: bool | None = None) -> str | None:
     """A warning when the point spacing suggests the cloud is not in metres (e.g. millimetres).
 
     The spacing is the median distance from ``sample`` random points of ``points`` (N, 3) (finite)
-    to their nearest other point."""
+    to their nearest other point (:func:`nearest_other_distance`, ``compiled`` as there)."""
     n = points.shape[0]
     if n < 2:
         return None
     rng = np.random.default_rng(seed)
     idx = rng.choice(n, size=min(sample, n), replace=False)
-    spacing = float(np.median(nearest_other_distance(points, idx)))
+    spacing = float(np.median(nearest_other_distance(points, idx, compiled)))
     if spacing > 1.0:
         return (
             f"median point spacing is {spacing:.3g} units: mvdesc expects metres (indoor RGB-D "
@@ -35,7 +31,7 @@ def scale_warning(points: np.ndarray, sample: int = 2000, seed: int = 0) -> str 
     return None
 
 
-def nearest_other_distance(points: np.ndarray, queries: np.ndarray) -> np.ndarray:
+def nearest_other_distance(points: np.ndarray, queries: np.ndarray, compiled: bool | None = None) -> np.ndarray:
     """Distance (Q,) float64 from each point ``points[queries]`` to its nearest other point of
     ``points`` (N, 3), N >= 2, finite (a duplicate is at distance 0).
 
@@ -44,12 +40,18 @@ def nearest_other_distance(points: np.ndarray, queries: np.ndarray) -> np.ndarra
     queries: the compiled path sorts the points by their projection on a fixed oblique direction
     and scans outward from each query while the projected gap (never more than the distance)
     can still beat the best distance so far. The direction is oblique so that no axis-aligned
-    plane (walls, floors of synthetic rooms) projects onto one value."""
+    plane (walls, floors of synthetic rooms) projects onto one value. ``compiled`` False: the
+    same distances in numpy (:func:`_nearest_other_numpy`: no numba set-up in a process that has
+    not paid it); None: compiled where numba imports."""
     pts = np.asarray(points)
     q = np.asarray(queries, dtype=np.int64)
-    if numba is None or pts.dtype not in (np.float32, np.float64):  # pragma: no cover - numba broken
+    if pts.dtype not in (np.float32, np.float64):  # pragma: no cover - other dtypes
         return nearest_other_distance_reference(pts, q)
     pts = np.ascontiguousarray(pts)
+    if compiled is False or not _numba.available():
+        return _nearest_other_numpy(pts, q)
+    from .radii_kernels import _nearest_other_kernel, _project_kernel
+
     key = _project_kernel(pts, _OBLIQUE)
     order = np.argsort(key)  # the order of equal keys does not change the distances
     rank = np.empty(len(order), np.int64)
@@ -59,6 +61,77 @@ def nearest_other_distance(points: np.ndarray, queries: np.ndarray) -> np.ndarra
 
 # a unit vector with no simple relation to the axes
 _OBLIQUE = np.array([0.6177, 0.5031, 0.6044]) / np.linalg.norm([0.6177, 0.5031, 0.6044])
+NEAREST_PAIRS = 4_000_000  # candidate distances held at once by the numpy path
+
+
+def _squared(p: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """float64 squared distances between points ``rows`` and ``cols`` of ``p``, summed as the kernel does."""
+    d = [p[cols, i] - p[rows, i] for i in range(3)]
+    return (d[0] * d[0] + d[1] * d[1]) + d[2] * d[2]
+
+
+def _ranges_min(p: np.ndarray, q: np.ndarray, order: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                best: np.ndarray, skip: np.ndarray) -> None:
+    """Lower ``best[j]`` (squared) to the nearest of points ``order[lo[j]:hi[j]]`` to point
+    ``q[j]``, position ``skip[j]`` of ``order`` excluded (the query itself); in pieces of about
+    :data:`NEAREST_PAIRS` distances."""
+    counts = np.maximum(hi - lo, 0)
+    ends = np.cumsum(counts)
+    a = 0
+    while a < len(q):
+        b = max(int(np.searchsorted(ends, (ends[a - 1] if a else 0) + NEAREST_PAIRS, side="right")), a + 1)
+        c = counts[a:b]
+        entry = np.repeat(np.arange(a, b), c)
+        at = lo[entry] + (np.arange(len(entry)) - np.repeat(np.cumsum(c) - c, c))
+        d = _squared(p, q[entry], order[at])
+        d[at == skip[entry]] = np.inf
+        np.minimum.at(best, entry, d)
+        a = b
+
+
+def _nearest_other_numpy(pts: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """:func:`nearest_other_distance`'s distances in numpy, bit for bit (the minimum of the same
+    float64 squared distances). The points are bucketed in a grid of cell ``h`` (first about
+    twice the spacing of a surface that fills the cloud's box); a query whose nearest point in
+    the 27 cells around its own lies within ``h`` has found it (anything nearer lies in those
+    cells). The others search the cells within ``2h``, ``4h``, ... likewise, and a query still
+    open after that measures every point."""
+    p = pts.astype(np.float64)
+    n = len(p)
+    lo_box = p.min(axis=0)
+    ext = float((p.max(axis=0) - lo_box).max())
+    h = max(2.0 * ext / math.sqrt(n), 1e-12) if ext > 0 else 1.0
+    best = np.full(len(q), np.inf)
+    todo = np.arange(len(q))
+    for _ in range(6):
+        if not len(todo) or not np.isfinite(h) or ext / h > 2.0 ** 20:
+            break
+        cell = np.floor((p - lo_box) / h).astype(np.int64)
+        span = cell.max(axis=0) + 3  # room for the -1 / +1 neighbours
+        key = ((cell[:, 0] + 1) * span[1] + cell[:, 1] + 1) * span[2] + cell[:, 2] + 1
+        order = np.argsort(key, kind="stable")
+        skey = key[order]
+        rank = np.empty(n, np.int64)
+        rank[order] = np.arange(n)
+        qq = q[todo]
+        qkey = key[qq]
+        b = best[todo]
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                for dz in (-1, 0, 1):
+                    k = qkey + (dx * span[1] + dy) * span[2] + dz
+                    _ranges_min(p, qq, order, np.searchsorted(skey, k, "left"), np.searchsorted(skey, k, "right"),
+                                b, rank[qq])
+        best[todo] = b
+        found = b <= (0.999 * h) ** 2  # a margin against the rounding of the cell indices
+        todo = todo[~found]
+        h *= 2.0
+    if len(todo):  # no nearer point within the largest grid: measure them all
+        every = np.arange(n)
+        sub = best[todo]
+        _ranges_min(p, q[todo], every, np.zeros(len(todo), np.int64), np.full(len(todo), n), sub, q[todo])
+        best[todo] = sub
+    return np.sqrt(best)
 
 
 def nearest_other_distance_reference(points: np.ndarray, queries: np.ndarray) -> np.ndarray:
@@ -68,52 +141,6 @@ def nearest_other_distance_reference(points: np.ndarray, queries: np.ndarray) ->
     pts = np.asarray(points, dtype=np.float64)
     dist, _ = cKDTree(pts).query(pts[np.asarray(queries, dtype=np.int64)], k=2)
     return dist[:, 1]
-
-
-if numba is not None:
-
-    @numba.njit(cache=True, nogil=True)
-    def _project_kernel(pts, direction):  # pragma: no cover - compiled
-        """float64 projections (N,) of the points (N, 3) on the unit vector ``direction``."""
-        out = np.empty(pts.shape[0], np.float64)
-        for i in range(pts.shape[0]):
-            out[i] = (np.float64(pts[i, 0]) * direction[0] + np.float64(pts[i, 1]) * direction[1]
-                      + np.float64(pts[i, 2]) * direction[2])
-        return out
-
-    @numba.njit(cache=True, nogil=True)
-    def _nearest_other_kernel(pts, key, order, start):  # pragma: no cover - compiled
-        """For each position ``start[j]`` of ``order`` (the points (N, 3) sorted by ``key``), the
-        distance to the nearest other point: scan both ways while the key gap can still beat the
-        best so far (with a margin for the keys' rounding). float64 arithmetic, as scipy's KD-tree."""
-        n = order.shape[0]
-        out = np.empty(start.shape[0], np.float64)
-        slack = 0.0  # rounding of the keys: a few ulps of the largest
-        for i in range(n):
-            slack = max(slack, abs(key[i]))
-        slack *= 1e-12
-        for j in range(start.shape[0]):
-            s = start[j]
-            p = order[s]
-            x0, y0, z0 = np.float64(pts[p, 0]), np.float64(pts[p, 1]), np.float64(pts[p, 2])
-            k0 = key[p]
-            best = np.inf
-            for step in (-1, 1):
-                i = s + step
-                while 0 <= i < n and best > 0.0:
-                    k = order[i]
-                    g = abs(key[k] - k0) - slack
-                    if g > 0.0 and g * g > best:
-                        break
-                    dx = np.float64(pts[k, 0]) - x0
-                    dy = np.float64(pts[k, 1]) - y0
-                    dz = np.float64(pts[k, 2]) - z0
-                    d = dx * dx + dy * dy + dz * dz
-                    if d < best:
-                        best = d
-                    i += step
-            out[j] = math.sqrt(best)
-        return out
 
 
 def point_radii(

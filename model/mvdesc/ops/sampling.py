@@ -22,10 +22,7 @@ import math
 
 import numpy as np
 
-try:  # numba is a dependency; numpy does the same work where its import breaks
-    import numba
-except Exception:  # pragma: no cover - exercised only where numba is broken
-    numba = None
+from .. import _numba
 
 MAX_KEY = 2.0 ** 62  # packed keys stay below this (int64 with room to spare)
 MAX_CELL = 2.0 ** 53  # |floor(p / voxel)| beyond this is not an exact integer in float64
@@ -57,36 +54,40 @@ def voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:
     return _keys_and_cells(points, voxel)[0]
 
 
-def _keys_and_cells(points: np.ndarray, voxel: float) -> tuple[np.ndarray, int]:
+def _keys_and_cells(points: np.ndarray, voxel: float, compiled: bool = True) -> tuple[np.ndarray, int]:
     """The cell keys (N,) and the number of cells in the grid's bounding box."""
     pts = np.asarray(points)
-    if numba is None or len(pts) == 0 or pts.dtype not in (np.float32, np.float64):
+    if not compiled or not _numba.available() or len(pts) == 0 or pts.dtype not in (np.float32, np.float64):
         keys = voxel_keys_reference(pts, voxel)
         return keys, (int(keys.max()) + 1 if len(keys) else 0)
+    from .sampling_kernels import _keys_kernel
+
     keys, span = _keys_kernel(np.ascontiguousarray(pts), float(voxel))
     if span[0] < 0:
         raise _span_error(voxel)
     return keys, int(span[0] * span[1] * span[2])
 
 
-def voxel_centroids(points: np.ndarray, voxel: float) -> np.ndarray:
+def voxel_centroids(points: np.ndarray, voxel: float, compiled: bool = True) -> np.ndarray:
     """The mean of the points in each occupied ``voxel``-metre cell (cells in (x, y, z) order,
     sums in float64). (N, 3) -> (M, 3) float32, M <= N. ``voxel`` <= 0 returns the points as
-    float32 (no sampling)."""
-    return voxel_means(points, voxel)[0]
+    float32 (no sampling). ``compiled`` False: the numpy path (the same bits; no numba set-up
+    in a process that has not paid it)."""
+    return voxel_means(points, voxel, compiled=compiled)[0]
 
 
 def voxel_means(points: np.ndarray, voxel: float, values: np.ndarray | None = None,
-                dense: bool | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+                dense: bool | None = None, compiled: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
     """:func:`voxel_centroids` and, per cell, the mean of ``values`` (N, C) given with the points
     (e.g. normals, to be renormalised by the caller): ((M, 3) float32, (M, C) float32 or None).
     ``dense`` forces (True) or forbids (False) numbering the cells without a sort (default:
-    when the grid's box is small enough, see the module docstring); the result is the same."""
+    when the grid's box is small enough, see the module docstring); the result is the same.
+    ``compiled`` as :func:`voxel_centroids`'."""
     pts = np.asarray(points)
     if voxel <= 0 or len(pts) == 0:
         vals = None if values is None else np.ascontiguousarray(values, dtype=np.float32)
         return np.ascontiguousarray(pts, dtype=np.float32), vals
-    inverse, counts = _cells(pts, voxel, dense)
+    inverse, counts = _cells(pts, voxel, dense, compiled)
     return _cell_means(pts, inverse, counts), None if values is None else _cell_means(values, inverse, counts)
 
 
@@ -101,12 +102,14 @@ def voxel_cells(points: np.ndarray, voxel: float) -> np.ndarray:
     return np.asarray(_cells(pts, voxel, None)[0], dtype=np.int64)
 
 
-def _cells(pts: np.ndarray, voxel: float, dense: bool | None) -> tuple[np.ndarray, np.ndarray]:
+def _cells(pts: np.ndarray, voxel: float, dense: bool | None, compiled: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Each point's cell number (N,) and the points per cell (M,), cells in key order."""
-    keys, cells = _keys_and_cells(pts, voxel)
+    keys, cells = _keys_and_cells(pts, voxel, compiled)
     if dense is None:
         dense = cells <= DENSE_CELLS_PER_POINT * len(pts) + DENSE_MIN_CELLS
-    if dense and numba is not None:
+    if dense and compiled and _numba.available():
+        from .sampling_kernels import _dense_cells_kernel
+
         return _dense_cells_kernel(keys, cells)
     _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
     return inverse, counts
@@ -119,59 +122,6 @@ def _cell_means(a: np.ndarray, inverse: np.ndarray, counts: np.ndarray) -> np.nd
     for c in range(a64.shape[1]):
         out[:, c] = np.bincount(inverse, weights=a64[:, c], minlength=len(counts))
     return (out / counts[:, None]).astype(np.float32)
-
-
-if numba is not None:
-
-    @numba.njit(cache=True, nogil=True)
-    def _keys_kernel(pts, voxel):  # pragma: no cover - compiled
-        """:func:`voxel_keys_reference` in one pass: the same float64 ``floor(p / voxel)``.
-        Returns (keys (N,), span (3,)); span[0] = -1 when a cell index or the packed key would be
-        out of range."""
-        n = pts.shape[0]
-        cell = np.empty((n, 3), np.int64)
-        lo = np.full(3, np.iinfo(np.int64).max, np.int64)
-        hi = np.full(3, np.iinfo(np.int64).min, np.int64)
-        span = np.zeros(3, np.int64)
-        keys = np.empty(n, np.int64)
-        for i in range(n):
-            for a in range(3):
-                f = math.floor(np.float64(pts[i, a]) / voxel)
-                if not abs(f) < MAX_CELL:  # also NaN
-                    span[0] = -1
-                    return keys, span
-                c = np.int64(f)
-                cell[i, a] = c
-                lo[a] = min(lo[a], c)
-                hi[a] = max(hi[a], c)
-        for a in range(3):
-            span[a] = hi[a] - lo[a] + 1
-        if float(span[0]) * float(span[1]) * float(span[2]) >= MAX_KEY:
-            span[0] = -1
-            return keys, span
-        for i in range(n):
-            keys[i] = ((cell[i, 0] - lo[0]) * span[1] + (cell[i, 1] - lo[1])) * span[2] + (cell[i, 2] - lo[2])
-        return keys, span
-
-    @numba.njit(cache=True, nogil=True)
-    def _dense_cells_kernel(keys, cells):  # pragma: no cover - compiled
-        """``np.unique(keys, return_inverse=True, return_counts=True)[1:]`` for keys in
-        ``[0, cells)``: mark the occupied keys, number them in key order, look each point up."""
-        slot = np.full(cells, -1, np.int32)
-        for k in keys:
-            slot[k] = 0
-        m = 0
-        for k in range(cells):
-            if slot[k] == 0:
-                slot[k] = m
-                m += 1
-        inverse = np.empty(keys.shape[0], np.int64)
-        counts = np.zeros(m, np.int64)
-        for i in range(keys.shape[0]):
-            j = slot[keys[i]]
-            inverse[i] = j
-            counts[j] += 1
-        return inverse, counts
 
 
 def voxel_centroids_reference(points: np.ndarray, voxel: float) -> np.ndarray:

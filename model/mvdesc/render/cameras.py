@@ -39,10 +39,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
-W_EPS = 1e-5  # points with |clip_w| below this are skipped
-RADIUS_EPS = 1e-5  # points with a world disc radius below this are skipped
-PARALLEL_SIN = 1e-3  # |unit up x unit direction| below this (about 0.06 degrees): parallel
-UP_TILT = 1e-2  # radians: how far up is tilted for a direction parallel to it
+from .constants import PARALLEL_SIN, RADIUS_EPS, UP_TILT, W_EPS  # noqa: F401  (re-exported)
 
 
 def perspective_matrix(fov_deg: float, znear: float, zfar: float, aspect: float = 1.0) -> torch.Tensor:

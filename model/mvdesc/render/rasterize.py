@@ -26,33 +26,25 @@ z-buffer, so the (M, N) arrays of the whole cloud are never built; the tests hol
 from __future__ import annotations
 
 import math
-import os
-import warnings
 
 import numpy as np
 import torch
 
 from .cameras import RADIUS_EPS, W_EPS, ProjectedPoints, ndc_to_depth
+from .. import _numba
+from .zbuffer import BACKENDS, pixel_centres_np, render_consts, resolve_backend  # noqa: F401
 
 try:  # numba is a dependency; keep a clear fallback if its import breaks on a platform
-    import numba
-
-    if "NUMBA_THREADING_LAYER" not in os.environ:
-        # OpenMP first: thread-safe for concurrent callers (a server's worker pool), and it
-        # avoids numba's warning about an old TBB when one is installed.
-        numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
-
+    numba = _numba.get()
     _NUMBA_ERROR: str | None = None
-except Exception as exc:  # pragma: no cover - exercised only where numba is broken
+except ImportError as exc:  # pragma: no cover - exercised only where numba is broken
     numba = None
-    _NUMBA_ERROR = f"{type(exc).__name__}: {exc}"
-
-BACKENDS = ("auto", "numba", "torch", "reference")
-
+    _NUMBA_ERROR = str(exc)
 
 def pixel_centres(image_size: int, dtype: torch.dtype, device: torch.device | str = "cpu") -> torch.Tensor:
-    """Pixel centre coordinates ``px / (S - 1)`` in NDC units, (S,)."""
-    return torch.arange(image_size, dtype=torch.float64).div(image_size - 1).to(dtype=dtype, device=device)
+    """Pixel centre coordinates ``px / (S - 1)`` in NDC units, (S,) (:func:`~mvdesc.render.zbuffer.pixel_centres_np`)."""
+    np_dtype = np.float32 if dtype == torch.float32 else np.float64
+    return torch.from_numpy(pixel_centres_np(image_size, np_dtype)).to(device=device)
 
 
 def rasterize_reference(proj: ProjectedPoints, image_size: int, znear: float, zfar: float) -> torch.Tensor:
@@ -161,34 +153,7 @@ def rasterize_torch(
 
 
 if numba is not None:
-
-    @numba.njit(inline="always", cache=True, nogil=True)
-    def _splat(zb, xn, yn, zn, rn, centres):  # pragma: no cover - compiled
-        """Z-test one disc (NDC centre, z and radius) into a bottom-up z-buffer ``zb[py, px]``.
-        Rows outer, columns inner (contiguous in memory); ``dx*dx + dy*dy`` is the same sum in
-        either order (IEEE addition commutes)."""
-        s = centres.shape[0]
-        rr = rn * rn
-        px0 = max(int(math.floor((xn - rn) * s)), 0)
-        px1 = min(int(math.ceil((xn + rn) * s)), s - 1)
-        py0 = max(int(math.floor((yn - rn) * s)), 0)
-        py1 = min(int(math.ceil((yn + rn) * s)), s - 1)
-        inv = s - 1.0
-        for py in range(py0, py1 + 1):
-            dy = yn - centres[py]
-            dy2 = dy * dy
-            if dy2 > rr:
-                continue
-            # columns that can pass the exact test below: the disc's chord on this row, widened
-            # by a pixel on each side against rounding (the test alone decides coverage)
-            half = math.sqrt(max(rr - dy2, 0.0))
-            a = max(px0, int(math.floor((xn - half) * inv)) - 1)
-            b = min(px1, int(math.ceil((xn + half) * inv)) + 1)
-            row = zb[py]
-            for px in range(a, b + 1):
-                dx = xn - centres[px]
-                if dx * dx + dy2 <= rr and zn < row[px]:
-                    row[px] = zn
+    from .compiled import _splat
 
     @numba.njit(parallel=True, cache=True, nogil=True)
     def _zbuffer_kernel(x, y, z, r, valid, centres, zbuf):  # pragma: no cover - compiled
@@ -259,8 +224,7 @@ def render_numba(
     pts = points.detach().to(dtype).cpu().contiguous().numpy()
     rad = radii.detach().to(dtype).cpu().contiguous().numpy()
     mats = mvp.detach().cpu().contiguous().numpy()
-    consts = np.array([0.0, 1.0, 0.5, 2.0, W_EPS, RADIUS_EPS, 2.0 * znear * zfar, zfar + znear, zfar - znear,
-                       tan_half_fov], dtype=np.float64).astype(np_dtype)
+    consts = render_consts(znear, zfar, tan_half_fov, np_dtype)
     centres = pixel_centres(image_size, dtype).numpy()
     zbuf = np.ones((mats.shape[0], image_size, image_size), dtype=np_dtype)
     _render_kernel(pts, rad, mats, consts, centres, zbuf)
@@ -279,19 +243,6 @@ def rasterize_numba(proj: ProjectedPoints, image_size: int, znear: float, zfar: 
     zbuf = np.ones((m_count, image_size, image_size), dtype=arrays[0].dtype)
     _zbuffer_kernel(*arrays, valid, centres, zbuf)
     return _zbuf_to_image(torch.from_numpy(zbuf), znear, zfar).to(proj.x.device)
-
-
-def resolve_backend(backend: str, device: torch.device) -> str:
-    """``auto`` -> numba for CPU tensors (when importable), the torch kernel elsewhere."""
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    if backend != "auto":
-        return backend
-    if device.type == "cpu" and numba is not None:
-        return "numba"
-    if device.type == "cpu":
-        warnings.warn(f"numba unavailable ({_NUMBA_ERROR}); using the slower torch rasteriser", stacklevel=3)
-    return "torch"
 
 
 def rasterize(

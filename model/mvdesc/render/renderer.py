@@ -112,6 +112,17 @@ class MultiViewRenderer(nn.Module):
             self.theta.clamp(*c.theta_range),
         )
 
+    def viewpoint_trig(self) -> dict[str, np.ndarray]:
+        """What the torch-free cameras (:mod:`mvdesc.render.numpy_cameras`) need of the
+        viewpoints, as :meth:`camera_matrices` computes it: the clamped ``rho`` and the sines and
+        cosines of the clamped ``phi`` and ``theta``, (V,) float32 each (torch's ``sin`` and
+        ``cos`` are not numpy's, bit for bit), plus ``up`` (3,) and ``proj_mat`` (4, 4)."""
+        with torch.no_grad():
+            rho, phi, theta = self.clamped_viewpoints()
+            out = {"rho": rho, "sin_phi": torch.sin(phi), "cos_phi": torch.cos(phi), "sin_theta": torch.sin(theta),
+                   "cos_theta": torch.cos(theta), "up": self.up, "proj_mat": self.proj_mat}
+            return {k: v.detach().to(torch.float32).cpu().numpy().copy() for k, v in out.items()}
+
     def camera_matrices(self, centers: torch.Tensor, normals: torch.Tensor, dist_factor: float = 1.0,
                         ups: torch.Tensor | None = None) -> torch.Tensor:
         """(B, 3) keypoints and unit normals -> (B, V, 4, 4) MVP matrices. The frame's reference
