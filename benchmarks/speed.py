@@ -246,7 +246,8 @@ import mvdesc.cli  # noqa: F401  what `mvdesc --help` pays
 t1 = time.perf_counter()
 import numpy as np
 from mvdesc.checkpoint import load_model
-from mvdesc.inference import describe, network_engine
+from mvdesc.engines import network_engine
+from mvdesc.inference import describe
 t2 = time.perf_counter()
 lm = load_model(sys.argv[1] or None)
 t3 = time.perf_counter()

@@ -52,11 +52,16 @@ def test_radius_equals_open3d_strictly_within_nearest_first():
     assert np.asarray(_tree(edge).search_radius_vector_3d(edge[0], 0.5)[1]).tolist() == [0, 2]
 
 
-def test_many_queries_use_the_tree_with_the_same_answers(monkeypatch):
-    rng, scattered, _ = _clouds()
-    q = scattered[:50]
-    direct = NeighbourSearch(scattered).knn(q, 10)
-    monkeypatch.setattr(neighbours, "DIRECT_PAIRS", 1000)
-    search = NeighbourSearch(scattered)
-    np.testing.assert_array_equal(search.knn(q, 10), direct)
-    assert search._tree is not None
+def test_pieces_far_queries_and_a_given_tree_give_the_same_answers(monkeypatch):
+    rng, scattered, gridded = _clouds()
+    q = np.concatenate([scattered[:50], [[40.0, -3.0, 9.0]]])  # the last far outside the cloud
+    tree = _tree(scattered)
+    ref = np.stack([np.asarray(tree.search_knn_vector_3d(x, 10)[1]) for x in q])
+    ref_r = [np.asarray(tree.search_radius_vector_3d(x, 0.2)[1]) for x in q]
+    monkeypatch.setattr(neighbours, "CANDIDATES", 3000)  # many small pieces
+    np.testing.assert_array_equal(NeighbourSearch(scattered).knn(q, 10), ref)
+    got_r = NeighbourSearch(scattered).radius(q, 0.2)
+    assert len(got_r[-1]) == 0 and all(np.array_equal(g, r) for g, r in zip(got_r, ref_r))
+    given = NeighbourSearch(scattered, tree)  # an existing tree answers everything
+    np.testing.assert_array_equal(given.knn(q, 10), ref)
+    assert all(np.array_equal(g, r) for g, r in zip(given.radius(q, 0.2), ref_r))

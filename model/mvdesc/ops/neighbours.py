@@ -1,13 +1,18 @@
 """Exact neighbour queries that return Open3D's KD-tree answers, bit for bit, without Open3D
-where a direct search is cheaper (a few keypoints: importing Open3D alone costs a second).
+where there is nothing to choose (importing Open3D alone costs about a second).
 
 The normals and keypoint frames must be the ones Open3D's tree gives: on gridded scans many
 neighbours are tied in distance, and which tied point a search keeps (and in which order the
-neighbours come, which changes the last bits of their sums) is the tree's choice. So a direct
-search answers only where there is nothing to choose: it computes the squared distances as
-Open3D does (float64, ``(dx*dx + dy*dy) + dz*dz``), keeps the ``k`` nearest (or those strictly
-within the radius) in distance order, and hands a query to the tree whenever two of the
-distances it looked at are equal (``tests/ops/test_neighbours.py``). Positions in metres.
+neighbours come, which changes the last bits of their sums) is the tree's choice. So the direct
+search answers only where the answer is unique: it computes the squared distances as Open3D
+does (float64, ``(dx*dx + dy*dy) + dz*dz``), keeps the ``k`` nearest (or those strictly within
+the radius) in distance order, and hands a query to the tree whenever two of the distances it
+kept (and, for ``k`` nearest, the next one) are equal (``tests/ops/test_neighbours.py``).
+
+The direct search buckets the points in a grid of cell ``h``: every point within ``h`` of a query
+lies in the 27 cells around the query's own, so a query whose ``k + 1`` nearest candidates there
+lie within ``h`` (or, for a radius query, with ``h`` at least the radius) has its exact answer;
+the others try again with ``2h``, then the tree. Positions in metres.
 """
 
 from __future__ import annotations
@@ -16,21 +21,94 @@ import numpy as np
 
 from .._open3d import open3d
 
-DIRECT_PAIRS = 20_000_000  # query x point distances above which the tree is cheaper than a direct search
-CHUNK_PAIRS = 4_000_000  # distances held at once by the direct search
+CANDIDATES = 4_000_000  # (query, point) distances held at once by the direct search
+GRID_ROUNDS = 4  # cell sizes tried (each twice the last) before a k-nearest query goes to the tree
+_MARGIN = 0.999  # of the cell size: against the rounding of the cell indices
+_PAD = 4  # cells of room around the grid in the key packing: neighbours up to 2 x 2 cells outside stay distinct
 
 
-def _squared_distances(points: np.ndarray, queries: np.ndarray) -> np.ndarray:
-    """(Q, N) float64 squared distances, summed in Open3D's order."""
-    dx = points[None, :, 0] - queries[:, None, 0]
-    dy = points[None, :, 1] - queries[:, None, 1]
-    dz = points[None, :, 2] - queries[:, None, 2]
-    return (dx * dx + dy * dy) + dz * dz
+
+
+class _Grid:
+    """The points bucketed in cells of ``h`` metres, for the 27-cell candidate lists."""
+
+    def __init__(self, points: np.ndarray, h: float):
+        self.points, self.h = points, h
+        self.lo = points.min(axis=0)
+        cell = np.floor((points - self.lo) / h).astype(np.int64)
+        self.top = cell.max(axis=0)  # the last cell along each axis
+        self.span = self.top + 1 + 2 * _PAD
+        self.key = self._pack(cell)
+        self.order = np.argsort(self.key, kind="stable")
+        self.sorted = self.key[self.order]
+        self.xyz = [np.ascontiguousarray(points[self.order, i]) for i in range(3)]  # in cell order
+
+    def _pack(self, cell: np.ndarray) -> np.ndarray:
+        """One int64 key per cell (R, 3) with indices in ``-_PAD .. top + _PAD``, distinct for distinct cells."""
+        return ((cell[:, 0] + _PAD) * self.span[1] + cell[:, 1] + _PAD) * self.span[2] + cell[:, 2] + _PAD
+
+    def candidates(self, queries: np.ndarray, rows: np.ndarray, within: float = np.inf, reach: int = 1):
+        """For queries ``rows`` (of ``queries`` (Q, 3)), the points of the cells within ``reach``
+        cells of each one's own (27 for 1: every point within ``h``; ``reach * h`` in general),
+        squared distance below ``within`` (metres squared), in pieces of about :data:`CANDIDATES`:
+        ``(r, idx, d)`` with ``r`` (R,) positions in ``rows`` and per row the candidates' point
+        indices ``idx`` (R, C) and float64 squared distances ``d`` (R, C), sorted by distance
+        (rows padded with -1 / inf)."""
+        if not 1 <= reach <= _PAD // 2:
+            raise ValueError(f"reach must be 1 to {_PAD // 2} cells")
+        cell = np.floor((queries[rows] - self.lo) / self.h).astype(np.int64)
+        # a query more than ``reach`` cells outside the grid has no point within reach * h
+        inside = np.all((cell >= -reach) & (cell <= self.top + reach), axis=1)
+        cell = np.clip(cell, -reach, self.top + reach)
+        steps = range(-reach, reach + 1)
+        offsets = np.array([(dx * self.span[1] + dy) * self.span[2] + dz for dx in steps for dy in steps for dz in steps])
+        keys = self._pack(cell)[:, None] + offsets[None, :]  # (R, (2 reach + 1)^3)
+        lo = np.searchsorted(self.sorted, keys, side="left")
+        hi = np.searchsorted(self.sorted, keys, side="right")
+        lo[~inside], hi[~inside] = 0, 0
+        counts = (hi - lo).sum(axis=1)
+        ends = np.cumsum(counts)
+        a = 0
+        while a < len(rows):
+            b = max(int(np.searchsorted(ends, (ends[a - 1] if a else 0) + CANDIDATES, side="right")), a + 1)
+            seg = (hi[a:b] - lo[a:b]).ravel()
+            pos = np.repeat(lo[a:b].ravel() - np.cumsum(seg) + seg, seg) + np.arange(int(seg.sum()))
+            row = np.repeat(np.arange(b - a), counts[a:b])
+            qx, qy, qz = (queries[rows[a:b], i][row] for i in range(3))
+            dx, dy, dz = self.xyz[0][pos] - qx, self.xyz[1][pos] - qy, self.xyz[2][pos] - qz
+            d = (dx * dx + dy * dy) + dz * dz  # Open3D's sum, in its order
+            keep = d < within
+            row, pos, d = row[keep], pos[keep], d[keep]
+            per = np.bincount(row, minlength=b - a)
+            col = np.arange(len(row)) - np.repeat(np.cumsum(per) - per, per)
+            width = int(per.max()) if len(per) and len(row) else 0
+            dd = np.full((b - a, width), np.inf)
+            ii = np.full((b - a, width), -1, dtype=np.int64)
+            dd[row, col] = d
+            ii[row, col] = self.order[pos]
+            o = np.argsort(dd, axis=1, kind="stable")
+            yield np.arange(a, b), np.take_along_axis(ii, o, axis=1), np.take_along_axis(dd, o, axis=1)
+            a = b
+
+
+def _tied(d: np.ndarray, upto: np.ndarray) -> np.ndarray:
+    """(R,) whether a row of sorted distances ``d`` (R, C) has two equal ones among its first ``upto`` (R,)."""
+    eq = np.c_[np.zeros(len(d), np.int64), np.cumsum(d[:, 1:] == d[:, :-1], axis=1)] if d.shape[1] else d
+    if not d.shape[1]:
+        return np.zeros(len(d), bool)
+    last = np.maximum(upto, 1) - 1
+    return eq[np.arange(len(d)), last] > 0
+
+
+def _cell_guess(points: np.ndarray, count: int) -> float:
+    """A cell size holding about ``count`` points of a surface that fills the points' box."""
+    ext = float((points.max(axis=0) - points.min(axis=0)).max()) if len(points) else 0.0
+    return max(ext * np.sqrt(max(count, 1) / max(len(points), 1)), 1e-9) if ext > 0 else 1.0
 
 
 class NeighbourSearch:
-    """Nearest-neighbour and radius queries over ``points`` (N, 3) metres; the KD-tree (Open3D's
-    ``KDTreeFlann``, float64) is built on first need, or given as ``tree``."""
+    """Nearest-neighbour and radius queries over ``points`` (N, 3) metres; Open3D's KD-tree
+    (``KDTreeFlann``, float64) is built on first need, or given as ``tree``."""
 
     def __init__(self, points: np.ndarray, tree=None):
         self.points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
@@ -43,9 +121,6 @@ class NeighbourSearch:
             self._tree = o3d.geometry.KDTreeFlann(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(self.points)))
         return self._tree
 
-    def _direct(self, count: int) -> bool:
-        return self._tree is None and count * len(self.points) <= DIRECT_PAIRS
-
     def knn(self, queries: np.ndarray, k: int) -> np.ndarray:
         """Indices (Q, k) of the ``k`` points nearest to each of ``queries`` (Q, 3), nearest first
         (``k`` <= N)."""
@@ -53,39 +128,50 @@ class NeighbourSearch:
         n = len(self.points)
         out = np.empty((len(q), k), dtype=np.int64)
         todo = np.arange(len(q))
-        if self._direct(len(q)):
-            take = min(k + 1, n)  # one more than kept: a tie at the boundary is a choice too
-            step = max(1, CHUNK_PAIRS // max(n, 1))
-            tied = []
-            for a in range(0, len(q), step):
-                d = _squared_distances(self.points, q[a:a + step])
-                near = np.argpartition(d, take - 1, axis=1)[:, :take] if take < n else np.tile(np.arange(n), (len(d), 1))
-                dn = np.take_along_axis(d, near, axis=1)
-                order = np.argsort(dn, axis=1, kind="stable")
-                near = np.take_along_axis(near, order, axis=1)
-                dn = np.take_along_axis(dn, order, axis=1)
-                tie = (np.diff(dn, axis=1) == 0).any(axis=1)  # among the k, or the k-th with the next
-                out[a:a + len(d)] = near[:, :k]
-                tied.append(a + np.flatnonzero(tie))
-            todo = np.concatenate(tied) if tied else todo[:0]
+        take = min(k + 1, n)  # one more than kept: a tie at the boundary is a choice too
+        if self._tree is None and n:
+            # cells of about take / 2 surface points: the take nearest then mostly lie within one
+            # cell (measured fastest on cloud_bin_0 at 2.5 cm); a query that needs more tries 2 h
+            h = _cell_guess(self.points, max(take // 2, 1))
+            for _ in range(GRID_ROUNDS):
+                if not len(todo):
+                    break
+                done = np.zeros(len(todo), bool)
+                for r, idx, d in _Grid(self.points, h).candidates(q, todo):
+                    if d.shape[1] < take:
+                        continue  # too few candidates in every row of this piece: a larger cell
+                    complete = (d[:, take - 1] <= (_MARGIN * h) ** 2) | (take == n)
+                    tied = _tied(d, np.full(len(d), take))
+                    good = complete & ~tied
+                    out[todo[r[good]]] = idx[good, :k]
+                    for i in todo[r[complete & tied]]:  # tied: the tree decides
+                        out[i] = self._tree_knn(q[i], k)
+                    done[r[complete]] = True
+                todo = todo[~done]
+                h *= 2.0
         for i in todo:
-            out[i] = np.asarray(self.tree.search_knn_vector_3d(q[i], k)[1], dtype=np.int64)
+            out[i] = self._tree_knn(q[i], k)
         return out
+
+    def _tree_knn(self, x: np.ndarray, k: int) -> np.ndarray:
+        return np.asarray(self.tree.search_knn_vector_3d(x, k)[1], dtype=np.int64)
 
     def radius(self, queries: np.ndarray, radius: float) -> list[np.ndarray]:
         """For each of ``queries`` (Q, 3), the indices of the points strictly within ``radius``
         metres of it, nearest first."""
         q = np.asarray(queries, dtype=np.float64).reshape(-1, 3)
-        direct = self._direct(len(q))
-        out = []
-        for x in q:
-            if direct:
-                d = _squared_distances(self.points, x[None])[0]
-                inside = np.flatnonzero(d < radius * radius)
-                di = d[inside]
-                order = np.argsort(di, kind="stable")
-                if not (np.diff(di[order]) == 0).any():
-                    out.append(inside[order])
-                    continue
-            out.append(np.asarray(self.tree.search_radius_vector_3d(x, radius)[1], dtype=np.int64))
+        if self._tree is not None or not len(q) or not len(self.points):
+            return [self._tree_radius(x, radius) for x in q]
+        out: list[np.ndarray] = [np.zeros(0, np.int64)] * len(q)  # nothing within the radius
+        r2 = radius * radius
+        # one round: cells of r / 2, two around each query's own, hold every point within r
+        grid = _Grid(self.points, max(radius / (2 * _MARGIN), 1e-9))
+        for r, idx, d in grid.candidates(q, np.arange(len(q)), within=r2, reach=2):
+            count = np.isfinite(d).sum(axis=1)
+            tied = _tied(d, count)
+            for j, c, t in zip(r, count, tied):
+                out[j] = self._tree_radius(q[j], radius) if t else idx[j - r[0], :c].copy()
         return out
+
+    def _tree_radius(self, x: np.ndarray, radius: float) -> np.ndarray:
+        return np.asarray(self.tree.search_radius_vector_3d(x, radius)[1], dtype=np.int64)
