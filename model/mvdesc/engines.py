@@ -29,6 +29,14 @@ entry that does not read back, or whose recorded key differs, is rebuilt; where 
 cannot be written the export stays in memory only. Models are never mutated: a model on
 another device or in a training mode that changes its outputs is copied (once, cached) rather
 than moved or switched.
+
+Without torch: building the OpenVINO engine of a torch model also keeps its viewpoints'
+trigonometry on disk (:func:`write_viewpoint_trig`, keyed by the renderer's tensors and torch's
+version: torch's float32 ``sin``/``cos`` are not numpy's, bit for bit). A later process that read
+the checkpoint as a :class:`~mvdesc.model_file.ModelFile` finds both by the file's tensors
+(:func:`model_file_engine`, :func:`read_viewpoint_trig`) and never imports torch; where either is
+missing (a machine's first run of a checkpoint), :func:`mvdesc.inference.describe` loads the
+torch model, which writes them.
 """
 
 from __future__ import annotations
