@@ -23,6 +23,7 @@ import numpy as np
 
 from .config import FRAMES, ModelConfig
 from .engines import ENGINES, PRECISIONS, model_file_engine, read_viewpoint_trig
+from ._open3d import open3d
 from .errors import InputError
 from .io import as_cloud
 from .model_file import ModelFile
@@ -412,8 +413,9 @@ def warm_up(model: MVDescModel | LoadedModel | ModelFile, options: DescribeOptio
     would pay once is paid now: the compiled rendering kernels load (or compile), the network's
     engine is built (its export read from the disk cache, :mod:`mvdesc.engines`) and compiled;
     and run the unit check every uploaded cloud gets (:func:`~mvdesc.ops.radii.scale_warning`,
-    a compiled kernel of its own: about 1 s on the first request otherwise). The service runs it
-    before it reports ready. Returns the seconds it took."""
+    a compiled kernel of its own: about 1 s on the first request otherwise); and Open3D is
+    imported (the neighbour searches then use its tree). The service runs it before it reports
+    ready. Returns the seconds it took."""
     t0 = time.perf_counter()
     g = np.linspace(-0.5, 0.5, 41, dtype=np.float32)
     u, v = np.meshgrid(g, g)
@@ -423,4 +425,7 @@ def warm_up(model: MVDescModel | LoadedModel | ModelFile, options: DescribeOptio
     # more keypoints than a cold process draws in numpy: the compiled renderer is what must load
     describe(cloud, np.arange(NUMPY_KEYPOINTS + 1) * 97, model, options, progress=False)
     scale_warning(cloud)
+    # a warm process finds the keypoints' neighbours with Open3D's tree, faster once it is loaded
+    # (mvdesc.ops.neighbours; the same answers as the direct search a cold process uses)
+    open3d()
     return time.perf_counter() - t0

@@ -3,10 +3,17 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from mvdesc._open3d import open3d
 from mvdesc.ops import neighbours
 from mvdesc.ops.neighbours import NeighbourSearch
+
+
+@pytest.fixture(autouse=True)
+def _direct_search(monkeypatch):
+    """These tests import Open3D for the reference answers; the direct search is what they test."""
+    monkeypatch.setattr(neighbours, "open3d_loaded", lambda: False)
 
 
 def _tree(points):
@@ -65,3 +72,10 @@ def test_pieces_far_queries_and_a_given_tree_give_the_same_answers(monkeypatch):
     given = NeighbourSearch(scattered, tree)  # an existing tree answers everything
     np.testing.assert_array_equal(given.knn(q, 10), ref)
     assert all(np.array_equal(g, r) for g, r in zip(given.radius(q, 0.2), ref_r))
+    monkeypatch.setattr(neighbours, "DIRECT_QUERIES", 10)  # many queries: the tree, built here
+    search = NeighbourSearch(scattered)
+    np.testing.assert_array_equal(search.knn(q, 10), ref)
+    assert search._tree is not None
+    monkeypatch.setattr(neighbours, "open3d_loaded", lambda: True)  # Open3D loaded: the tree
+    search = NeighbourSearch(scattered)
+    assert all(np.array_equal(g, r) for g, r in zip(search.radius(q[:5], 0.2), ref_r[:5])) and search._tree is not None

@@ -12,16 +12,23 @@ kept (and, for ``k`` nearest, the next one) are equal (``tests/ops/test_neighbou
 The direct search buckets the points in a grid of cell ``h``: every point within ``h`` of a query
 lies in the 27 cells around the query's own, so a query whose ``k + 1`` nearest candidates there
 lie within ``h`` (or, for a radius query, with ``h`` at least the radius) has its exact answer;
-the others try again with ``2h``, then the tree. Positions in metres.
+the others try again with ``2h``, then the tree. Once Open3D is imported (or for more than
+:data:`DIRECT_QUERIES` queries) the tree answers everything: it is then the faster way (16
+keypoints' normals and frames: 20 against 34 ms). Positions in metres.
 """
 
 from __future__ import annotations
+
+import sys
 
 import numpy as np
 
 from .._open3d import open3d
 
 CANDIDATES = 4_000_000  # (query, point) distances held at once by the direct search
+# queries above which importing Open3D and building its tree costs less than the direct search
+# (about 1 s against 0.6 ms per query on cloud_bin_0 at 2.5 cm, 2-vCPU Xeon without AMX)
+DIRECT_QUERIES = 2000
 GRID_ROUNDS = 4  # cell sizes tried (each twice the last) before a k-nearest query goes to the tree
 _MARGIN = 0.999  # of the cell size: against the rounding of the cell indices
 _PAD = 4  # cells of room around the grid in the key packing: neighbours up to 2 x 2 cells outside stay distinct
@@ -100,6 +107,11 @@ def _tied(d: np.ndarray, upto: np.ndarray) -> np.ndarray:
     return eq[np.arange(len(d)), last] > 0
 
 
+def open3d_loaded() -> bool:
+    """Whether this process has imported Open3D (then its tree is cheaper than the direct search)."""
+    return "open3d" in sys.modules
+
+
 def _cell_guess(points: np.ndarray, count: int) -> float:
     """A cell size holding about ``count`` points of a surface that fills the points' box."""
     ext = float((points.max(axis=0) - points.min(axis=0)).max()) if len(points) else 0.0
@@ -121,6 +133,9 @@ class NeighbourSearch:
             self._tree = o3d.geometry.KDTreeFlann(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(self.points)))
         return self._tree
 
+    def _direct(self, count: int) -> bool:
+        return self._tree is None and count <= DIRECT_QUERIES and not open3d_loaded()
+
     def knn(self, queries: np.ndarray, k: int) -> np.ndarray:
         """Indices (Q, k) of the ``k`` points nearest to each of ``queries`` (Q, 3), nearest first
         (``k`` <= N)."""
@@ -129,7 +144,7 @@ class NeighbourSearch:
         out = np.empty((len(q), k), dtype=np.int64)
         todo = np.arange(len(q))
         take = min(k + 1, n)  # one more than kept: a tie at the boundary is a choice too
-        if self._tree is None and n:
+        if self._direct(len(q)) and n:
             # cells of about take / 2 surface points: the take nearest then mostly lie within one
             # cell (measured fastest on cloud_bin_0 at 2.5 cm); a query that needs more tries 2 h
             h = _cell_guess(self.points, max(take // 2, 1))
@@ -160,7 +175,7 @@ class NeighbourSearch:
         """For each of ``queries`` (Q, 3), the indices of the points strictly within ``radius``
         metres of it, nearest first."""
         q = np.asarray(queries, dtype=np.float64).reshape(-1, 3)
-        if self._tree is not None or not len(q) or not len(self.points):
+        if not self._direct(len(q)) or not len(q) or not len(self.points):
             return [self._tree_radius(x, radius) for x in q]
         out: list[np.ndarray] = [np.zeros(0, np.int64)] * len(q)  # nothing within the radius
         r2 = radius * radius
