@@ -36,17 +36,19 @@ _PAD = 4  # cells of room around the grid in the key packing: neighbours up to 2
 
 
 
-class _Grid:
-    """The points bucketed in cells of ``h`` metres, for the 27-cell candidate lists."""
+class CellGrid:
+    """The points (N, 3) float64 bucketed in cells of ``h`` metres, for candidate lists of the
+    cells around queries (also the units check's, :func:`mvdesc.ops.radii.nearest_other_distance`)."""
 
     def __init__(self, points: np.ndarray, h: float):
         self.points, self.h = points, h
-        self.lo = points.min(axis=0)
+        cols = np.ascontiguousarray(points.T)  # column reductions are much faster than axis-0 ones
+        self.lo = cols.min(axis=1)
         cell = np.floor((points - self.lo) / h).astype(np.int64)
-        self.top = cell.max(axis=0)  # the last cell along each axis
+        self.top = np.floor((cols.max(axis=1) - self.lo) / h).astype(np.int64)  # the last cell along each axis
         self.span = self.top + 1 + 2 * _PAD
         self.key = self._pack(cell)
-        self.order = np.argsort(self.key, kind="stable")
+        self.order = np.argsort(self.key)  # the order within a cell never matters: ties go to the tree
         self.sorted = self.key[self.order]
         self.xyz = [np.ascontiguousarray(points[self.order, i]) for i in range(3)]  # in cell order
 
@@ -152,7 +154,7 @@ class NeighbourSearch:
                 if not len(todo):
                     break
                 done = np.zeros(len(todo), bool)
-                for r, idx, d in _Grid(self.points, h).candidates(q, todo):
+                for r, idx, d in CellGrid(self.points, h).candidates(q, todo):
                     if d.shape[1] < take:
                         continue  # too few candidates in every row of this piece: a larger cell
                     complete = (d[:, take - 1] <= (_MARGIN * h) ** 2) | (take == n)
@@ -180,7 +182,7 @@ class NeighbourSearch:
         out: list[np.ndarray] = [np.zeros(0, np.int64)] * len(q)  # nothing within the radius
         r2 = radius * radius
         # one round: cells of r / 2, two around each query's own, hold every point within r
-        grid = _Grid(self.points, max(radius / (2 * _MARGIN), 1e-9))
+        grid = CellGrid(self.points, max(radius / (2 * _MARGIN), 1e-9))
         for r, idx, d in grid.candidates(q, np.arange(len(q)), within=r2, reach=2):
             count = np.isfinite(d).sum(axis=1)
             tied = _tied(d, count)

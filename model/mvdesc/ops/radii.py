@@ -61,76 +61,39 @@ def nearest_other_distance(points: np.ndarray, queries: np.ndarray, compiled: bo
 
 # a unit vector with no simple relation to the axes
 _OBLIQUE = np.array([0.6177, 0.5031, 0.6044]) / np.linalg.norm([0.6177, 0.5031, 0.6044])
-NEAREST_PAIRS = 4_000_000  # candidate distances held at once by the numpy path
-
-
-def _squared(p: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    """float64 squared distances between points ``rows`` and ``cols`` of ``p``, summed as the kernel does."""
-    d = [p[cols, i] - p[rows, i] for i in range(3)]
-    return (d[0] * d[0] + d[1] * d[1]) + d[2] * d[2]
-
-
-def _ranges_min(p: np.ndarray, q: np.ndarray, order: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                best: np.ndarray, skip: np.ndarray) -> None:
-    """Lower ``best[j]`` (squared) to the nearest of points ``order[lo[j]:hi[j]]`` to point
-    ``q[j]``, position ``skip[j]`` of ``order`` excluded (the query itself); in pieces of about
-    :data:`NEAREST_PAIRS` distances."""
-    counts = np.maximum(hi - lo, 0)
-    ends = np.cumsum(counts)
-    a = 0
-    while a < len(q):
-        b = max(int(np.searchsorted(ends, (ends[a - 1] if a else 0) + NEAREST_PAIRS, side="right")), a + 1)
-        c = counts[a:b]
-        entry = np.repeat(np.arange(a, b), c)
-        at = lo[entry] + (np.arange(len(entry)) - np.repeat(np.cumsum(c) - c, c))
-        d = _squared(p, q[entry], order[at])
-        d[at == skip[entry]] = np.inf
-        np.minimum.at(best, entry, d)
-        a = b
 
 
 def _nearest_other_numpy(pts: np.ndarray, q: np.ndarray) -> np.ndarray:
     """:func:`nearest_other_distance`'s distances in numpy, bit for bit (the minimum of the same
-    float64 squared distances). The points are bucketed in a grid of cell ``h`` (first about
-    twice the spacing of a surface that fills the cloud's box); a query whose nearest point in
-    the 27 cells around its own lies within ``h`` has found it (anything nearer lies in those
-    cells). The others search the cells within ``2h``, ``4h``, ... likewise, and a query still
-    open after that measures every point."""
+    float64 squared distances, summed in the kernel's order). The points are bucketed in a grid
+    of cell ``h`` (:class:`~mvdesc.ops.neighbours.CellGrid`; first about twice the spacing of a
+    surface that fills the cloud's box); a query whose nearest other point in the 27 cells
+    around its own lies within ``h`` has found it (anything nearer lies in those cells). The
+    others search with ``2h``, ``4h``, ... likewise, and the last few queries (or any still open)
+    measure every point."""
+    from .neighbours import CellGrid
+
     p = pts.astype(np.float64)
     n = len(p)
-    lo_box = p.min(axis=0)
-    ext = float((p.max(axis=0) - lo_box).max())
+    cols = np.ascontiguousarray(p.T)
+    ext = float((cols.max(axis=1) - cols.min(axis=1)).max())
     h = max(2.0 * ext / math.sqrt(n), 1e-12) if ext > 0 else 1.0
     best = np.full(len(q), np.inf)
     todo = np.arange(len(q))
     for _ in range(6):
-        if not len(todo) or not np.isfinite(h) or ext / h > 2.0 ** 20:
+        if len(todo) <= 16 or ext / h > 2.0 ** 20:  # a few left: measuring every point is cheaper than a grid
             break
-        cell = np.floor((p - lo_box) / h).astype(np.int64)
-        span = cell.max(axis=0) + 3  # room for the -1 / +1 neighbours
-        key = ((cell[:, 0] + 1) * span[1] + cell[:, 1] + 1) * span[2] + cell[:, 2] + 1
-        order = np.argsort(key, kind="stable")
-        skey = key[order]
-        rank = np.empty(n, np.int64)
-        rank[order] = np.arange(n)
-        qq = q[todo]
-        qkey = key[qq]
-        b = best[todo]
-        for dx in (-1, 0, 1):
-            for dy in (-1, 0, 1):
-                for dz in (-1, 0, 1):
-                    k = qkey + (dx * span[1] + dy) * span[2] + dz
-                    _ranges_min(p, qq, order, np.searchsorted(skey, k, "left"), np.searchsorted(skey, k, "right"),
-                                b, rank[qq])
-        best[todo] = b
-        found = b <= (0.999 * h) ** 2  # a margin against the rounding of the cell indices
-        todo = todo[~found]
+        for r, idx, d in CellGrid(p, h).candidates(p, q[todo]):
+            rows = todo[r]
+            d = np.where(idx == q[rows][:, None], np.inf, d)  # the query itself (a duplicate still counts)
+            best[rows] = np.minimum(best[rows], d.min(axis=1) if d.shape[1] else np.inf)
+        todo = todo[best[todo] > (0.999 * h) ** 2]  # a margin against the rounding of the cell indices
         h *= 2.0
-    if len(todo):  # no nearer point within the largest grid: measure them all
-        every = np.arange(n)
-        sub = best[todo]
-        _ranges_min(p, q[todo], every, np.zeros(len(todo), np.int64), np.full(len(todo), n), sub, q[todo])
-        best[todo] = sub
+    for j in todo:  # no nearer point within the largest grid: measure them all
+        dx, dy, dz = (cols[i] - p[q[j], i] for i in range(3))
+        d = (dx * dx + dy * dy) + dz * dz
+        d[q[j]] = np.inf
+        best[j] = d.min() if n > 1 else np.inf
     return np.sqrt(best)
 
 
