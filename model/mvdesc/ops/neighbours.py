@@ -9,10 +9,11 @@ does (float64, ``(dx*dx + dy*dy) + dz*dz``), keeps the ``k`` nearest (or those s
 the radius) in distance order, and hands a query to the tree whenever two of the distances it
 kept (and, for ``k`` nearest, the next one) are equal (``tests/ops/test_neighbours.py``).
 
-The direct search buckets the points in a grid of cell ``h``: every point within ``h`` of a query
-lies in the 27 cells around the query's own, so a query whose ``k + 1`` nearest candidates there
-lie within ``h`` (or, for a radius query, with ``h`` at least the radius) has its exact answer;
-the others try again with ``2h``, then the tree. Once Open3D is imported (or for more than
+The direct search buckets the points in a grid of cell ``h`` (:class:`CellGrid`): every point
+within ``h`` of a query lies in the 27 cells around the query's own, so a query whose ``k + 1``
+nearest candidates there lie within ``h`` has its exact answer, and the others try again with
+``2h``, then the tree; a radius query looks at the 125 cells of ``r / 2`` around its own, which
+hold every point within ``r``. Once Open3D is imported (or for more than
 :data:`DIRECT_QUERIES` queries) the tree answers everything: it is then the faster way (16
 keypoints' normals and frames: 20 against 34 ms). Positions in metres.
 """
@@ -32,8 +33,6 @@ DIRECT_QUERIES = 2000
 GRID_ROUNDS = 4  # cell sizes tried (each twice the last) before a k-nearest query goes to the tree
 _MARGIN = 0.999  # of the cell size: against the rounding of the cell indices
 _PAD = 4  # cells of room around the grid in the key packing: neighbours up to 2 x 2 cells outside stay distinct
-
-
 
 
 class CellGrid:

@@ -18,8 +18,6 @@ key order instead of sorting; the cells, their order and every sum are the numpy
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .. import _numba

@@ -25,13 +25,11 @@ z-buffer, so the (M, N) arrays of the whole cloud are never built; the tests hol
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import torch
 
-from .cameras import RADIUS_EPS, W_EPS, ProjectedPoints, ndc_to_depth
 from .. import _numba
+from .cameras import ProjectedPoints, ndc_to_depth
 from .zbuffer import BACKENDS, pixel_centres_np, render_consts, resolve_backend  # noqa: F401
 
 try:  # numba is a dependency; keep a clear fallback if its import breaks on a platform
@@ -40,6 +38,7 @@ try:  # numba is a dependency; keep a clear fallback if its import breaks on a p
 except ImportError as exc:  # pragma: no cover - exercised only where numba is broken
     numba = None
     _NUMBA_ERROR = str(exc)
+
 
 def pixel_centres(image_size: int, dtype: torch.dtype, device: torch.device | str = "cpu") -> torch.Tensor:
     """Pixel centre coordinates ``px / (S - 1)`` in NDC units, (S,) (:func:`~mvdesc.render.zbuffer.pixel_centres_np`)."""
