@@ -239,54 +239,39 @@ def cli_rows(checkpoint: str, cloud: Path, kp_all: np.ndarray, repeats: int) -> 
     return rows
 
 
+# argv: checkpoint, cloud, keypoint, and "torch" (load_model, the torch model) or "file" (a
+# ModelFile read without torch, which must then stay unimported)
 STARTUP = r"""
 import json, sys, time
+torch_free = sys.argv[4] == "file"
 t0 = time.perf_counter()
 import mvdesc.cli  # noqa: F401  what `mvdesc --help` pays
 t1 = time.perf_counter()
 import numpy as np
-from mvdesc.checkpoint import load_model
-from mvdesc.engines import network_engine
-from mvdesc.inference import describe
-t2 = time.perf_counter()
-lm = load_model(sys.argv[1] or None)
-t3 = time.perf_counter()
-network_engine(lm.model)  # the OpenVINO export: read from MVDESC_CACHE_DIR, or traced, converted and written
-t4 = time.perf_counter()
-from mvdesc.io import read_cloud
-pc = read_cloud(sys.argv[2])
-t5 = time.perf_counter()
-describe(pc, [int(sys.argv[3])], lm, progress=False)
-t6 = time.perf_counter()
-print(json.dumps({"import cli": t1 - t0, "import torch + library": t2 - t1, "load checkpoint": t3 - t2,
-                  "network engine": t4 - t3, "read cloud": t5 - t4, "describe 1 keypoint": t6 - t5}))
-"""
-
-
-STARTUP_LIGHT = r"""
-import json, sys, time
-t0 = time.perf_counter()
-import mvdesc.cli  # noqa: F401
-t1 = time.perf_counter()
-import numpy as np
-from mvdesc.engines import model_file_engine
 from mvdesc.inference import DescribeStats, describe
-from mvdesc.model_file import read_model_file
+if torch_free:
+    from mvdesc.engines import model_file_engine as engine
+    from mvdesc.model_file import read_model_file as load
+else:
+    from mvdesc.checkpoint import load_model as load
+    from mvdesc.engines import network_engine
+    engine = lambda lm: network_engine(lm.model)
 t2 = time.perf_counter()
-mf = read_model_file(sys.argv[1] or None)
+model = load(sys.argv[1] or None)
 t3 = time.perf_counter()
-model_file_engine(mf)  # the OpenVINO export read from MVDESC_CACHE_DIR, compiled; no torch
+engine(model)  # the OpenVINO export: read from MVDESC_CACHE_DIR (torch: or traced, converted and written)
 t4 = time.perf_counter()
 from mvdesc.io import read_cloud
 pc = read_cloud(sys.argv[2])
 t5 = time.perf_counter()
 st = DescribeStats()
-describe(pc, [int(sys.argv[3])], mf, progress=False, stats=st)
+describe(pc, [int(sys.argv[3])], model, progress=False, stats=st)
 t6 = time.perf_counter()
-assert st.extra["torch_free"] and "torch" not in sys.modules, "the warm path imported torch"
-print(json.dumps({"import cli": t1 - t0, "import library (no torch)": t2 - t1, "read checkpoint": t3 - t2,
-                  "network engine": t4 - t3, "read cloud": t5 - t4, "describe 1 keypoint": t6 - t5,
-                  "renderer": st.extra["renderer"]}))
+if torch_free:
+    assert st.extra["torch_free"] and "torch" not in sys.modules, "the warm path imported torch"
+print(json.dumps({"import cli": t1 - t0, ("import library (no torch)" if torch_free else "import torch + library"): t2 - t1,
+                  ("read checkpoint" if torch_free else "load checkpoint"): t3 - t2, "network engine": t4 - t3,
+                  "read cloud": t5 - t4, "describe 1 keypoint": t6 - t5, "renderer": st.extra["renderer"]}))
 """
 
 
@@ -300,10 +285,10 @@ def startup_rows(checkpoint: str, cloud: Path, keypoint: int, repeats: int) -> l
     cache = Path(tempfile.mkdtemp(prefix="mvdesc-speed-cache-"))
     env = {**os.environ, "MVDESC_CACHE_DIR": str(cache)}
     rows = []
-    for label, script in (("cold export cache", STARTUP), ("warm export cache", STARTUP),
-                          ("warm caches, torch-free (a ModelFile)", STARTUP_LIGHT)):
-        out = subprocess.run([sys.executable, "-c", script, checkpoint or "", str(cloud), str(keypoint)], env=env,
-                             check=True, capture_output=True, text=True)
+    for label, mode in (("cold export cache", "torch"), ("warm export cache", "torch"),
+                        ("warm caches, torch-free (a ModelFile)", "file")):
+        out = subprocess.run([sys.executable, "-c", STARTUP, checkpoint or "", str(cloud), str(keypoint), mode],
+                             env=env, check=True, capture_output=True, text=True)
         stages = json.loads(out.stdout.strip().splitlines()[-1])
         times = {k: round(v, 2) for k, v in stages.items() if isinstance(v, float)}
         rows.append({"part": "startup", "what": label, **times, "total_s": round(sum(times.values()), 2),

@@ -22,8 +22,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .config import FRAMES, ModelConfig
-from .engines import ENGINES, PRECISIONS, model_file_engine, read_viewpoint_trig
 from ._open3d import open3d
+from .engines import ENGINES, PRECISIONS, model_file_engine, read_viewpoint_trig
 from .errors import InputError
 from .io import as_cloud
 from .model_file import ModelFile
@@ -35,9 +35,9 @@ from .ops.radii import point_radii, scale_warning
 from .ops.sampling import voxel_centroids
 from .pointcloud import CloudLike, PointCloud
 from .render.culling import build_index, kernels_loaded, render_culled_np
-from .render.zbuffer import BACKENDS, resolve_backend
 from .render.numpy_cameras import camera_matrices, eye_positions
 from .render.numpy_raster import render_points_np
+from .render.zbuffer import BACKENDS, resolve_backend
 
 if TYPE_CHECKING:
     from .checkpoint import LoadedModel
@@ -226,10 +226,8 @@ def _compiled_cpu_path(opts: DescribeOptions) -> bool:
 
 
 def _torch_free(mf: ModelFile, opts: DescribeOptions):
-    """``(engine, viewpoint trig)`` for describing with ``mf`` without torch, or None when
-    these options or this machine's caches need torch (:mod:`mvdesc.engines`)."""
-    if not _compiled_cpu_path(opts):
-        return None
+    """``(engine, viewpoint trig)`` for describing with ``mf`` without torch, on the default path
+    (:func:`_compiled_cpu_path`), or None when this machine's caches need torch (:mod:`mvdesc.engines`)."""
     engine = model_file_engine(mf, opts.engine, opts.precision)  # validates engine and precision
     trig = read_viewpoint_trig(mf) if engine is not None else None
     return None if trig is None else (engine, trig)
@@ -271,10 +269,10 @@ def describe(
             raise TypeError(f"describe() got unexpected keyword arguments {unknown}")
         opts = replace(opts, **overrides)
     st = stats if stats is not None else DescribeStats()
-    light = _torch_free(model, opts) if isinstance(model, ModelFile) else None
+    compiled_path = _compiled_cpu_path(opts)
+    light = _torch_free(model, opts) if isinstance(model, ModelFile) and compiled_path else None
     if light is not None:
         cfg, (run_net, trig), net = model.cfg, light, None
-        engine_name, engine_precision = run_net.name, run_net.precision
     else:
         from .devices import resolve_device
         from .engines import network_engine
@@ -286,26 +284,25 @@ def describe(
         engine, precision = ("torch", "fp32") if opts.exact else (opts.engine, opts.precision)
         run_net = network_engine(net, engine, precision, dev)  # validates both before any work
         cfg, trig = net.cfg, None
-        engine_name, engine_precision = run_net.name, run_net.precision
     voxel = 0.0 if opts.exact else (cfg.voxel_size if opts.voxel_size is None else float(opts.voxel_size))
-    st.extra.update(engine=engine_name, precision=engine_precision, exact=bool(opts.exact), voxel_size=voxel,
+    st.extra.update(engine=run_net.name, precision=run_net.precision, exact=bool(opts.exact), voxel_size=voxel,
                     torch_free=light is not None)
     t0 = time.perf_counter()
     pc = as_cloud(cloud)
     kp = check_keypoints(keypoints, len(pc))
     # a few keypoints in a process without the compiled kernels: numpy (the same bits)
-    in_numpy = _compiled_cpu_path(opts) and len(kp) <= NUMPY_KEYPOINTS and not kernels_loaded()
+    in_numpy = compiled_path and len(kp) <= NUMPY_KEYPOINTS and not kernels_loaded()
     vi = view_input(pc, kp, voxel_size=voxel, radius=cfg.default_radius if opts.radius is None else opts.radius,
                     knn=opts.knn, sensor_origin=opts.sensor_origin, whole_cloud_normals=opts.exact,
                     frame_radius=frame_radius(cfg, opts.frame, opts.frame_radius), compiled=not in_numpy)
-    renderer = "numpy" if in_numpy else "culled" if _compiled_cpu_path(opts) else "torch"
+    renderer = "numpy" if in_numpy else "culled" if compiled_path else "torch"
     st.extra.update(drawn_points=len(vi.points), renderer=renderer)
     df = cfg.dist_factor if opts.dist_factor is None else float(opts.dist_factor)
     batch_size = opts.batch_size
     out = np.zeros((len(kp), cfg.net.desc_dim), dtype=np.float32)
     st.keypoints = len(kp)
     st.prepare_s += time.perf_counter() - t0
-    if _compiled_cpu_path(opts):
+    if compiled_path:
         render, embed = _compiled_stages(vi, cfg, net, trig, df, batch_size, run_net, st, in_numpy)
     else:
         render, embed = _torch_stages(vi, net, dev, df, batch_size, opts.backend, run_net)

@@ -31,7 +31,7 @@ CANDIDATES = 4_000_000  # (query, point) distances held at once by the direct se
 # (about 1 s against 0.6 ms per query on cloud_bin_0 at 2.5 cm, 2-vCPU Xeon without AMX)
 DIRECT_QUERIES = 2000
 GRID_ROUNDS = 4  # cell sizes tried (each twice the last) before a k-nearest query goes to the tree
-_MARGIN = 0.999  # of the cell size: against the rounding of the cell indices
+CELL_MARGIN = 0.999  # of the cell size: against the rounding of the cell indices
 _PAD = 4  # cells of room around the grid in the key packing: neighbours up to 2 x 2 cells outside stay distinct
 
 
@@ -101,9 +101,9 @@ class CellGrid:
 
 def _tied(d: np.ndarray, upto: np.ndarray) -> np.ndarray:
     """(R,) whether a row of sorted distances ``d`` (R, C) has two equal ones among its first ``upto`` (R,)."""
-    eq = np.c_[np.zeros(len(d), np.int64), np.cumsum(d[:, 1:] == d[:, :-1], axis=1)] if d.shape[1] else d
     if not d.shape[1]:
         return np.zeros(len(d), bool)
+    eq = np.c_[np.zeros(len(d), np.int64), np.cumsum(d[:, 1:] == d[:, :-1], axis=1)]  # equal pairs before each
     last = np.maximum(upto, 1) - 1
     return eq[np.arange(len(d)), last] > 0
 
@@ -156,7 +156,7 @@ class NeighbourSearch:
                 for r, idx, d in CellGrid(self.points, h).candidates(q, todo):
                     if d.shape[1] < take:
                         continue  # too few candidates in every row of this piece: a larger cell
-                    complete = (d[:, take - 1] <= (_MARGIN * h) ** 2) | (take == n)
+                    complete = (d[:, take - 1] <= (CELL_MARGIN * h) ** 2) | (take == n)
                     tied = _tied(d, np.full(len(d), take))
                     good = complete & ~tied
                     out[todo[r[good]]] = idx[good, :k]
@@ -181,7 +181,7 @@ class NeighbourSearch:
         out: list[np.ndarray] = [np.zeros(0, np.int64)] * len(q)  # nothing within the radius
         r2 = radius * radius
         # one round: cells of r / 2, two around each query's own, hold every point within r
-        grid = CellGrid(self.points, max(radius / (2 * _MARGIN), 1e-9))
+        grid = CellGrid(self.points, max(radius / (2 * CELL_MARGIN), 1e-9))
         for r, idx, d in grid.candidates(q, np.arange(len(q)), within=r2, reach=2):
             count = np.isfinite(d).sum(axis=1)
             tied = _tied(d, count)

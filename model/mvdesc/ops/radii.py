@@ -71,7 +71,7 @@ def _nearest_other_numpy(pts: np.ndarray, q: np.ndarray) -> np.ndarray:
     around its own lies within ``h`` has found it (anything nearer lies in those cells). The
     others search with ``2h``, ``4h``, ... likewise, and the last few queries (or any still open)
     measure every point."""
-    from .neighbours import CellGrid
+    from .neighbours import CELL_MARGIN, CellGrid
 
     p = pts.astype(np.float64)
     n = len(p)
@@ -87,7 +87,7 @@ def _nearest_other_numpy(pts: np.ndarray, q: np.ndarray) -> np.ndarray:
             rows = todo[r]
             d = np.where(idx == q[rows][:, None], np.inf, d)  # the query itself (a duplicate still counts)
             best[rows] = np.minimum(best[rows], d.min(axis=1) if d.shape[1] else np.inf)
-        todo = todo[best[todo] > (0.999 * h) ** 2]  # a margin against the rounding of the cell indices
+        todo = todo[best[todo] > (CELL_MARGIN * h) ** 2]
         h *= 2.0
     for j in todo:  # no nearer point within the largest grid: measure them all
         dx, dy, dz = (cols[i] - p[q[j], i] for i in range(3))

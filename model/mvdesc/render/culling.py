@@ -142,7 +142,7 @@ def render_culled_np(index: CloudIndex, mvp: np.ndarray, image_size: int, znear:
         stats["cells_in_frustum"] = visited[:, 0]
         stats["cells_drawn"] = visited[:, 1]
         stats["cells"] = index.num_cells
-    return np.ascontiguousarray(zbuffer_to_depth(zbuf, znear, zfar))
+    return zbuffer_to_depth(zbuf, znear, zfar)
 
 
 def render_culled(index: CloudIndex, mvp, image_size: int, znear: float, zfar: float,

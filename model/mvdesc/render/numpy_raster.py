@@ -91,4 +91,4 @@ def render_points_np(points: np.ndarray, radii: np.ndarray, mvp: np.ndarray, ima
         e = entry[keep]
         np.minimum.at(zbuf, (m[e] * s + py[keep]) * s + px[keep], zn[e])
         a = b
-    return np.ascontiguousarray(zbuffer_to_depth(zbuf.reshape(-1, s, s), znear, zfar))
+    return zbuffer_to_depth(zbuf.reshape(-1, s, s), znear, zfar)

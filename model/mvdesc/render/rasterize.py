@@ -30,7 +30,7 @@ import torch
 
 from .. import _numba
 from .cameras import ProjectedPoints, ndc_to_depth
-from .zbuffer import BACKENDS, pixel_centres_np, render_consts, resolve_backend  # noqa: F401
+from .zbuffer import BACKENDS, pixel_centres_np, render_consts, resolve_backend, zbuffer_to_depth  # noqa: F401
 
 try:  # numba is a dependency; keep a clear fallback if its import breaks on a platform
     numba = _numba.get()
@@ -67,11 +67,12 @@ def rasterize_reference(proj: ProjectedPoints, image_size: int, znear: float, zf
             covered = dx * dx + dy * dy <= r[m, n] * r[m, n]
             wins = covered & (z[m, n] < zbuf[m])
             zbuf[m][wins] = z[m, n]
-    return _zbuf_to_image(torch.from_numpy(zbuf), znear, zfar).to(proj.x.device)
+    return torch.from_numpy(zbuffer_to_depth(zbuf, znear, zfar)).to(proj.x.device)
 
 
 def _zbuf_to_image(zbuf_bottom_up: torch.Tensor, znear: float, zfar: float) -> torch.Tensor:
-    """(M, S[py], S[px]) z-buffer, 1 = empty -> (M, S, S) depth image, row S-1-py."""
+    """(M, S[py], S[px]) z-buffer tensor on any device, 1 = empty -> (M, S, S) depth image, row
+    S-1-py (:func:`~mvdesc.render.zbuffer.zbuffer_to_depth` for a host array)."""
     hit = zbuf_bottom_up < 1
     depth = torch.where(hit, ndc_to_depth(zbuf_bottom_up, znear, zfar), torch.zeros_like(zbuf_bottom_up))
     return torch.flip(depth, dims=(1,))
@@ -227,7 +228,7 @@ def render_numba(
     centres = pixel_centres(image_size, dtype).numpy()
     zbuf = np.ones((mats.shape[0], image_size, image_size), dtype=np_dtype)
     _render_kernel(pts, rad, mats, consts, centres, zbuf)
-    return _zbuf_to_image(torch.from_numpy(zbuf), znear, zfar).to(mvp.device)
+    return torch.from_numpy(zbuffer_to_depth(zbuf, znear, zfar)).to(mvp.device)
 
 
 def rasterize_numba(proj: ProjectedPoints, image_size: int, znear: float, zfar: float) -> torch.Tensor:
@@ -241,7 +242,7 @@ def rasterize_numba(proj: ProjectedPoints, image_size: int, znear: float, zfar: 
     centres = pixel_centres(image_size, dtype).numpy()
     zbuf = np.ones((m_count, image_size, image_size), dtype=arrays[0].dtype)
     _zbuffer_kernel(*arrays, valid, centres, zbuf)
-    return _zbuf_to_image(torch.from_numpy(zbuf), znear, zfar).to(proj.x.device)
+    return torch.from_numpy(zbuffer_to_depth(zbuf, znear, zfar)).to(proj.x.device)
 
 
 def rasterize(

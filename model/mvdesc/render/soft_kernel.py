@@ -43,9 +43,9 @@ import math
 import numpy as np
 import torch
 
-from .cameras import RADIUS_EPS, W_EPS
 from .rasterize import _NUMBA_ERROR, numba, pixel_centres
 from .soft import WEIGHT_EPS, crop_lists
+from .zbuffer import render_consts
 
 _EXP_LIMIT = 600.0  # largest exponent the column recurrence may reach (float64 exp overflows at ~709)
 _FASTMATH = {"reassoc", "nsz"}  # reorder float64 sums (vectorise); no contraction, no inf/NaN assumptions
@@ -327,8 +327,8 @@ def soft_vjp_numba(
     rad = radii.detach().to(dtype).cpu().contiguous().numpy()
     mats = mvp.detach().cpu().contiguous().numpy()
     zn, zf = cfg.znear, cfg.zfar
-    consts = np.array([0.0, 1.0, 0.5, 2.0, W_EPS, RADIUS_EPS, 2.0 * zn * zf, zf + zn, zf - zn, cfg.tan_half_fov,
-                       cfg.dist_ratio, float(s)], dtype=np.float64).astype(np_dtype)
+    consts = np.r_[render_consts(zn, zf, cfg.tan_half_fov, np_dtype),
+                   np.array([cfg.dist_ratio, float(s)], dtype=np.float64).astype(np_dtype)]
     c = consts.astype(np.float64)  # the constants as the input dtype rounds them, in float64
     centres = pixel_centres(s, dtype).numpy()
     centres64 = pixel_centres(s, torch.float64).numpy()

@@ -55,4 +55,4 @@ def zbuffer_to_depth(zbuf: np.ndarray, znear: float, zfar: float) -> np.ndarray:
     dt = zbuf.dtype.type
     one = dt(1.0)
     depth = dt(2.0 * znear * zfar) / (dt(zfar + znear) - (dt(2.0) * zbuf - one) * dt(zfar - znear))
-    return np.where(zbuf < one, depth, dt(0.0))[:, ::-1, :]
+    return np.ascontiguousarray(np.where(zbuf < one, depth, dt(0.0))[:, ::-1, :])
