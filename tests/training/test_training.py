@@ -514,6 +514,18 @@ def test_schedulers_give_lr_at_of_every_step_from_any_start():
             L.advance(scheds)
 
 
+def test_data_stream_zero_keeps_the_old_draws_and_another_draws_new_batches():
+    """Stream 0 is the generator key runs always used (their recipes replay unchanged); another
+    stream gives a continuation run other pair orders and step draws at the same step numbers."""
+    assert np.array_equal(L.epoch_order(50, 3, 0), np.random.default_rng([0, 1, 3]).permutation(50))
+    assert np.array_equal(L.step_rng(0, 7, 0).random(4), np.random.default_rng([0, 2, 7, 0]).random(4))
+    assert np.array_equal(L.epoch_order(50, 3, 0, stream=0), L.epoch_order(50, 3, 0))
+    assert not np.array_equal(L.epoch_order(50, 3, 0, stream=1), L.epoch_order(50, 3, 0))
+    assert not np.array_equal(L.step_rng(0, 7, 0, stream=1).random(4), L.step_rng(0, 7, 0).random(4))
+    assert np.array_equal(L.step_rng(0, 7, 0, stream=1).random(4), L.step_rng(0, 7, 0, stream=1).random(4))
+    assert load_config(None, ["data_stream=2"]).data_stream == 2
+
+
 def test_run_config_keeps_a_resumed_runs_model(tmp_path):
     with pytest.raises(InputError) as err:
         L.run_config(tmp_path, None, [], resume=True)

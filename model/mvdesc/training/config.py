@@ -35,6 +35,10 @@ class TrainConfig:
 
     model: ModelConfig = field(default_factory=ModelConfig)
     seed: int = 0
+    # which stream of pair orders, point pairs and augmentations the steps draw; validation and the
+    # cached candidates keep ``seed``. A run that goes on from another (--init) sets a new one, so
+    # its steps do not replay the batches the earlier run drew at the same step numbers
+    data_stream: int = 0
     # schedule (published)
     epochs: int = 16
     steps_per_epoch: int = 0  # 0: one step per training pair (divided by the number of processes)

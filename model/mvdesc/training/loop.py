@@ -64,9 +64,15 @@ def lr_at(step: int, base: float, steps_per_epoch: int, decay: float = 0.1, deca
     return base * decay ** (epoch_of(step, steps_per_epoch) // decay_epochs)
 
 
-def epoch_order(n_pairs: int, epoch: int, seed: int) -> np.ndarray:
-    """The order in which an epoch visits the training pairs (a seeded permutation)."""
-    return np.random.default_rng([seed, 1, epoch]).permutation(n_pairs)
+def _stream_key(seed: int, kind: int, *rest: int, stream: int = 0) -> list[int]:
+    # stream 0 keeps the keys runs have always used, so their recipes replay unchanged
+    return [seed, kind, *rest] + ([stream] if stream else [])
+
+
+def epoch_order(n_pairs: int, epoch: int, seed: int, stream: int = 0) -> np.ndarray:
+    """The order in which an epoch visits the training pairs (a seeded permutation; ``stream``
+    is ``TrainConfig.data_stream``)."""
+    return np.random.default_rng(_stream_key(seed, 1, epoch, stream=stream)).permutation(n_pairs)
 
 
 def pair_index(step: int, rank: int, world: int, steps_per_epoch: int, order: np.ndarray) -> int:
@@ -74,9 +80,10 @@ def pair_index(step: int, rank: int, world: int, steps_per_epoch: int, order: np
     return int(order[((step % steps_per_epoch) * world + rank) % len(order)])
 
 
-def step_rng(seed: int, step: int, rank: int) -> np.random.Generator:
-    """The generator of everything drawn at one step on one process."""
-    return np.random.default_rng([seed, 2, step, rank])
+def step_rng(seed: int, step: int, rank: int, stream: int = 0) -> np.random.Generator:
+    """The generator of everything drawn at one step on one process (point pairs,
+    augmentations, rotations)."""
+    return np.random.default_rng(_stream_key(seed, 2, step, rank, stream=stream))
 
 
 def loss_at(step: int, cfg: TrainConfig) -> str:
@@ -386,7 +393,8 @@ def save_run(run: Run, progress: Progress, tag: str | None) -> None:
     if tag:
         save_checkpoint(run.model, ckpt_dir / f"{tag}.safetensors", meta)
     save_checkpoint(run.model, ckpt_dir / "last.safetensors", meta)
-    order = epoch_order(len(data.train), epoch_of(min(step, run.total - 1), run.steps_per_epoch), cfg.seed)
+    order = epoch_order(len(data.train), epoch_of(min(step, run.total - 1), run.steps_per_epoch), cfg.seed,
+                        cfg.data_stream)
     info = {"step": step, "elapsed_s": progress.elapsed, "world": run.ctx.world, "config": cfg.to_dict(),
             "data_digest": data.digest(), "data": data.summary(), "init": run.init_info, "last_val": progress.last_val,
             "steps_per_epoch": run.steps_per_epoch, "total_steps": run.total, "recent_losses": progress.recent[-50:]}
@@ -468,9 +476,9 @@ def train(data_root: str | Path, out: str | Path, cfg: TrainConfig, *, init: str
             step = progress.step
             t0 = time.perf_counter()
             epoch = epoch_of(step, steps_per_epoch)
-            order = epoch_order(len(data.train), epoch, cfg.seed)
+            order = epoch_order(len(data.train), epoch, cfg.seed, cfg.data_stream)
             pair = data.train[pair_index(step, ctx.rank, ctx.world, steps_per_epoch, order)]
-            batch = make_batch(data, store, pair, cfg, step_rng(cfg.seed, step, ctx.rank))
+            batch = make_batch(data, store, pair, cfg, step_rng(cfg.seed, step, ctx.rank, cfg.data_stream))
             t1 = time.perf_counter()
             with_renderer = "renderer" in opts and renderer_due(step, cfg.renderer_every)
             for opt in opts.values():
