@@ -4,6 +4,8 @@ their aggregation over pairs and scenes into the figures results.json reports. P
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..protocol import (
@@ -27,7 +29,7 @@ from ..protocol import (
 
 __all__ = [
     "CURVE_PAIR_KEYS", "CURVE_TAU2", "RRE_MAX_DEG", "RR_THRESHOLD", "RTE_MAX_M", "TAU1", "TAU2", "compute_ms_per_keypoint",
-    "compute_sample_size", "compute_scene_mean", "compute_summary",
+    "compute_paired_difference", "compute_sample_size", "compute_scene_mean", "compute_summary",
     "feature_match_recall", "inlier_ratio", "is_registration_pair", "match_inliers", "recall_curve",
     "registration_success", "rotation_error_deg", "rotation_to_quaternion", "transformation_error", "translation_error",
 ]
@@ -99,3 +101,60 @@ def compute_sample_size(per_scene: dict[str, dict], pairs: list[dict]) -> dict:
     pair rows (their :data:`CURVE_PAIR_KEYS`)."""
     return {"average": compute_scene_mean(per_scene), "scenes": per_scene,
             "pairs": [{k: r[k] for k in CURVE_PAIR_KEYS} for r in pairs]}
+
+
+def compute_paired_difference(a: list[dict], b: list[dict], key: str = "inlier_ratio", *, resamples: int = 10_000,
+                              confidence: float = 0.95, seed: int = 0) -> dict:
+    """Two runs on the same pairs compared pair by pair: d = b[key] - a[key] for each pair (rows
+    matched by ``(scene, i, j)``; booleans such as ``success`` count as 0 / 1).
+
+    A difference of means over a few dozen pairs is within the spread of the pairs themselves more
+    often than not; pairing removes the pairs' own difficulty, which dominates that spread. Returns
+    the means of both runs and of d, a percentile bootstrap interval of the mean of d (``resamples``
+    draws of the pairs with replacement, seeded), the counts where b is higher, lower and equal, and
+    the exact two-sided sign test's p-value over the unequal pairs (1.0 when all are equal).
+    Raises ValueError when the two runs do not hold the same pairs, a pair repeats, or a value is
+    missing or NaN: a comparison of different pairs is not a paired one.
+    """
+    if not 0 < confidence < 1:
+        raise ValueError("confidence must be in (0, 1)")
+    if resamples < 1:
+        raise ValueError("resamples must be at least 1")
+
+    def by_pair(rows: list[dict], name: str) -> dict:
+        out = {}
+        for r in rows:
+            ident = (r["scene"], int(r["i"]), int(r["j"]))
+            if ident in out:
+                raise ValueError(f"run {name} holds pair {ident} twice")
+            value = r.get(key)
+            if value is None or not np.isfinite(float(value)):
+                raise ValueError(f"run {name}, pair {ident}: no finite {key!r}")
+            out[ident] = float(value)
+        return out
+
+    va, vb = by_pair(a, "a"), by_pair(b, "b")
+    if va.keys() != vb.keys():
+        only_a, only_b = sorted(va.keys() - vb.keys()), sorted(vb.keys() - va.keys())
+        raise ValueError(f"the runs hold different pairs: {len(only_a)} only in a (first {only_a[:3]}), "
+                         f"{len(only_b)} only in b (first {only_b[:3]})")
+    if not va:
+        raise ValueError("no pairs to compare")
+    idents = sorted(va)
+    xa = np.array([va[k] for k in idents])
+    xb = np.array([vb[k] for k in idents])
+    d = xb - xa
+    rng = np.random.default_rng(seed)
+    means = d[rng.integers(0, len(d), size=(resamples, len(d)))].mean(axis=1)
+    tail = (1 - confidence) / 2
+    higher, lower = int((d > 0).sum()), int((d < 0).sum())
+    n = higher + lower
+    # exact binomial tail at p = 1/2, both sides
+    p_value = 1.0 if n == 0 else min(1.0, 2 * sum(math.comb(n, k) for k in range(min(higher, lower) + 1)) / 2 ** n)
+    return {
+        "key": key, "pairs": len(d),
+        "mean_a": float(xa.mean()), "mean_b": float(xb.mean()), "mean_difference": float(d.mean()),
+        "interval": [float(np.quantile(means, tail)), float(np.quantile(means, 1 - tail))],
+        "confidence": confidence, "resamples": resamples, "seed": seed,
+        "b_higher": higher, "b_lower": lower, "equal": len(d) - n, "sign_test_p": float(p_value),
+    }
