@@ -5,7 +5,9 @@ seeded bootstrap interval of its mean, the exact sign test.)
 Reads the results.json of ``benchmarks/redkitchen_benchmark.py`` (runs named like
 ``3DLoMatch/plain``) or of ``mvdesc eval`` (one run: name it ``-``). ``--runs A:B`` compares run A
 of the first file with run B of the second (the same file may be given twice); ``--runs R`` is R
-in both. ``success`` is compared over the registration pairs only, as registration recall is.
+in both. ``success`` is compared over the registration pairs only (non-consecutive, with gt.info),
+as registration recall is; ``success_all`` over every pair, by each pair's own rule (simulated rooms
+without gt.info: rotation and translation error).
 
 usage:
   # the 2.5 cm input against full resolution, same checkpoint, same places
@@ -26,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import print_table, write_json  # noqa: E402
 from mvdesc.evaluation.metrics import compute_paired_difference  # noqa: E402
 
-KEYS = ("inlier_ratio", "correct", "success")
+KEYS = ("inlier_ratio", "correct", "success", "success_all")
 
 
 def run_pairs(results: dict, run: str, method: str) -> list[dict]:
@@ -52,7 +54,11 @@ def compare(a: dict, b: dict, run_a: str, run_b: str, method: str, key: str, see
     pa, pb = run_pairs(a, run_a, method), run_pairs(b, run_b, method)
     if key == "success":  # registration recall's pairs: non-consecutive, with gt.info
         pa, pb = ([p for p in rows if p["registration_pair"] and p["success_rule"] == "gt.info"] for rows in (pa, pb))
-    return {"run_a": run_a, "run_b": run_b, "method": method, **compute_paired_difference(pa, pb, key, seed=seed)}
+        if not pa and not pb:
+            raise ValueError("no registration pair with gt.info: compare success_all")
+    field = "success" if key == "success_all" else key
+    return {"run_a": run_a, "run_b": run_b, "method": method, **compute_paired_difference(pa, pb, field, seed=seed),
+            "key": key}
 
 
 def fail(message: str) -> None:
@@ -86,7 +92,7 @@ def main() -> None:
                 out.append(compare(a, b, run_a, run_b or run_a, args.method, key, args.seed))
             except (KeyError, ValueError) as exc:
                 fail(f"{spec} {key}: {exc.args[0]}")
-    pct = {"inlier_ratio": 100, "success": 100, "correct": 1}
+    pct = {"inlier_ratio": 100, "success": 100, "success_all": 100, "correct": 1}
     rows = [{"A": r["run_a"], "B": r["run_b"], "figure": r["key"], "pairs": r["pairs"],
              "A mean": f"{pct[r['key']] * r['mean_a']:.2f}", "B mean": f"{pct[r['key']] * r['mean_b']:.2f}",
              "B - A": f"{pct[r['key']] * r['mean_difference']:+.2f}",
