@@ -526,6 +526,56 @@ def test_data_stream_zero_keeps_the_old_draws_and_another_draws_new_batches():
     assert load_config(None, ["data_stream=2"]).data_stream == 2
 
 
+def test_weighted_epoch_order_favours_low_overlap_pairs():
+    """A weighted order is a permutation, seeded, and its first steps visit a pair of weight w
+    about w times as often; weight 1 everywhere keeps the plain permutation (recipes replay)."""
+    overlaps = np.r_[np.full(20, 0.15), np.full(80, 0.6)]
+    assert L.pair_weights(overlaps, 0.3, 1.0) is None
+    weights = L.pair_weights(overlaps, 0.3, 4.0)
+    assert np.array_equal(weights, np.r_[np.full(20, 4.0), np.ones(80)])
+    order = L.epoch_order(100, 2, 0, weights=weights)
+    assert sorted(order.tolist()) == list(range(100))
+    assert np.array_equal(order, L.epoch_order(100, 2, 0, weights=weights))
+    assert not np.array_equal(order, L.epoch_order(100, 3, 0, weights=weights))
+    # share of the low-overlap pairs among an epoch's first 10 steps over many epochs: 20 x 4 / (20 x 4 + 80) = 0.5
+    # for a with-replacement draw, a little less without replacement; 0.2 unweighted
+    first = np.concatenate([L.epoch_order(100, e, 0, weights=weights)[:10] for e in range(400)])
+    plain = np.concatenate([L.epoch_order(100, e, 0)[:10] for e in range(400)])
+    assert 0.42 < np.mean(first < 20) < 0.52 and 0.17 < np.mean(plain < 20) < 0.23
+    for bad in (np.ones(99), np.r_[np.zeros(1), np.ones(99)]):
+        with pytest.raises(ValueError):
+            L.epoch_order(100, 0, 0, weights=bad)
+    with raises_code("bad_config"):
+        tiny(low_overlap_weight=0)
+    with raises_code("bad_config"):
+        tiny(low_overlap=0)
+
+
+def test_low_overlap_weighting_and_validation_resume_bit_for_bit(data_root, tmp_path):
+    # every toy pair counts as low-overlap (low_overlap 1): weighted orders, a second validation
+    # set of its own pairs, a validation before the first step; stopped at step 3, resumed to 4
+    cfg = tiny(steps_per_epoch=2, epochs=2, renderer_every=2, val_pairs=1, val_every=2, low_overlap=1.0,
+               low_overlap_weight=3.0, val_low_pairs=1, val_at_start=True)
+    whole = train(data_root, tmp_path / "whole", cfg)
+    assert whole["step"] == 4
+    val = [r for r in _comparable_rows(tmp_path / "whole") if r["kind"] == "val"]
+    assert [r["step"] for r in val] == [0, 2, 4]
+    assert all(r["val_pairs"] == 1 and r["val_low_pairs"] == 1 and 0 <= r["val_low_inlier_ratio"] <= 1 for r in val)
+    data = load_training_data(data_root, cfg, tmp_path / "cache")
+    weights = L.train_weights(cfg, data)
+    assert weights is not None and np.all(weights == 3.0)
+    orders = [L.epoch_order(len(data.train), e, cfg.seed, cfg.data_stream, weights) for e in range(2)]
+    visited = [r["pair"] for r in _comparable_rows(tmp_path / "whole") if r["kind"] == "train"]
+    assert visited == [data.train[L.pair_index(s, 0, 1, 2, orders[s // 2])].name for s in range(4)]
+    low = L.low_val_pairs(data.val, L.choose_val_pairs(data.val, 1, cfg.seed), cfg)
+    assert len(low) == 1 and low[0].name != L.choose_val_pairs(data.val, 1, cfg.seed)[0].name
+    part = train(data_root, tmp_path / "part", cfg, should_stop=lambda step: step == 3)
+    assert part["interrupted"] and part["step"] == 3
+    train(data_root, tmp_path / "part", cfg, resume=True)
+    _assert_same_final_state(tmp_path / "whole", tmp_path / "part")
+    assert _comparable_rows(tmp_path / "part") == _comparable_rows(tmp_path / "whole")
+
+
 def test_run_config_keeps_a_resumed_runs_model(tmp_path):
     with pytest.raises(InputError) as err:
         L.run_config(tmp_path, None, [], resume=True)

@@ -64,6 +64,11 @@ class TrainConfig:
     min_separation: float = 0.1  # anchors of one batch at least this far apart (no near-duplicate negatives)
     max_candidates: int = 5000  # cached matching candidates per pair
     rotate_degrees: float = 0.0  # random rotation of the second fragment per step, up to this angle
+    # low-overlap pairs (overlap below low_overlap): drawn low_overlap_weight times as often in each
+    # epoch's order (1: every pair alike, the order runs have always used), and val_low_pairs more
+    # validation pairs among them, reported as val_low_* (3DLoMatch's case; 0: none)
+    low_overlap: float = 0.3
+    low_overlap_weight: float = 1.0
     # augmentations of each fragment, independently (mvdesc.training.augment; all off by default)
     aug_so3: float = 0.0  # share of fragments turned by a uniform random rotation
     aug_gravity: float = 0.0  # share of the others turned about aug_gravity_axis
@@ -83,6 +88,8 @@ class TrainConfig:
     val_keypoints: int = 250
     val_every: int = 0  # steps between validations (0: at every epoch end)
     val_ransac_iterations: int = 10_000
+    val_low_pairs: int = 0
+    val_at_start: bool = False  # validate once before the first step of a new run (the --init model's figures)
     # runtime
     device: str = "cpu"
     precision: str = "fp32"
@@ -118,6 +125,8 @@ class TrainConfig:
              "aug_keep_range must be [low, high] with 0 < low <= high <= 1"),
             (self.aug_noise_max >= 0, "aug_noise_max must be >= 0"),
             (self.val_pairs >= 0 and self.val_keypoints >= 1, "val_pairs >= 0 and val_keypoints >= 1"),
+            (0 < self.low_overlap <= 1 and self.low_overlap_weight > 0 and self.val_low_pairs >= 0,
+             "low_overlap must be in (0, 1], low_overlap_weight > 0 and val_low_pairs >= 0"),
             (self.loss in METRIC_LOSSES and self.warmup_loss in METRIC_LOSSES + ("",),
              f"loss and warmup_loss must be one of {METRIC_LOSSES}"),
             (self.warmup_steps >= 0 and self.temperature > 0, "warmup_steps must be >= 0 and temperature > 0"),

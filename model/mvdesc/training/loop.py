@@ -69,10 +69,29 @@ def _stream_key(seed: int, kind: int, *rest: int, stream: int = 0) -> list[int]:
     return [seed, kind, *rest] + ([stream] if stream else [])
 
 
-def epoch_order(n_pairs: int, epoch: int, seed: int, stream: int = 0) -> np.ndarray:
+def epoch_order(n_pairs: int, epoch: int, seed: int, stream: int = 0, weights: np.ndarray | None = None) -> np.ndarray:
     """The order in which an epoch visits the training pairs (a seeded permutation; ``stream``
-    is ``TrainConfig.data_stream``)."""
-    return np.random.default_rng(_stream_key(seed, 1, epoch, stream=stream)).permutation(n_pairs)
+    is ``TrainConfig.data_stream``). With ``weights`` (n_pairs,) > 0 it is a weighted draw
+    without replacement, so an epoch shorter than the pairs (``steps_per_epoch``) visits a pair
+    of weight w about w times as often as one of weight 1; None keeps the plain permutation."""
+    rng = np.random.default_rng(_stream_key(seed, 1, epoch, stream=stream))
+    if weights is None:
+        return rng.permutation(n_pairs)
+    weights = np.asarray(weights, dtype=np.float64)
+    if weights.shape != (n_pairs,) or not np.all(weights > 0):
+        raise ValueError("weights must be (n_pairs,) and positive")
+    # Efraimidis-Spirakis: sorting the keys u ** (1 / w) gives the weighted draw without replacement;
+    # in logs, as the keys of small weights underflow
+    keys = np.log(rng.random(n_pairs)) / weights
+    return np.argsort(-keys, kind="stable")
+
+
+def pair_weights(overlaps: Collection[float], low_overlap: float, weight: float) -> np.ndarray | None:
+    """The sampling weights of :func:`epoch_order`: ``weight`` for the pairs whose overlap is
+    below ``low_overlap``, 1 for the others; None when ``weight`` is 1 (the plain order)."""
+    if weight == 1.0:
+        return None
+    return np.where(np.asarray(list(overlaps), dtype=np.float64) < low_overlap, weight, 1.0)
 
 
 def pair_index(step: int, rank: int, world: int, steps_per_epoch: int, order: np.ndarray) -> int:
@@ -394,7 +413,7 @@ def save_run(run: Run, progress: Progress, tag: str | None) -> None:
         save_checkpoint(run.model, ckpt_dir / f"{tag}.safetensors", meta)
     save_checkpoint(run.model, ckpt_dir / "last.safetensors", meta)
     order = epoch_order(len(data.train), epoch_of(min(step, run.total - 1), run.steps_per_epoch), cfg.seed,
-                        cfg.data_stream)
+                        cfg.data_stream, train_weights(cfg, data))
     info = {"step": step, "elapsed_s": progress.elapsed, "world": run.ctx.world, "config": cfg.to_dict(),
             "data_digest": data.digest(), "data": data.summary(), "init": run.init_info, "last_val": progress.last_val,
             "steps_per_epoch": run.steps_per_epoch, "total_steps": run.total, "recent_losses": progress.recent[-50:]}
@@ -404,6 +423,30 @@ def save_run(run: Run, progress: Progress, tag: str | None) -> None:
         plot_curves(rows, run.out / "curves.png")
         plot_viewpoints([r for r in rows if r.get("kind") == "train" and "viewpoints" in r][::max(1, step // 200)]
                         + [{"step": step, "viewpoints": viewpoints(run.model)}], run.out / "viewpoints.png")
+
+
+def train_weights(cfg: TrainConfig, data: TrainingData) -> np.ndarray | None:
+    """The training pairs' sampling weights (:func:`pair_weights`) under ``cfg``."""
+    return pair_weights([p.overlap for p in data.train], cfg.low_overlap, cfg.low_overlap_weight)
+
+
+def low_val_pairs(val: list[PairRecord], chosen: list[PairRecord], cfg: TrainConfig) -> list[PairRecord]:
+    """``cfg.val_low_pairs`` validation pairs below ``cfg.low_overlap`` overlap, none of ``chosen``
+    (seeded, as :func:`choose_val_pairs`)."""
+    if not cfg.val_low_pairs:
+        return []
+    taken = {p.name for p in chosen}
+    pool = [p for p in val if p.overlap < cfg.low_overlap and p.name not in taken]
+    return choose_val_pairs(pool, cfg.val_low_pairs, cfg.seed)
+
+
+def run_validation(model: MVDescModel, data: TrainingData, store: FragmentStore, val_pairs: list[PairRecord],
+                   val_low: list[PairRecord], cfg: TrainConfig, device) -> dict:
+    """The figures of :func:`validate` on ``val_pairs`` (``val_*``) and on ``val_low`` (``val_low_*``)."""
+    out = validate(model, data, store, val_pairs, cfg, device) if val_pairs else {}
+    if val_low:
+        out.update({"val_low_" + k[len("val_"):]: v for k, v in validate(model, data, store, val_low, cfg, device).items()})
+    return out
 
 
 # ---------------------------------------------------------------------------- the loop
@@ -458,6 +501,8 @@ def train(data_root: str | Path, out: str | Path, cfg: TrainConfig, *, init: str
         D.broadcast_parameters(model, ctx)
     schedulers = make_schedulers(opts, cfg, steps_per_epoch, progress.step)
     val_pairs = choose_val_pairs(data.val, cfg.val_pairs, cfg.seed)
+    val_low = low_val_pairs(data.val, val_pairs, cfg)
+    weights = train_weights(cfg, data)
     runlog = RunLog(out, ctx.main, cfg.tensorboard, progress.step if saved is not None else None)
     run = Run(out, cfg, data, ctx, model, opts, init_info, steps_per_epoch, total, runlog)
     if ctx.main:
@@ -472,11 +517,17 @@ def train(data_root: str | Path, out: str | Path, cfg: TrainConfig, *, init: str
 
         bar = tqdm(total=total, initial=progress.step, unit="step", dynamic_ncols=True, desc="train")
     try:
+        if cfg.val_at_start and saved is None and progress.step == 0 and (val_pairs or val_low):
+            if ctx.main:
+                progress.last_val = run_validation(model, data, store, val_pairs, val_low, cfg, ctx.device)
+                model.train()
+                runlog.write({"kind": "val", "step": 0, "epoch": 0, **progress.last_val})
+            D.barrier(ctx)
         while progress.step < total:
             step = progress.step
             t0 = time.perf_counter()
             epoch = epoch_of(step, steps_per_epoch)
-            order = epoch_order(len(data.train), epoch, cfg.seed, cfg.data_stream)
+            order = epoch_order(len(data.train), epoch, cfg.seed, cfg.data_stream, weights)
             pair = data.train[pair_index(step, ctx.rank, ctx.world, steps_per_epoch, order)]
             batch = make_batch(data, store, pair, cfg, step_rng(cfg.seed, step, ctx.rank, cfg.data_stream))
             t1 = time.perf_counter()
@@ -509,9 +560,9 @@ def train(data_root: str | Path, out: str | Path, cfg: TrainConfig, *, init: str
                                 pairs_s=f"{cfg.point_pairs * ctx.world / dt:.1f}", epoch=epoch)
             epoch_end = step % steps_per_epoch == 0
             due_val = (step % cfg.val_every == 0) if cfg.val_every else epoch_end
-            if val_pairs and (due_val or step == total) and not want_stop:
+            if (val_pairs or val_low) and (due_val or step == total) and not want_stop:
                 if ctx.main:
-                    progress.last_val = validate(model, data, store, val_pairs, cfg, ctx.device)
+                    progress.last_val = run_validation(model, data, store, val_pairs, val_low, cfg, ctx.device)
                     model.train()
                     runlog.write({"kind": "val", "step": step, "epoch": epoch, **progress.last_val})
                 D.barrier(ctx)

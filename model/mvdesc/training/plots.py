@@ -52,10 +52,13 @@ def plot_curves(rows: list[dict], out: str | Path) -> Path:
     ax.legend(loc="upper right")
     ax = axes[1]
     for key, label in (("val_fmr_0.05", "FMR tau2=0.05"), ("val_fmr_0.2", "FMR tau2=0.2"),
-                       ("val_inlier_ratio", "inlier ratio"), ("val_registration", "registration")):
+                       ("val_inlier_ratio", "inlier ratio"), ("val_registration", "registration"),
+                       ("val_low_inlier_ratio", "inlier ratio, low overlap"),
+                       ("val_low_registration", "registration, low overlap")):
         pts = [(r["step"], r[key]) for r in val if key in r]
-        if pts:
-            ax.plot(*zip(*pts), marker="o", label=label)
+        if pts:  # the low-overlap set dashed, in the colour of its all-overlap line
+            ax.plot(*zip(*pts), marker="o", label=label, ls="--" if "_low_" in key else "-",
+                    color={"val_low_inlier_ratio": "C2", "val_low_registration": "C3"}.get(key))
     ax.set_ylim(-0.02, 1.02)
     ax.set_xlabel("step")
     ax.set_title("validation (held-out scenes)")
