@@ -66,7 +66,7 @@ class TrainConfig:
     rotate_degrees: float = 0.0  # random rotation of the second fragment per step, up to this angle
     # low-overlap pairs (overlap below low_overlap): drawn low_overlap_weight times as often in each
     # epoch's order (1: every pair alike, the order runs have always used), and val_low_pairs more
-    # validation pairs among them, reported as val_low_* (3DLoMatch's case; 0: none)
+    # validation pairs among them, reported as val_low_* (3DLoMatch's case; val_low_pairs 0: none)
     low_overlap: float = 0.3
     low_overlap_weight: float = 1.0
     # augmentations of each fragment, independently (mvdesc.training.augment; all off by default)
