@@ -440,13 +440,20 @@ def low_val_pairs(val: list[PairRecord], chosen: list[PairRecord], cfg: TrainCon
     return choose_val_pairs(pool, cfg.val_low_pairs, cfg.seed)
 
 
-def run_validation(model: MVDescModel, data: TrainingData, store: FragmentStore, val_pairs: list[PairRecord],
-                   val_low: list[PairRecord], cfg: TrainConfig, device) -> dict:
-    """The figures of :func:`validate` on ``val_pairs`` (``val_*``) and on ``val_low`` (``val_low_*``)."""
-    out = validate(model, data, store, val_pairs, cfg, device) if val_pairs else {}
-    if val_low:
-        out.update({"val_low_" + k[len("val_"):]: v for k, v in validate(model, data, store, val_low, cfg, device).items()})
-    return out
+def run_validation(run: Run, progress: Progress, store: FragmentStore, val_pairs: list[PairRecord],
+                   val_low: list[PairRecord], step: int, epoch: int) -> None:
+    """:func:`validate` on ``val_pairs`` (``val_*``) and on ``val_low`` (``val_low_*``) on rank 0,
+    kept as ``progress.last_val`` and logged; every rank then waits for it."""
+    if run.ctx.main:
+        cfg, device = run.cfg, run.ctx.device
+        out = validate(run.model, run.data, store, val_pairs, cfg, device) if val_pairs else {}
+        if val_low:
+            low = validate(run.model, run.data, store, val_low, cfg, device)
+            out.update({"val_low_" + k[len("val_"):]: v for k, v in low.items()})
+        progress.last_val = out
+        run.model.train()
+        run.runlog.write({"kind": "val", "step": step, "epoch": epoch, **out})
+    D.barrier(run.ctx)
 
 
 # ---------------------------------------------------------------------------- the loop
@@ -518,11 +525,7 @@ def train(data_root: str | Path, out: str | Path, cfg: TrainConfig, *, init: str
         bar = tqdm(total=total, initial=progress.step, unit="step", dynamic_ncols=True, desc="train")
     try:
         if cfg.val_at_start and saved is None and progress.step == 0 and (val_pairs or val_low):
-            if ctx.main:
-                progress.last_val = run_validation(model, data, store, val_pairs, val_low, cfg, ctx.device)
-                model.train()
-                runlog.write({"kind": "val", "step": 0, "epoch": 0, **progress.last_val})
-            D.barrier(ctx)
+            run_validation(run, progress, store, val_pairs, val_low, 0, 0)
         while progress.step < total:
             step = progress.step
             t0 = time.perf_counter()
@@ -561,11 +564,7 @@ def train(data_root: str | Path, out: str | Path, cfg: TrainConfig, *, init: str
             epoch_end = step % steps_per_epoch == 0
             due_val = (step % cfg.val_every == 0) if cfg.val_every else epoch_end
             if (val_pairs or val_low) and (due_val or step == total) and not want_stop:
-                if ctx.main:
-                    progress.last_val = run_validation(model, data, store, val_pairs, val_low, cfg, ctx.device)
-                    model.train()
-                    runlog.write({"kind": "val", "step": step, "epoch": epoch, **progress.last_val})
-                D.barrier(ctx)
+                run_validation(run, progress, store, val_pairs, val_low, step, epoch)
             if want_stop:
                 interrupted = True
                 save_run(run, progress, f"step_{step:07d}")
