@@ -109,22 +109,23 @@ def _options(**kwargs):
 
 
 def _radius(value: Optional[str]):
-    if value is None or value == "per-point":
-        return value
+    from .errors import InputError
+    from .inference import parse_radius
+
     try:
-        return float(value)
-    except ValueError:
-        _fail(f"--radius must be a number of metres or 'per-point', got {value!r}")
+        return parse_radius(value, "--radius")
+    except InputError as exc:
+        _fail(f"{exc.code}: {exc.message}")
 
 
 def _origin(value: str) -> tuple[float, float, float]:
+    from .errors import InputError
+    from .inference import parse_origin
+
     try:
-        xyz = tuple(float(v) for v in value.split(","))
-    except ValueError:
-        xyz = ()
-    if len(xyz) != 3:
-        _fail(f"--sensor-origin must be 'x,y,z' in metres, got {value!r}")
-    return xyz  # type: ignore[return-value]
+        return parse_origin(value, "--sensor-origin")
+    except InputError as exc:
+        _fail(f"{exc.code}: {exc.message}")
 
 
 @app.command()

@@ -61,6 +61,37 @@ def _bad(message: str) -> None:
     raise InputError("bad_parameter", message)
 
 
+def parse_radius(text: str | None, name: str = "radius") -> float | str | None:
+    """The point radius as a user writes it (CLI flag or form field): None (the model's),
+    ``"per-point"``, or a positive number of metres. ``InputError`` ``bad_parameter`` else."""
+    if text is None or text == "per-point":
+        return text
+    try:
+        r = float(text)
+    except (TypeError, ValueError):
+        r = float("nan")
+    if not (math.isfinite(r) and r > 0):
+        _bad(f"{name} must be a positive number of metres or 'per-point', got {text!r}")
+    return r
+
+
+def parse_origin(text: str | None, name: str = "sensor_origin") -> tuple[float, float, float]:
+    """A point in metres as a user writes it: ``"x,y,z"`` or a JSON array ``"[x, y, z]"`` of
+    three finite numbers; None is the origin. ``InputError`` ``bad_parameter`` else."""
+    if text is None:
+        return (0.0, 0.0, 0.0)
+    body = text.strip()
+    if body.startswith("[") and body.endswith("]"):
+        body = body[1:-1]
+    try:
+        xyz = tuple(float(v) for v in body.split(","))
+    except ValueError:
+        xyz = ()
+    if len(xyz) != 3 or not all(math.isfinite(c) for c in xyz):
+        _bad(f"{name} must be three finite numbers in metres, 'x,y,z' or [x, y, z], got {text!r}")
+    return xyz  # type: ignore[return-value]
+
+
 @dataclass(frozen=True)
 class DescribeOptions:
     """How :func:`describe` turns a cloud into descriptors; checked once, on construction
@@ -140,6 +171,13 @@ class DescribeOptions:
         if fr is not None and not (isinstance(fr, (int, float)) and not isinstance(fr, bool)
                                    and math.isfinite(fr) and fr > 0):
             _bad(f"frame_radius must be a positive number of metres, got {fr!r}")
+
+    def resolved_voxel_size(self, cfg: ModelConfig) -> float:
+        """The canonical sampling (metres; 0: the cloud as given) that :func:`describe` draws a
+        model of config ``cfg`` at: none for ``exact``, else ``voxel_size``, else the model's."""
+        if self.exact:
+            return 0.0
+        return float(cfg.voxel_size if self.voxel_size is None else self.voxel_size)
 
 
 @dataclass
@@ -284,7 +322,7 @@ def describe(
         engine, precision = ("torch", "fp32") if opts.exact else (opts.engine, opts.precision)
         run_net = network_engine(net, engine, precision, dev)  # validates both before any work
         cfg, trig = net.cfg, None
-    voxel = 0.0 if opts.exact else (cfg.voxel_size if opts.voxel_size is None else float(opts.voxel_size))
+    voxel = opts.resolved_voxel_size(cfg)
     st.extra.update(engine=run_net.name, precision=run_net.precision, exact=bool(opts.exact), voxel_size=voxel,
                     torch_free=light is not None)
     t0 = time.perf_counter()

@@ -121,5 +121,5 @@ def canonical_voxel(model: MVDescModel | LoadedModel | ModelFile, options: Descr
     draws (``options.voxel_size`` when set, else the checkpoint's), or :data:`DEFAULT_VOXEL`
     for a model that draws the cloud as given."""
     cfg = model.cfg if isinstance(model, ModelFile) else getattr(model, "model", model).cfg
-    v = options.voxel_size if options is not None and options.voxel_size is not None else cfg.voxel_size
-    return float(v) if v and v > 0 else DEFAULT_VOXEL
+    v = (options or DescribeOptions()).resolved_voxel_size(cfg)
+    return v if v > 0 else DEFAULT_VOXEL

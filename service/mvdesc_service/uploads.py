@@ -8,10 +8,11 @@ this module only adds what is specific to HTTP: JSON fields and the server's lim
 from __future__ import annotations
 
 import json
-import math
 
 import numpy as np
 
+from mvdesc import inference
+from mvdesc.errors import InputError
 from mvdesc.io import read_cloud_bytes
 from mvdesc.ops.keypoints import check_keypoints
 from mvdesc.pointcloud import PointCloud
@@ -60,22 +61,17 @@ def parse_keypoints(name: str, value: str | None, n_points: int, max_keypoints: 
 
 
 def parse_origin(value: str | None) -> tuple[float, float, float]:
-    raw = parse_json_field("sensor_origin", value)
-    if raw is None:
-        return (0.0, 0.0, 0.0)
-    if (not isinstance(raw, list) or len(raw) != 3
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in raw)):
-        raise ApiError("bad_parameter", "sensor_origin must be a JSON array of 3 finite numbers (metres)")
-    return tuple(float(v) for v in raw)  # type: ignore[return-value]
+    """The form field ``sensor_origin`` (JSON ``[x, y, z]`` or ``x,y,z``, metres; absent: the origin)."""
+    return _library_rule(inference.parse_origin, value, "sensor_origin")
 
 
 def parse_radius(value: str | None) -> float | str | None:
-    if value is None or value == "per-point":
-        return value
+    """The form field ``radius`` (metres or ``per-point``; absent: the model's)."""
+    return _library_rule(inference.parse_radius, value, "radius")
+
+
+def _library_rule(parse, value, name):
     try:
-        r = float(value)
-    except ValueError:
-        r = float("nan")
-    if not (math.isfinite(r) and r > 0):
-        raise ApiError("bad_parameter", "radius must be a positive number of metres or 'per-point'")
-    return r
+        return parse(value, name)
+    except InputError as exc:
+        raise ApiError(exc.code, exc.message) from None

@@ -45,8 +45,7 @@ class MVDescDescriber:
     @property
     def voxel_size(self) -> float:
         """The canonical sampling the descriptors are computed at (metres; 0: none)."""
-        o = self.options
-        return 0.0 if o.exact else (self.model.model.cfg.voxel_size if o.voxel_size is None else float(o.voxel_size))
+        return self.options.resolved_voxel_size(self.model.model.cfg)
 
     @property
     def key(self) -> str:
