@@ -1,5 +1,9 @@
 """Hand-written cloud files (PLY, PCD, XYZ, PTS) for tests, and a corpus of broken ones that every
-entry point (CLI, library, service) must refuse with the same code."""
+entry point (CLI, library, service) must refuse with the same code.
+
+The library's tests (tests/io) run the whole corpus; the layers above it (CLI, service app, live
+service) run :data:`REPRESENTATIVE_MALFORMED`, which covers every error code once, since they share
+the library's reader and only need to show each kind of refusal is passed through intact."""
 
 from __future__ import annotations
 
@@ -151,3 +155,28 @@ def malformed_corpus(points: np.ndarray) -> dict[str, Malformed]:
         # no usable name, contents not a cloud
         "unknown_binary": M("upload.bin", garbage, 415, "cloud_bad_format", "format"),
     }
+
+
+#: A few names of :func:`malformed_corpus`, one per error code it yields (so one per format family, a
+#: truncated file, headers that lie, and the cases where the service's point limit answers first):
+#: what the layers above the library parametrise over. tests/io checks it still covers every code.
+REPRESENTATIVE_MALFORMED: tuple[str, ...] = (
+    "truncated_binary",  # ply_malformed: a truncated file
+    "header_declares_more_binary",  # ply_malformed: a header that lies
+    "list_x",  # ply_unsupported_properties
+    "nan_binary",  # cloud_nonfinite
+    "empty_file",  # cloud_empty
+    "huge_vertex_count",  # too_many_points at the service, ply_malformed in the library
+    "random_bytes",  # cloud_not_ply
+    "pcd_points_lie",  # pcd_malformed: a header that lies
+    "pcd_huge_count",  # too_many_points at the service, pcd_malformed in the library
+    "xyz_non_numeric",  # xyz_malformed
+    "pts_count_lies",  # pts_malformed
+    "unknown_binary",  # cloud_bad_format
+)
+
+
+def representative_corpus(points: np.ndarray) -> dict[str, Malformed]:
+    """The :data:`REPRESENTATIVE_MALFORMED` entries of :func:`malformed_corpus`, in that order."""
+    corpus = malformed_corpus(points)
+    return {name: corpus[name] for name in REPRESENTATIVE_MALFORMED}

@@ -12,7 +12,7 @@ from mvdesc.errors import InputError
 from mvdesc.io import as_cloud, read_cloud, read_cloud_bytes, read_keypoints
 from mvdesc.ops.keypoints import check_keypoints, sample_keypoints
 from mvdesc.ops.normals import estimate_normals, with_normals
-from plyfiles import header, malformed_corpus
+from plyfiles import REPRESENTATIVE_MALFORMED, header, malformed_corpus
 
 
 def write_o3d(path, points, normals=None, ascii=False):
@@ -108,8 +108,8 @@ def test_keypoint_files_and_validation(tmp_path):
 
 @pytest.mark.parametrize("case", list(malformed_corpus(np.zeros((100, 3), np.float32))))
 def test_malformed_corpus_through_the_library(tmp_path, scene, case):
-    """Issue 10.1: truncated files, lying headers, NaN/inf, garbage... are InputErrors naming the
-    problem (before: a truncated PLY was read with zero rows appended)."""
+    """Truncated files, lying headers, NaN/inf, garbage... are InputErrors naming the problem, the
+    same from a path and from an upload's bytes (the whole corpus: the layers above run a subset)."""
     m = malformed_corpus(scene[::4])[case]
     path = tmp_path / m.filename
     path.write_bytes(m.data)
@@ -121,6 +121,16 @@ def test_malformed_corpus_through_the_library(tmp_path, scene, case):
         read_cloud_bytes(m.data, name="source", filename=m.filename, max_points=200_000)
     assert e.value.code == m.code and e.value.message.startswith("source: ")
     assert tempfile.gettempdir() not in e.value.message
+
+
+def test_representative_subset_covers_every_refusal():
+    """The subset the CLI and service tests run holds one case of every (status, code, library
+    code) the corpus yields, so trimming them to it loses no kind of refusal."""
+    corpus = malformed_corpus(np.zeros((100, 3), np.float32))
+    assert set(REPRESENTATIVE_MALFORMED) <= set(corpus) and len(set(REPRESENTATIVE_MALFORMED)) == len(REPRESENTATIVE_MALFORMED)
+    kinds = {(m.status, m.code, m.library_code) for m in corpus.values()}
+    assert {(corpus[n].status, corpus[n].code, corpus[n].library_code) for n in REPRESENTATIVE_MALFORMED} == kinds
+    assert {corpus[n].filename.rsplit(".", 1)[-1] for n in REPRESENTATIVE_MALFORMED} >= {"ply", "pcd", "xyz", "pts", "bin"}
 
 
 def test_truncated_and_overdeclared_ply_are_refused(tmp_path, scene):
