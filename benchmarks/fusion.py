@@ -5,24 +5,22 @@ frames (the frames already in memory), the point count, and a spot check against
 torch implementation of the recipe (run on the CPU) on a few z-slices: the share of voxels in
 those slices on which both agree. Fragment 0 is also compared with the official file.
 
-usage: python benchmarks/fusion.py --shared ../shared [--fragments 0,4,5] [--check-slices 12] [--fused DIR]
+usage: python -m benchmarks.fusion --shared ../shared [--fragments 0,4,5] [--check-slices 12] [--fused DIR]
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).parent))
-from common import print_table, write_json  # noqa: E402
-from mvdesc.fusion import FusionParams, fuse_fragment, load_fragment_frames  # noqa: E402
-from mvdesc.fusion.kernels import fuse_torch  # noqa: E402
-from mvdesc.io import read_cloud  # noqa: E402
-from mvdesc.io.rgbd import plan_fragments, read_intrinsics  # noqa: E402
+from benchmarks.common import print_table, write_json
+from mvdesc.fusion import FusionParams, fuse_fragment, load_fragment_frames
+from mvdesc.fusion.kernels import fuse_torch
+from mvdesc.io import read_cloud
+from mvdesc.io.rgbd import plan_fragments, read_intrinsics
 
 
 def main() -> None:

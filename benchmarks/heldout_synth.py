@@ -7,7 +7,7 @@ the training gap (ours vs published on our own kind of data) are each a number.
 The rooms are a recipe, not data: ``mvdesc synth OUT --seed 4242 --scenes 4 --fragments-per-scene 8
 --min-overlap 0.3`` (kinds in turn: bathroom, bedroom, corridor, kitchen), made here when missing.
 
-    python benchmarks/heldout_synth.py --published ../shared/weights/mvdesc-3dmatch --out /work/heldout
+    python -m benchmarks.heldout_synth --published ../shared/weights/mvdesc-3dmatch --out /work/heldout
 
 Writes OUT/results.md and results.json (per method: FMR at 0.05 / 0.2, inlier ratio, correct
 matches, registration success) and prints the table.
@@ -22,8 +22,7 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).parent))
-from common import print_table, write_json  # noqa: E402
+from benchmarks.common import print_table, write_json
 
 SEED, SCENES, FRAGMENTS = 4242, 4, 8
 

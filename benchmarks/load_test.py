@@ -4,7 +4,7 @@ Starts ``mvdesc serve`` on 127.0.0.1 (random port), then C concurrent SDK client
 describe requests for K keypoints of one cloud (default: the shared 3DMatch fragment
 cloud_bin_0, 258k points). Prints a table and writes JSON.
 
-usage: python benchmarks/load_test.py --checkpoint ../shared/weights/mvdesc-3dmatch \
+usage: python -m benchmarks.load_test --checkpoint ../shared/weights/mvdesc-3dmatch \
            [--cloud PLY] [--clients 1,4] [--requests 4] [--keypoints 16] [--workers 1] [--cold]
 
 ``--cold`` first measures what a fresh deployment's first request costs: each scenario starts a
@@ -28,10 +28,9 @@ from unittest import mock
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).parent))
-from common import print_table, write_json  # noqa: E402
-from mvdesc_client import Client  # noqa: E402
-from mvdesc_service.testing import running_server  # noqa: E402
+from benchmarks.common import print_table, write_json
+from mvdesc_client import Client
+from tests.servers import running_server
 
 # The Dockerfile's build-time step (the image ships the compiled kernels and the exported network)
 IMAGE_WARM_UP = ("from mvdesc.checkpoint import load_model; from mvdesc.inference import warm_up; import sys; "

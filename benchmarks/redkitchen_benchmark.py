@@ -19,8 +19,8 @@ Protocol: tau1 = 0.10 m, FMR = share of pairs with inlier ratio > tau2 (strict) 
 (eps <= 0.04); RRE/RTE: mean over the successful registration pairs and median over all of them.
 
 usage:
-  python benchmarks/redkitchen_benchmark.py --shared ../shared --checkpoint ../shared/weights/mvdesc-3dmatch
-  python benchmarks/redkitchen_benchmark.py ... --keypoints 1000 --methods mvdesc,fpfh --fragments 0-5 --variants plain
+  python -m benchmarks.redkitchen_benchmark --shared ../shared --checkpoint ../shared/weights/mvdesc-3dmatch
+  python -m benchmarks.redkitchen_benchmark ... --keypoints 1000 --methods mvdesc,fpfh --fragments 0-5 --variants plain
 """
 
 from __future__ import annotations
@@ -32,14 +32,13 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).parent))
-from common import print_table, write_json  # noqa: E402
-from mvdesc.evaluation import PROFILES, EvalConfig, FPFHDescriber, MVDescDescriber, NoEvaluablePairs, Variant, evaluate, lmvcnn_describer  # noqa: E402
-from mvdesc.fusion import FusionParams, fuse_scene  # noqa: E402
-from mvdesc.inference import DescribeOptions  # noqa: E402
-from mvdesc.io import read_cloud  # noqa: E402
-from mvdesc.io.atomic import save_npy  # noqa: E402
-from mvdesc.threedmatch import parse_fragments  # noqa: E402
+from benchmarks.common import print_table, write_json
+from mvdesc.evaluation import PROFILES, EvalConfig, FPFHDescriber, MVDescDescriber, NoEvaluablePairs, Variant, evaluate, lmvcnn_describer
+from mvdesc.fusion import FusionParams, fuse_scene
+from mvdesc.inference import DescribeOptions
+from mvdesc.io import read_cloud
+from mvdesc.io.atomic import save_npy
+from mvdesc.threedmatch import parse_fragments
 
 SCENE = "7-scenes-redkitchen"
 KEYPOINTS_PER_FRAGMENT = 5000  # the benchmark convention; smaller counts use prefixes

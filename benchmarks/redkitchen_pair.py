@@ -4,25 +4,23 @@ First N keypoints (default 500) of each fragment's keypoint file, fp32, whole-cl
 30-NN normals facing the origin. For each descriptor: mutual nearest-neighbour matches, correct
 matches (|p - T q| < 0.10 m with gt.log's T), inlier ratio, and RANSAC registration error.
 
-usage: python benchmarks/redkitchen_pair.py --checkpoint ../shared/weights/mvdesc-3dmatch [--keypoints 500]
+usage: python -m benchmarks.redkitchen_pair --checkpoint ../shared/weights/mvdesc-3dmatch [--keypoints 500]
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).parent))
-from common import print_table, write_json  # noqa: E402
-from mvdesc.baselines import fpfh  # noqa: E402
-from mvdesc.checkpoint import load_model  # noqa: E402
-from mvdesc.inference import DescribeStats, describe  # noqa: E402
-from mvdesc.io import read_cloud, read_keypoints  # noqa: E402
-from mvdesc.ops.keypoints import unique_keypoints  # noqa: E402
-from mvdesc.ops.normals import with_normals  # noqa: E402
-from mvdesc.registration import (  # noqa: E402
+from benchmarks.common import print_table, write_json
+from mvdesc.baselines import fpfh
+from mvdesc.checkpoint import load_model
+from mvdesc.inference import DescribeStats, describe
+from mvdesc.io import read_cloud, read_keypoints
+from mvdesc.ops.keypoints import unique_keypoints
+from mvdesc.ops.normals import with_normals
+from mvdesc.registration import (
     RansacOptions,
     mutual_matches,
     register,
@@ -30,7 +28,7 @@ from mvdesc.registration import (  # noqa: E402
     rotation_error_deg,
     translation_error,
 )
-from mvdesc.threedmatch import read_gt_log  # noqa: E402
+from mvdesc.threedmatch import read_gt_log
 
 TAU1 = 0.10
 

@@ -17,7 +17,7 @@ of the (M, 4, 4) gradients) and, for every crop and every experimental truncatio
 from the uncropped one (relative L2 norm and cosine over all rho, phi, theta, up components).
 Memory: the peak resident set growth during each phase (Linux VmHWM, reset before the phase).
 
-usage: python benchmarks/soft_backward.py [--checkpoint ../shared/weights/mvdesc-3dmatch]
+usage: python -m benchmarks.soft_backward [--checkpoint ../shared/weights/mvdesc-3dmatch]
        [--keypoints 8] [--reference-keypoints 1] [--crops 0.3,0.6,1.0] [--truncations 20,35]
 """
 
@@ -25,21 +25,19 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).parent))
-from common import print_table, write_json  # noqa: E402
-from mvdesc.checkpoint import load_model  # noqa: E402
-from mvdesc.io import read_cloud, read_keypoints  # noqa: E402
-from mvdesc.ops.normals import with_normals  # noqa: E402
-from mvdesc.render.rasterize import render_numba  # noqa: E402
-from mvdesc.render.soft import soft_vjp  # noqa: E402
-from mvdesc.render.soft_kernel import soft_vjp_numba  # noqa: E402
+from benchmarks.common import print_table, write_json
+from mvdesc.checkpoint import load_model
+from mvdesc.io import read_cloud, read_keypoints
+from mvdesc.ops.normals import with_normals
+from mvdesc.render.rasterize import render_numba
+from mvdesc.render.soft import soft_vjp
+from mvdesc.render.soft_kernel import soft_vjp_numba
 
 PARAMS = ("rho", "phi", "theta", "up")
 

@@ -15,7 +15,7 @@ On the shared 258k-point fragment cloud_bin_0 with the published weights, in one
 
 Prints tables, writes JSON and a PNG plot. ``--quick`` keeps it to a minute or two.
 
-usage: python benchmarks/speed.py --checkpoint ../shared/weights/mvdesc-3dmatch [--quick] [--cli]
+usage: python -m benchmarks.speed --checkpoint ../shared/weights/mvdesc-3dmatch [--quick] [--cli]
 """
 
 from __future__ import annotations
@@ -32,19 +32,18 @@ from pathlib import Path
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).parent))
-from common import machine, print_table, write_json  # noqa: E402
-from mvdesc import engines  # noqa: E402
-from mvdesc.baselines import fpfh  # noqa: E402
-from mvdesc.checkpoint import load_model  # noqa: E402
-from mvdesc.inference import DescribeStats, describe  # noqa: E402
-from mvdesc.io import read_cloud, read_keypoints  # noqa: E402
-from mvdesc.ops.keypoints import unique_keypoints  # noqa: E402
-from mvdesc.ops.normals import estimate_normals, keypoint_normals, with_normals  # noqa: E402
-from mvdesc.ops.radii import point_radii  # noqa: E402
-from mvdesc.pointcloud import PointCloud  # noqa: E402
-from mvdesc.render.culling import build_index, render_culled  # noqa: E402
-from mvdesc.render.rasterize import render_numba  # noqa: E402
+from benchmarks.common import machine, print_table, write_json
+from mvdesc import engines
+from mvdesc.baselines import fpfh
+from mvdesc.checkpoint import load_model
+from mvdesc.inference import DescribeStats, describe
+from mvdesc.io import read_cloud, read_keypoints
+from mvdesc.ops.keypoints import unique_keypoints
+from mvdesc.ops.normals import estimate_normals, keypoint_normals, with_normals
+from mvdesc.ops.radii import point_radii
+from mvdesc.pointcloud import PointCloud
+from mvdesc.render.culling import build_index, render_culled
+from mvdesc.render.rasterize import render_numba
 
 
 def peak_mb() -> float:

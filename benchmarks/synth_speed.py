@@ -4,22 +4,19 @@ beside the real 3DMatch fragment (258k points, redkitchen cloud_bin_0). Wall tim
 (all threads of the process: fragments per CPU hour). Prints a table and writes JSON. The target
 is a few hundred fragments per CPU hour.
 
-usage: python benchmarks/synth_speed.py [--fragments 3] [--full] [--out out/bench/synth_speed.json]
+usage: python -m benchmarks.synth_speed [--fragments 3] [--full] [--out out/bench/synth_speed.json]
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).parent))
-from common import print_table, write_json  # noqa: E402
-from mvdesc.synth import SynthConfig, generate  # noqa: E402
+from benchmarks.common import print_table, write_json
+from mvdesc.synth import SynthConfig, generate
 
 REAL_POINTS = 258_342  # official 7-scenes-redkitchen cloud_bin_0
 

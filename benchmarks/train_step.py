@@ -15,7 +15,7 @@ they show the work a stage needs when wall times do not. This measures speed onl
 ``--crop-radius R`` also runs the step with the training-time crop and reports how far its
 gradients are from the whole-cloud ones (relative L2 error and cosine, viewpoints and network).
 
-usage: python benchmarks/train_step.py [--pairs 24] [--repeats 2] [--precision fp32|bf16]
+usage: python -m benchmarks.train_step [--pairs 24] [--repeats 2] [--precision fp32|bf16]
        [--crop-radius 0] [--checkpoint CKPT] [--out benchmarks/results/train_step.json]
 Target: at most 10 s per 24-pair step on the project's 2-core CPU.
 """
@@ -30,14 +30,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).parent))
-from common import print_table, write_json  # noqa: E402
-from mvdesc.checkpoint import load_model  # noqa: E402
-from mvdesc.losses import descriptor_loss, viewpoint_range_loss  # noqa: E402
-from mvdesc.threedmatch import read_gt_log  # noqa: E402
-from mvdesc.training import load_config  # noqa: E402
-from mvdesc.training import loop as L  # noqa: E402
-from mvdesc.training.pairs import FragmentStore, PairRecord, match_candidates  # noqa: E402
+from benchmarks.common import print_table, write_json
+from mvdesc.checkpoint import load_model
+from mvdesc.losses import descriptor_loss, viewpoint_range_loss
+from mvdesc.threedmatch import read_gt_log
+from mvdesc.training import load_config
+from mvdesc.training import loop as L
+from mvdesc.training.pairs import FragmentStore, PairRecord, match_candidates
 
 
 def reset_peak_rss() -> bool:

@@ -355,18 +355,18 @@ def test_eval_cli_writes_results_tables_and_plots(tmp_path, tiny_checkpoint):
                                    "--downsampled", "0.02", "--moved-keypoints", "--no-plots", "--out", str(moved)])
     assert res.exit_code == 0, res.output
     assert json.loads((moved / "results.json").read_text())["config"]["variant"] == "voxel0.02-moved"
-    # the two runs hold the same pairs: benchmarks/paired_compare.py compares them pair by pair
-    script = Path(__file__).parents[2] / "benchmarks" / "paired_compare.py"
-    cmd = [sys.executable, str(script), str(out / "results.json"), str(moved / "results.json"), "--runs", "-",
+    # the two runs hold the same pairs: benchmarks/tools/paired_compare.py compares them pair by pair
+    root = Path(__file__).parents[2]
+    cmd = [sys.executable, "-m", "benchmarks.tools.paired_compare", str(out / "results.json"), str(moved / "results.json"), "--runs", "-",
            "--method", "FPFH", "--out", str(tmp_path / "paired.json")]
-    done = subprocess.run(cmd, capture_output=True, text=True)
+    done = subprocess.run(cmd, capture_output=True, text=True, cwd=root)
     assert done.returncode == 0, done.stderr
     paired = json.loads((tmp_path / "paired.json").read_text())["comparisons"]
     ratios = [p["inlier_ratio"] for p in results["methods"]["FPFH (Open3D)"]["pairs"]]
     assert [c["key"] for c in paired] == ["inlier_ratio", "success"] and paired[0]["pairs"] == len(ratios)
     assert paired[0]["mean_a"] == pytest.approx(np.mean(ratios))
     for bad in (["--runs", "3DMatch/plain"], ["--runs", "-", "--method", "nothing"], ["--runs", "-", "--keys", "rmse"]):
-        done = subprocess.run(cmd[:4] + bad, capture_output=True, text=True)
+        done = subprocess.run(cmd[:5] + bad, capture_output=True, text=True, cwd=root)
         assert done.returncode == 2 and "error:" in done.stderr, done.stderr
 
 

@@ -11,10 +11,10 @@ without gt.info: rotation and translation error).
 
 usage:
   # the 2.5 cm input against full resolution, same checkpoint, same places
-  python benchmarks/paired_compare.py out/rk/results.json out/rk-vox/results.json \\
+  python -m benchmarks.tools.paired_compare out/rk/results.json out/rk-vox/results.json \\
       --runs 3DMatch/plain:3DMatch/voxel-moved,3DLoMatch/plain:3DLoMatch/voxel-moved
   # two checkpoints on the same keypoints
-  python benchmarks/paired_compare.py out/rk-default/results.json out/rk-new/results.json --runs 3DLoMatch/plain
+  python -m benchmarks.tools.paired_compare out/rk-default/results.json out/rk-new/results.json --runs 3DLoMatch/plain
 """
 
 from __future__ import annotations
@@ -24,9 +24,8 @@ import json
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).parent))
-from common import print_table, write_json  # noqa: E402
-from mvdesc.evaluation.metrics import compute_paired_difference  # noqa: E402
+from benchmarks.common import print_table, write_json
+from mvdesc.evaluation.metrics import compute_paired_difference
 
 KEYS = ("inlier_ratio", "correct", "success", "success_all")
 

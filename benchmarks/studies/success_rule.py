@@ -13,7 +13,7 @@ inliers); a pose is wrong when it is off by more than 15 degrees or 30 cm.
 Reads the descriptor cache that ``mvdesc eval`` / ``benchmarks/redkitchen_benchmark.py`` wrote
 (``--cache OUT`` of that run, ``--key`` the describer's cache key), so nothing is described here.
 
-    python benchmarks/success_rule.py --root /work/redkitchen-fused --gt-root ../shared/data/3dmatch/benchmarks \\
+    python -m benchmarks.studies.success_rule --root /work/redkitchen-fused --gt-root ../shared/data/3dmatch/benchmarks \\
         --cache /work/rk-ours --key <describer key> --out benchmarks/results/success_rule.json
 
 Prints, per rule setting, the wrong poses reported as success and the correct successes lost,
@@ -31,11 +31,10 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).parent))
-from common import print_table, write_json  # noqa: E402
-from mvdesc.evaluation.variants import Variant  # noqa: E402
-from mvdesc.io import read_cloud  # noqa: E402
-from mvdesc.registration import (  # noqa: E402
+from benchmarks.common import print_table, write_json
+from mvdesc.evaluation.variants import Variant
+from mvdesc.io import read_cloud
+from mvdesc.registration import (
     IcpOptions,
     RansacOptions,
     SuccessRule,
@@ -45,7 +44,7 @@ from mvdesc.registration import (  # noqa: E402
     rule_failure,
     translation_error,
 )
-from mvdesc.threedmatch import find_scenes  # noqa: E402
+from mvdesc.threedmatch import find_scenes
 
 WRONG_DEG, WRONG_M = 15.0, 0.30
 # the bounds on how far ICP may move an unrefined pose (degrees, metres; None: not asked)

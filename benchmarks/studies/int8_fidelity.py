@@ -10,7 +10,7 @@ keeping the first / last convolutions in fp32.
 
 ``nncf`` is not a dependency of mvdesc (``pip install nncf`` to run this). Prints a table, writes JSON:
 
-    python benchmarks/int8_fidelity.py --checkpoint ../shared/weights/mvdesc-3dmatch --calib data/train
+    python -m benchmarks.studies.int8_fidelity --checkpoint ../shared/weights/mvdesc-3dmatch --calib data/train
 """
 
 from __future__ import annotations
@@ -23,14 +23,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).parent))
-from common import print_table, write_json  # noqa: E402
-from mvdesc import engines  # noqa: E402
-from mvdesc.checkpoint import load_model  # noqa: E402
-from mvdesc.io import read_cloud, read_keypoints  # noqa: E402
-from mvdesc.ops.keypoints import unique_keypoints  # noqa: E402
-from mvdesc.ops.normals import keypoint_normals  # noqa: E402
-from mvdesc.pointcloud import PointCloud  # noqa: E402
+from benchmarks.common import print_table, write_json
+from mvdesc import engines
+from mvdesc.checkpoint import load_model
+from mvdesc.io import read_cloud, read_keypoints
+from mvdesc.ops.keypoints import unique_keypoints
+from mvdesc.ops.normals import keypoint_normals
+from mvdesc.pointcloud import PointCloud
 
 
 def view_stacks(net, pc: PointCloud, kp: np.ndarray) -> torch.Tensor:

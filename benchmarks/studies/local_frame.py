@@ -12,7 +12,7 @@ Runs the 3DMatch protocol on the held-out simulated rooms that ``benchmarks/held
 makes (``OUT/data`` of that script; never trained or validated on), plain and rotated, both
 frames, on the same seeded keypoints:
 
-    python benchmarks/local_frame.py --data /work/heldout/data --out /work/exp/frame --radius 0.3
+    python -m benchmarks.studies.local_frame --data /work/heldout/data --out /work/exp/frame --radius 0.3
 
 ``--benchmark 3DMatch --gt-root ../shared/data/3dmatch/benchmarks/3DMatch --keypoints 1000`` on the
 fused Kitchen fragments gives the same rows there (the benchmark's seeded keypoints files).
@@ -26,12 +26,11 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).parent))
-from common import print_table, write_json  # noqa: E402
-from mvdesc.checkpoint import load_model  # noqa: E402
-from mvdesc.evaluation import EvalConfig, Variant, evaluate  # noqa: E402
-from mvdesc.evaluation.methods import MVDescDescriber  # noqa: E402
-from mvdesc.inference import DescribeOptions  # noqa: E402
+from benchmarks.common import print_table, write_json
+from mvdesc.checkpoint import load_model
+from mvdesc.evaluation import EvalConfig, Variant, evaluate
+from mvdesc.evaluation.methods import MVDescDescriber
+from mvdesc.inference import DescribeOptions
 
 
 def main() -> None:

@@ -1,9 +1,13 @@
 """Compare a registration JSON (``mvdesc register --json``) with a 3DMatch gt.log pair.
 
-usage: python benchmarks/compare_transform.py RESULT.json gt.log I J
+usage: python -m benchmarks.tools.compare_transform RESULT.json gt.log I J
 (for pair (I, J) the source is fragment J and the target fragment I, so T should equal gt's.)
+Exits 0 when the pose is within 5 degrees and 10 cm of the truth, 1 otherwise.
 """
 
+from __future__ import annotations
+
+import argparse
 import json
 import sys
 
@@ -14,7 +18,13 @@ from mvdesc.threedmatch import read_gt_log
 
 
 def main() -> int:
-    result, gt_log, i, j = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("result", help="the JSON of `mvdesc register --json`")
+    ap.add_argument("gt_log", help="3DMatch gt.log")
+    ap.add_argument("i", type=int, help="target fragment of the pair")
+    ap.add_argument("j", type=int, help="source fragment of the pair")
+    args = ap.parse_args()
+    result, gt_log, i, j = args.result, args.gt_log, args.i, args.j
     est = np.array(json.load(open(result))["transformation"])
     truth = read_gt_log(gt_log)[(i, j)]
     rot, trans = rotation_error_deg(est, truth), translation_error(est, truth)
