@@ -1,0 +1,38 @@
+"""``mvdesc`` command line: describe, register, import-weights, info, eval, train, synth, fuse, serve.
+
+One module per command group; each only parses its flags, calls the library and prints. Results
+go to stdout (JSON) or files; progress and messages go to stderr. Bad input is exit 2 with one
+line ``error: <code>: <message>``; a registration that did not succeed is exit 3. The library
+is imported inside the commands, so ``mvdesc --help`` loads none of it.
+"""
+
+from __future__ import annotations
+
+import typer
+
+from .data import fuse, synth
+from .describe import describe
+from .evaluate import evaluate_cmd
+from .register import register
+from .serve import serve
+from .train import train_cmd
+from .weights import import_weights, info
+
+__all__ = ["app", "main"]
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, help="Learned multi-view descriptors for 3D point clouds.")
+
+# registered in the order `mvdesc --help` lists them
+app.command()(describe)
+app.command()(register)
+app.command("import-weights")(import_weights)
+app.command()(info)
+app.command("eval")(evaluate_cmd)
+app.command("train")(train_cmd)
+app.command()(synth)
+app.command()(fuse)
+app.command()(serve)
+
+
+def main() -> None:  # pragma: no cover - console entry point
+    app()
