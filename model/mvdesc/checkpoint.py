@@ -23,6 +23,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
+import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -32,12 +33,22 @@ import torch
 from safetensors.torch import save_file
 
 from . import __version__
+from .config import ModelConfig
 from .devices import resolve_device
 from .io.atomic import atomic_write
-from .config import ModelConfig
-from .model_file import (  # noqa: F401  (re-exported: the checkpoint API predates model_file)
-    BUNDLED, BUNDLED_DIR, DEFAULT_CHECKPOINT, FORMAT, FORMAT_VERSION, CheckpointError, ModelFile, NoCheckpoint,
-    default_checkpoint, digest_tensors, read_header, read_model_file, resolve_checkpoint)
+from .model_file import (  # noqa: F401  (BUNDLED, DEFAULT_CHECKPOINT, NoCheckpoint, default_checkpoint: re-exported, the checkpoint API predates model_file)
+    BUNDLED,
+    DEFAULT_CHECKPOINT,
+    FORMAT,
+    FORMAT_VERSION,
+    CheckpointError,
+    ModelFile,
+    NoCheckpoint,
+    default_checkpoint,
+    digest_tensors,
+    read_model_file,
+    resolve_checkpoint,
+)
 from .network import MVDescModel
 
 PUBLISHED_PARTS = ("renderer", "cnn", "pool", "embed")
@@ -91,11 +102,6 @@ def save_checkpoint(model: MVDescModel, path: str | Path, meta: dict[str, Any] |
     return digest
 
 
-def read_checkpoint_header(path: str | Path) -> dict[str, str]:
-    """A checkpoint's header metadata (strings), checked (:func:`~mvdesc.model_file.read_header`)."""
-    return read_header(path)[0]
-
-
 def model_from_file(mf: ModelFile, map_location: str | torch.device = "cpu") -> "LoadedModel":
     """The torch model of a :class:`~mvdesc.model_file.ModelFile`'s config and tensors, in eval mode."""
     model = MVDescModel(mf.cfg)
@@ -106,6 +112,19 @@ def model_from_file(mf: ModelFile, map_location: str | torch.device = "cpu") -> 
         raise CheckpointError(f"{mf.path}: tensors do not fit the model config ({exc})") from exc
     model.to(map_location).eval()
     return LoadedModel(model=model, sha256=mf.sha256, meta=mf.meta, path=mf.path)
+
+
+# ModelFile -> its last built LoadedModel; an entry lives as long as its ModelFile
+_models_of_files: "weakref.WeakKeyDictionary[ModelFile, LoadedModel]" = weakref.WeakKeyDictionary()
+
+
+def model_of_file(mf: ModelFile, device: str | torch.device = "cpu") -> LoadedModel:
+    """:func:`model_from_file` on ``device``, built once and kept with ``mf`` (rebuilt when
+    another device is asked for), so that the engines cached per model serve every call."""
+    loaded = _models_of_files.get(mf)
+    if loaded is None or str(loaded.model.renderer.proj_mat.device) != str(device):
+        loaded = _models_of_files[mf] = model_from_file(mf, device)
+    return loaded
 
 
 def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> LoadedModel:

@@ -21,8 +21,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .config import FRAMES, ModelConfig
 from ._open3d import open3d
+from .config import FRAMES, ModelConfig
 from .engines import ENGINES, PRECISIONS, model_file_engine, read_viewpoint_trig
 from .errors import InputError
 from .io import as_cloud
@@ -317,7 +317,9 @@ def describe(
 
         dev = resolve_device(opts.device)
         if isinstance(model, ModelFile):
-            model = model.load(dev)
+            from .checkpoint import model_of_file
+
+            model = model_of_file(model, dev)
         net = getattr(model, "model", model)  # a LoadedModel's, or the model itself
         engine, precision = ("torch", "fp32") if opts.exact else (opts.engine, opts.precision)
         run_net = network_engine(net, engine, precision, dev)  # validates both before any work

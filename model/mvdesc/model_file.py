@@ -126,30 +126,21 @@ def read_header(path: str | Path) -> tuple[dict[str, str], ModelConfig, dict[str
     return header, cfg, meta
 
 
-@dataclass(eq=False)  # compared and hashed by identity: engines are cached per object
+@dataclass(eq=False)  # compared and hashed by identity: engines and torch models are cached per object
 class ModelFile:
     """A checkpoint read without torch: its config, tensor digest, metadata, path and tensors
-    (name -> numpy array, the model's ``state_dict`` values). :meth:`load` builds the torch
-    model (imported then, once)."""
+    (name -> numpy array, the model's ``state_dict`` values).
+    :func:`mvdesc.checkpoint.model_of_file` builds its torch model (once per device)."""
 
     cfg: ModelConfig
     sha256: str
     meta: dict[str, Any] = field(default_factory=dict)
     path: str = ""
     tensors: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
-    _loaded: Any = field(default=None, repr=False, compare=False)
 
     @property
     def model_id(self) -> str:
         return f"mvdesc-{self.sha256[:12]}"
-
-    def load(self, device: str = "cpu"):
-        """The :class:`~mvdesc.checkpoint.LoadedModel` of these tensors on ``device`` (built once per device)."""
-        from .checkpoint import model_from_file
-
-        if self._loaded is None or str(self._loaded.model.renderer.proj_mat.device) != str(device):
-            self._loaded = model_from_file(self, device)
-        return self._loaded
 
 
 def read_model_file(path: str | Path | None = None) -> ModelFile:

@@ -150,7 +150,7 @@ def test_disc_span_holds_every_covered_pixel(dtype, size):
     in the renderer's dtype) lies in ``disc_span``, also for discs whose edge passes exactly
     through pixel centres, the case rounding could break."""
     from mvdesc.render.compiled import disc_span
-    from mvdesc.render.culling import SPAN_MARGIN
+    from mvdesc.render.constants import SPAN_MARGIN
     from mvdesc.render.rasterize import pixel_centres
 
     rng = np.random.default_rng(size)

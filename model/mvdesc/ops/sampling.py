@@ -8,11 +8,11 @@ own normal (the cloud's, or estimated on the sampled cloud), so sampling never c
 points are described or their order. Training draws its views through the same function
 (:func:`mvdesc.inference.view_input`), so what a model sees when trained is what it sees when used.
 
-Speed: every request and every registration samples its clouds (a 258k-point fragment costs
-about 40 ms in numpy, mostly the float64 cell arithmetic and the sort of the cell keys). The
-compiled path computes the keys in one pass and, when the grid's bounding box has at most
-:data:`DENSE_CELLS_PER_POINT` cells per point, numbers the occupied cells by walking the box in
-key order instead of sorting; the cells, their order and every sum are the numpy path's
+Speed: every request and every registration samples its clouds (in numpy the cost is mostly
+the float64 cell arithmetic and the sort of the cell keys). The compiled path computes the
+keys in one pass and, when the grid's bounding box has at most :data:`DENSE_CELLS_PER_POINT`
+cells per point, numbers the occupied cells by walking the box in key order instead of
+sorting; the cells, their order and every sum are the numpy path's
 (``tests/ops/test_sampling.py`` checks the bits), so a model trained on one is used on the other.
 """
 
@@ -21,9 +21,8 @@ from __future__ import annotations
 import numpy as np
 
 from .. import _numba
+from .sampling_constants import MAX_CELL, MAX_KEY
 
-MAX_KEY = 2.0 ** 62  # packed keys stay below this (int64 with room to spare)
-MAX_CELL = 2.0 ** 53  # |floor(p / voxel)| beyond this is not an exact integer in float64
 DENSE_CELLS_PER_POINT = 4  # grid boxes up to this many cells per point (plus DENSE_MIN_CELLS) skip the sort
 DENSE_MIN_CELLS = 1 << 22
 

@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from .. import _numba
-from .sampling import MAX_CELL, MAX_KEY
+from .sampling_constants import MAX_CELL, MAX_KEY
 
 numba = _numba.get()
 

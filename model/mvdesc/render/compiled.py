@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 from .. import _numba
-from .culling import CHUNK, PLANE_MARGIN, SCREEN_MARGIN, SMALL_DISC, SPAN_MARGIN, TILE, Z_MARGIN
+from .constants import CHUNK, PLANE_MARGIN, SCREEN_MARGIN, SMALL_DISC, SPAN_MARGIN, TILE, Z_MARGIN
 
 numba = _numba.get()
 

@@ -34,15 +34,7 @@ import numpy as np
 from .. import _numba
 from .zbuffer import pixel_centres_np, render_consts, zbuffer_to_depth
 
-# Safety margins of the conservative cell tests (the point tests run in float32).
-PLANE_MARGIN = 1e-4  # relative to the magnitude of the clip coordinate
-Z_MARGIN = 1e-5  # NDC z
-SCREEN_MARGIN = 1e-4  # NDC x, y
-TILE = 8  # pixels per side of the coarse z-maximum tiles
 TARGET_POINTS_PER_CELL = 256
-SPAN_MARGIN = 1e-3  # pixels: disc_span's margin, far above float32 rounding of the coverage test
-CHUNK = 256  # points projected at a time (bounded buffers whatever a cell holds)
-SMALL_DISC = 2.0  # pixels: discs up to this screen radius test their span; larger ones their rows' chords
 
 
 @dataclass(frozen=True)
