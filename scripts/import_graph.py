@@ -1,10 +1,12 @@
 """The import graph of the ``mvdesc`` package, read from the source with ``ast`` (nothing is imported).
 
-* module-level imports (what runs when a module is imported; a submodule's parent packages
-  count too, since importing ``mvdesc.io.atomic`` runs ``mvdesc/io/__init__.py`` first) make
-  the graph that must have no cycle;
-* imports inside functions (lazy: run when the function is called) are listed apart and left
-  out of the cycle check: a lazy import cannot make an import-time cycle.
+* module-level imports: what runs when a module is imported (a submodule's parent packages
+  count too, since importing ``mvdesc.io.atomic`` runs ``mvdesc/io/__init__.py`` first);
+* imports inside functions (lazy: run when the function is called), listed apart.
+
+Both kinds together (:func:`all_imports`) make the graph that must have no cycle: a lazy import
+cannot make an import-time cycle, but a circle through one still means two modules need each
+other, so neither can be understood, tested or moved without the other.
 
 ``python scripts/import_graph.py`` prints the cycle check and rewrites the generated part of
 ``docs/structure.md`` (a mermaid diagram of the rooms and a table of every module's imports).
@@ -63,7 +65,8 @@ def _parents(name: str) -> list[str]:
 def import_graph(package_dir: Path = PACKAGE_DIR) -> tuple[dict[str, set[str]], dict[str, set[str]]]:
     """(module-level imports, lazy imports): ``{module: {imported modules of the package}}``.
     Module-level edges include the parent packages of every module imported from outside
-    them, as the interpreter runs those first."""
+    them, as the interpreter runs those first; lazy edges name only the modules imported
+    (:func:`all_imports` adds their parents) and leave out what the module-level ones hold."""
     files = module_files(package_dir)
     eager: dict[str, set[str]] = {m: set() for m in files}
     lazy: dict[str, set[str]] = {m: set() for m in files}
@@ -84,6 +87,16 @@ def import_graph(package_dir: Path = PACKAGE_DIR) -> tuple[dict[str, set[str]], 
         eager[module].discard(module)
         lazy[module] -= eager[module] | {module}
     return eager, lazy
+
+
+def all_imports(eager: dict[str, set[str]], lazy: dict[str, set[str]]) -> dict[str, set[str]]:
+    """Every import of each module, module-level and inside functions, with the parent packages
+    a lazy import runs (those outside the importer): the graph that must have no cycle."""
+    out = {m: set(ts) for m, ts in eager.items()}
+    for m, ts in lazy.items():
+        out.setdefault(m, set()).update(ts, (p for t in ts for p in _parents(t) if not m.startswith(p + ".")))
+        out[m].discard(m)
+    return out
 
 
 def _in_module_level_block(tree: ast.Module, node: ast.AST) -> bool:
@@ -176,20 +189,24 @@ def _transitive_reduction(graph: dict[str, set[str]]) -> dict[str, set[str]]:
 
 def document(eager: dict[str, set[str]], lazy: dict[str, set[str]]) -> str:
     """The generated part of docs/structure.md."""
-    cycle = find_cycle(eager)
+    both = all_imports(eager, lazy)
+    cycle = find_cycle(both)
     rooms = _transitive_reduction(room_graph(eager))
     full = room_graph(eager)
-    later = room_graph(lazy)
+    every = room_graph(both)
     lines = [BEGIN, "", "Rooms and what they import at import time (`A --> B`: a module of A imports one of B;",
              "edges implied by longer paths are left out) and, dotted, what they import only inside functions",
-             "(`A -.-> B`, where A does not import B at import time anyway):", "", "```mermaid", "graph TD"]
+             "(`A -.-> B`, left out where a path of either kind of import already leads from A to B):", "",
+             "```mermaid", "graph TD"]
     for a, _ in ROOMS:
         for b in sorted(rooms[a]):
             lines.append(f"    {a.strip('_')} --> {b.strip('_')}")
-        for b in sorted(later[a] - full[a] - reachable(full, a)):
-            lines.append(f"    {a.strip('_')} -.-> {b.strip('_')}")
+        for b in sorted(every[a] - full[a]):
+            if not any(b in reachable(every, c) for c in every[a] - {b}):
+                lines.append(f"    {a.strip('_')} -.-> {b.strip('_')}")
     lines += ["```", "",
-              f"Import cycles among the {len(eager)} modules (module-level imports, parents included): "
+              f"Import cycles among the {len(eager)} modules, counting imports inside functions too "
+              "(module-level imports and lazy ones, parents included): "
               + ("**none**." if cycle is None else "**" + " -> ".join(cycle) + "**."), "",
               "| module | imports at import time (package modules, parent packages left out) | lazy (inside functions) |",
               "| --- | --- | --- |"]
@@ -203,10 +220,10 @@ def document(eager: dict[str, set[str]], lazy: dict[str, set[str]]) -> str:
 
 def main() -> int:
     eager, lazy = import_graph()
-    cycle = find_cycle(eager)
-    print(f"{len(eager)} modules; import cycle: {' -> '.join(cycle) if cycle else 'none'}")
+    cycle = find_cycle(all_imports(eager, lazy))
+    print(f"{len(eager)} modules; import cycle (imports inside functions counted): {' -> '.join(cycle) if cycle else 'none'}")
     for room in ("mvdesc.training",):
-        bad = sorted({t for m in eager if m.startswith(room) for t in reachable(eager, m)
+        bad = sorted({t for m in eager if m.startswith(room) for t in reachable(eager, m) | lazy[m]
                       if t.startswith(("mvdesc.evaluation", "mvdesc.fusion"))})
         print(f"{room} imports (transitively) evaluation or fusion: {', '.join(bad) or 'no'}")
     text = DOC.read_text() if DOC.is_file() else f"{BEGIN}\n{END}\n"
