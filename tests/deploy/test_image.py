@@ -24,10 +24,10 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
+from servers import free_port
+from test_deploy import copied_sources
 
 from conftest import WEIGHTS, need, synthetic_scene
-from mvdesc_service.testing import free_port
-from test_deploy import copied_sources
 
 pytestmark = pytest.mark.slow
 
@@ -176,6 +176,7 @@ def test_image_serves_like_the_library(served):
     should cost what the second does; recorded, not asserted) and required to agree."""
     sys.path.insert(0, str(ROOT / "tests" / "service"))  # also when only this file is collected
     import test_service_live as live
+
     from mvdesc_client import Client
 
     url, ckpt = served

@@ -9,6 +9,7 @@ from concurrent.futures import ThreadPoolExecutor
 import httpx
 import numpy as np
 import pytest
+from servers import running_server
 
 from conftest import FRAGMENTS, WEIGHTS, assert_registered, need, redkitchen_counterparts
 from mvdesc.checkpoint import load_checkpoint, load_model
@@ -18,7 +19,6 @@ from mvdesc.ops.keypoints import unique_keypoints
 from mvdesc.ops.normals import with_normals
 from mvdesc.threedmatch import read_gt_log
 from mvdesc_client import AsyncClient, Client, InvalidInput, Overloaded
-from mvdesc_service.testing import running_server
 from plyfiles import binary_ply, malformed_corpus
 
 

@@ -1,4 +1,7 @@
-"""Run a real server for tests and benchmarks: ``mvdesc serve`` in a subprocess on a random free port."""
+"""Run a real server for tests and benchmarks: ``mvdesc serve`` in a subprocess on a random free port.
+
+Test tooling, kept out of the service package: the tests import it as ``servers`` (``tests/`` is on
+their path), the benchmarks, run from the repository root as modules, as ``tests.servers``."""
 
 from __future__ import annotations
 
