@@ -1,4 +1,4 @@
-"""Published weights vs Open3D FPFH on the shared 3DMatch redkitchen pair (issue 2's numbers).
+"""Published weights vs Open3D FPFH on the shared 3DMatch redkitchen pair.
 
 First N keypoints (default 500) of each fragment's keypoint file, fp32, whole-cloud rendering,
 30-NN normals facing the origin. For each descriptor: mutual nearest-neighbour matches, correct

@@ -5,8 +5,8 @@ the published viewpoints, takes the incoming image gradient from the published n
 seeded random linear loss on the descriptors), and times, all in one run:
 
 * forward: the hard z-buffer render (numba), per keypoint;
-* backward "before": the torch soft VJP (mvdesc.render.soft.soft_vjp, today's reference path)
-  on the first R keypoints (default 1; it takes about a minute per keypoint);
+* backward "before": the torch soft VJP (mvdesc.render.soft.soft_vjp, the reference path)
+  on the first R keypoints (default 1; by far the slowest phase);
 * backward "after": the compiled kernel (mvdesc.render.soft_kernel.soft_vjp_numba), whole cloud,
   and with each backward-only training crop radius given (``--crops``);
 * the chain from the MVP gradient to the viewpoint parameters (autograd, per keypoint).

@@ -2,7 +2,7 @@
 
 On the shared 258k-point fragment cloud_bin_0 with the published weights, in one run:
 
-* fixed cost per request: reading the PLY, normals (whole cloud, as before, vs at the
+* fixed cost per request: reading the PLY, normals (of the whole cloud vs at the
   keypoints alone), radii, the culling index;
 * rendering per keypoint: whole cloud vs culled (and that the images are identical);
 * the network per keypoint on every engine: torch eager fp32/bf16, torch.compile, ONNX Runtime
@@ -10,10 +10,10 @@ On the shared 258k-point fragment cloud_bin_0 with the published weights, in one
 * describe() totals, default vs exact, as keypoints grow (50 -> 5000) and as the cloud grows
   (random subsets), Open3D FPFH on the same keypoints as a ratio;
 * optionally (``--cli``) the whole ``mvdesc describe`` process at 50 and 550 keypoints, default
-  and ``--exact``: the marginal cost per keypoint (issue 9's acceptance number);
+  and ``--exact``: the marginal cost per keypoint;
 * peak resident memory after each part.
 
-Prints tables, writes JSON and a PNG plot. ``--quick`` keeps it to a minute or two.
+Prints tables, writes JSON and a PNG plot. ``--quick``: small counts, one repeat, no torch.compile.
 
 usage: python -m benchmarks.speed --checkpoint ../shared/weights/mvdesc-3dmatch [--quick] [--cli]
 """
@@ -277,7 +277,7 @@ print(json.dumps({"import cli": t1 - t0, ("import library (no torch)" if torch_f
 def startup_rows(checkpoint: str, cloud: Path, keypoint: int, repeats: int) -> list[dict]:
     """The fixed cost of a fresh process by stage, with an empty export cache (the first run on a
     machine) and with the cache the first run left (every later run); and the whole one-keypoint
-    ``mvdesc describe`` process (the issue's 2 s target)."""
+    ``mvdesc describe`` process (against the 2 s target)."""
     import json
     import os
 
@@ -373,7 +373,7 @@ print(json.dumps({"points": n, "cloud_mb": pts.nbytes / 2**20, "peak_mb": resour
 
 def memory_rows(checkpoint: str, points: int) -> list[dict]:
     """Peak resident memory of a process describing 100 keypoints of a generated
-    ``points``-point cloud (the issue's bar: 5 million points within 4 GB)."""
+    ``points``-point cloud (the bar: 5 million points within 4 GB)."""
     import json
 
     out = subprocess.run([sys.executable, "-c", MEMORY, checkpoint or "", str(points)], check=True, capture_output=True,

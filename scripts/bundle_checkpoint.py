@@ -1,12 +1,12 @@
 """Make a training run's checkpoint the package's bundled default (model/mvdesc/weights/default.safetensors).
 
-usage: python scripts/bundle_checkpoint.py RUN_DIR --data-recipe TEXT [--results RESULTS.json] [--checkpoint NAME]
+usage: python scripts/bundle_checkpoint.py RUN_DIR --data-recipe TEXT [--results RESULTS.json] [--checkpoint NAME] [--out PATH]
 
 The tensors are written unchanged (same sha256). The metadata is the run's own (steps, time,
 hardware, config, validation) with machine-specific paths removed, plus:
 ``trained_on`` (how the data was made, from --data-recipe: the `mvdesc synth` commands), a
 ``license`` line and, with --results, the redkitchen benchmark's summary rows
-(`benchmarks/redkitchen_benchmark.py` results.json) so `mvdesc info` shows what it measured.
+(the results.json of `python -m benchmarks.redkitchen_benchmark`) so `mvdesc info` shows them.
 It refuses a run whose lineage is not ours: a run may start (``mvdesc train --init``) from an
 earlier checkpoint of ours, but every checkpoint in the chain must come from ``mvdesc train`` and
 the chain must begin from scratch (never the published weights, nothing distilled from them).

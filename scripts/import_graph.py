@@ -1,7 +1,8 @@
 """The import graph of the ``mvdesc`` package, read from the source with ``ast`` (nothing is imported).
 
 * module-level imports: what runs when a module is imported (a submodule's parent packages
-  count too, since importing ``mvdesc.io.atomic`` runs ``mvdesc/io/__init__.py`` first);
+  count too, since importing ``mvdesc.io.atomic`` runs ``mvdesc/io/__init__.py`` first; imports
+  under a module-level ``if``/``try``/``with`` count, ``if TYPE_CHECKING:`` included);
 * imports inside functions (lazy: run when the function is called), listed apart.
 
 Both kinds together (:func:`all_imports`) make the graph that must have no cycle: a lazy import

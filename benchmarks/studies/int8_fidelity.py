@@ -1,6 +1,6 @@
 """Would int8 keep the descriptors? Post-training quantisation of the network with NNCF.
 
-Issue 9 asks for int8 "where its fidelity holds". This converts the network to OpenVINO, quantises
+int8 is wanted only where its fidelity holds. This converts the network to OpenVINO, quantises
 it with NNCF (post-training, per-tensor activations), calibrated on view stacks rendered from
 SIMULATED training scans (``--calib``: a folder of scene folders with ``cloud_bin_k.ply``; never
 the test scene), and compares int8 with torch fp32 on real keypoints of the shared redkitchen

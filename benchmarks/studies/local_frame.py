@@ -1,4 +1,4 @@
-"""Issue 20's rotation target: the keypoint frame from the data (``DescribeOptions(frame="local")``,
+"""Descriptors of rotated scans: the keypoint frame from the data (``DescribeOptions(frame="local")``,
 ``--frame local``) against the checkpoint's up vector (``frame="up"``), with the weights as they are
 (the model's own frame, ``ModelConfig.frame``, is the one marked "the model's").
 

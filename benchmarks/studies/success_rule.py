@@ -7,8 +7,8 @@ one registration path runs twice: RANSAC alone (the protocol's path) and the def
 ``register`` (RANSAC + ICP on the canonical samples). Each candidate transform's error against
 the ground truth and the evidence the rule weighs (keypoint inliers, what random matches would
 give, cloud overlap, free space, and how far ICP moves RANSAC's pose: on the RANSAC-only path
-ICP runs as a check and its pose is not returned) are recorded. "Today's rule" is RANSAC's consensus alone (at least 4
-inliers); a pose is wrong when it is off by more than 15 degrees or 30 cm.
+ICP runs as a check and its pose is not returned) are recorded. The "today" columns are the rule
+without SuccessRule, RANSAC's consensus alone (at least 4 inliers); a pose is wrong when it is off by more than 15 degrees or 30 cm.
 
 Reads the descriptor cache that ``mvdesc eval`` / ``benchmarks/redkitchen_benchmark.py`` wrote
 (``--cache OUT`` of that run, ``--key`` the describer's cache key), so nothing is described here.
@@ -87,7 +87,7 @@ def pair_rows(scene, i: int, j: int, variant: Variant, cache: Path, sizes: list[
 
 def judge(rows: list[dict], rule: SuccessRule | None) -> dict:
     """Wrong poses reported as success, and correct poses reported as success, under ``rule``
-    (None: today's rule, RANSAC's consensus alone)."""
+    (None: RANSAC's consensus alone, the "today" columns)."""
     wrong = right = 0
     for r in rows:
         if r["ransac_reason"] is not None:  # no candidate, or RANSAC's consensus below min_inliers
