@@ -4,19 +4,20 @@ both use them.
 
 Conventions: for a pair ``(i, j)`` of ``gt.log``, ``T`` maps fragment j into fragment i's
 frame (``p_i = T p_j``); matches are rows ``(row in j's keypoints, row in i's keypoints)``,
-i.e. source = j, target = i, as in :mod:`mvdesc.registration`.
+i.e. source = j, target = i, as in :mod:`mvdesc.registration`. The rotation and translation
+errors come from :mod:`mvdesc.registration.pose_errors`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .registration import residuals, rotation_error_deg, translation_error
+from .registration.matching import residuals
+from .registration.pose_errors import rotation_error_deg, translation_error
 
 __all__ = [
     "CURVE_TAU2", "TAU1", "TAU2", "feature_match_recall", "inlier_ratio", "is_registration_pair", "match_inliers",
-    "recall_curve", "registration_success", "rotation_error_deg", "rotation_to_quaternion", "transformation_error",
-    "translation_error",
+    "recall_curve", "registration_success", "rotation_to_quaternion", "transformation_error",
 ]
 
 TAU1 = 0.10  # metres: a match is an inlier when |p_i - T p_j| < tau1

@@ -1,11 +1,15 @@
-"""Paired comparison of two evaluation runs (``compute_paired_difference``)."""
+"""Paired comparison of two evaluation runs (``compute_paired_difference``); the pose errors the
+metrics report come from their one home."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from mvdesc import protocol
+from mvdesc.evaluation import metrics
 from mvdesc.evaluation.metrics import compute_paired_difference
+from mvdesc.registration import pose_errors
 
 
 def rows(values, key="inlier_ratio", scene="s"):
@@ -77,3 +81,16 @@ def test_empty_runs_and_bad_settings_are_refused():
         compute_paired_difference(rows([0.1]), rows([0.2]), confidence=1.0)
     with pytest.raises(ValueError, match="resamples"):
         compute_paired_difference(rows([0.1]), rows([0.2]), resamples=0)
+
+
+def test_pose_errors_have_one_home():
+    """The per-pair rotation / translation errors and the protocol's simple success rule use the
+    registration's measures, not copies."""
+    for name in ("rotation_error_deg", "translation_error"):
+        assert getattr(metrics, name) is getattr(pose_errors, name)
+        assert getattr(protocol, name) is getattr(pose_errors, name)
+    t = np.eye(4)
+    t[:3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]  # 90 degrees about z
+    t[:3, 3] = [0.3, 0.4, 0.0]
+    assert pose_errors.rotation_error_deg(t, np.eye(4)) == pytest.approx(90.0)
+    assert pose_errors.translation_error(t, np.eye(4)) == pytest.approx(0.5)

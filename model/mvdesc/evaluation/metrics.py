@@ -1,5 +1,6 @@
-"""3DMatch-protocol metrics: those of one pair (:mod:`mvdesc.protocol`, re-exported here) and
-their aggregation over pairs and scenes into the figures results.json reports. Pure functions.
+"""3DMatch-protocol metrics: those of one pair (:mod:`mvdesc.protocol` and the pose errors of
+:mod:`mvdesc.registration.pose_errors`, re-exported here) and their aggregation over pairs and
+scenes into the figures results.json reports. Pure functions.
 """
 
 from __future__ import annotations
@@ -21,11 +22,10 @@ from ..protocol import (
     match_inliers,
     recall_curve,
     registration_success,
-    rotation_error_deg,
     rotation_to_quaternion,
     transformation_error,
-    translation_error,
 )
+from ..registration.pose_errors import rotation_error_deg, translation_error
 
 __all__ = [
     "CURVE_PAIR_KEYS", "CURVE_TAU2", "RRE_MAX_DEG", "RR_THRESHOLD", "RTE_MAX_M", "TAU1", "TAU2", "compute_ms_per_keypoint",

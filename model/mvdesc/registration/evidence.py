@@ -1,0 +1,161 @@
+"""The evidence a success verdict weighs, and the verdict: keypoint support against chance, the
+clouds' overlap, the free space each sensor saw, and :func:`rule_failure`.
+
+Keypoints and clouds (N, 3) metres; correspondences (C, 2) rows (source row, target row);
+transforms (4, 4) source -> target.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .options import SuccessRule
+
+
+def chance_inliers(src: np.ndarray, tgt: np.ndarray, corr: np.ndarray, transformation: np.ndarray,
+                   distance: float) -> float:
+    """How many of the correspondences would be inliers of ``transformation`` (within
+    ``distance``) if each one's target were a target keypoint drawn at random: the sum over the
+    correspondences of the share of target keypoints (K_t, 3) within ``distance`` of the moved
+    source keypoint. Keypoints (K, 3) metres, ``corr`` (C, 2) rows (source row, target row)."""
+    from scipy.spatial import cKDTree
+
+    if len(corr) == 0 or len(tgt) == 0:
+        return 0.0
+    s = src[corr[:, 0]].astype(np.float64)
+    moved = s @ transformation[:3, :3].T + transformation[:3, 3]
+    near = cKDTree(np.asarray(tgt, dtype=np.float64)).query_ball_point(moved, distance, return_length=True)
+    return float(np.sum(near) / len(tgt))
+
+
+def support_confidence(inliers: int, chance: float, sample: int, hypotheses: int) -> float:
+    """1 - the chance that random matches support some hypothesis this well: a hypothesis fits
+    its own ``sample`` (RANSAC's ransac_n) exactly, and beyond it random matches add a
+    Poisson(``chance``) number of inliers; over ``hypotheses`` tries (RANSAC's iterations) the
+    probability that one reaches ``inliers`` is at most ``hypotheses * P(X >= inliers - sample)``."""
+    # P(X >= extra) = P(X > extra - 1): scipy.special's complemented Poisson CDF, the function
+    # scipy.stats.poisson.sf calls (scipy.stats is slow to import)
+    from scipy.special import pdtrc
+
+    extra = inliers - sample
+    if extra <= 0:
+        return 0.0
+    tail = float(pdtrc(extra - 1, max(chance, 1e-12)))
+    return float(max(0.0, 1.0 - min(1.0, hypotheses * tail)))
+
+
+def cloud_overlap(source: np.ndarray, target_tree, transformation: np.ndarray, distance: float) -> float:
+    """Share of ``source`` (N, 3) points with a point of the target (a cKDTree) within
+    ``distance`` (m) once moved by ``transformation``."""
+    if len(source) == 0:
+        return 0.0
+    moved = np.asarray(source, dtype=np.float64) @ transformation[:3, :3].T + transformation[:3, 3]
+    d, _ = target_tree.query(moved, k=1, distance_upper_bound=distance)
+    return float(np.mean(d < distance))
+
+
+# Free-space test: angular bins of the range images (degrees) and how far in front of the
+# other cloud's first surface a point must lie to count (metres). A 1-degree bin spans a few cm
+# at room distances, and a surface seen obliquely changes range across a bin by a few cm: the
+# margin stays above both, and well below how far a wrong pose is off.
+FREE_SPACE_BIN_DEG = 1.0
+FREE_SPACE_MARGIN = 0.10
+
+
+def _range_bins(points: np.ndarray, origin: np.ndarray, bin_deg: float) -> tuple[np.ndarray, np.ndarray, int]:
+    """Range (N,) from ``origin`` and spherical bin index (N,) of ``points`` (N, 3) metres, and
+    the number of bins: azimuth about the y axis and elevation, ``bin_deg`` each."""
+    d = np.asarray(points, dtype=np.float64) - origin
+    r = np.linalg.norm(d, axis=1)
+    w, h = int(round(360.0 / bin_deg)), int(round(180.0 / bin_deg))
+    az = np.arctan2(d[:, 0], d[:, 2])
+    el = np.arcsin(np.clip(d[:, 1] / np.maximum(r, 1e-12), -1.0, 1.0))
+    i = np.clip(((el + np.pi / 2) / np.pi * h).astype(np.int64), 0, h - 1)
+    j = np.clip(((az + np.pi) / (2 * np.pi) * w).astype(np.int64), 0, w - 1)
+    return r, i * w + j, w * h
+
+
+def _in_free_space(moved: np.ndarray, seen: np.ndarray, origin: np.ndarray, bin_deg: float, margin: float,
+                   seen_tree=None) -> float:
+    """Share of ``moved`` (N, 3), among those in a direction where the sensor at ``origin`` saw
+    a point of ``seen`` (M, 3), that lie more than ``margin`` in front of the nearest such point
+    and more than ``margin`` from every point of ``seen`` (a surface seen at a grazing angle
+    moves far along the sensor's rays when a pose is a few cm off; it stays near itself).
+    ``seen_tree``: a cKDTree of ``seen`` when the caller has one (built here when needed)."""
+    from scipy.spatial import cKDTree
+
+    r_seen, b_seen, bins = _range_bins(seen, origin, bin_deg)
+    first = np.full(bins, np.inf)
+    np.minimum.at(first, b_seen, r_seen)
+    r, b, _ = _range_bins(moved, origin, bin_deg)
+    wall = first[b]
+    hit = np.isfinite(wall) & (r > 1e-9)
+    n = int(hit.sum())
+    if n == 0:
+        return 0.0
+    front = np.flatnonzero(hit & (r < wall - margin))
+    if len(front) == 0:
+        return 0.0
+    tree = seen_tree if seen_tree is not None else cKDTree(seen)
+    d, _ = tree.query(moved[front], k=1, distance_upper_bound=margin)
+    return float(np.sum(~(d <= margin)) / n)
+
+
+def free_space_violation(source: np.ndarray, target: np.ndarray, transformation: np.ndarray,
+                         sensor_origin=(0.0, 0.0, 0.0), bin_deg: float = FREE_SPACE_BIN_DEG,
+                         margin: float = FREE_SPACE_MARGIN, target_tree=None) -> float:
+    """How much of one cloud ``transformation`` (source -> target, (4, 4)) puts in space the
+    other's sensor saw empty: the larger, over the two directions, of the share of one cloud's
+    points (moved into the other's frame) lying more than ``margin`` metres in front of the first
+    surface the other's sensor saw in their direction (bins of ``bin_deg`` degrees around the
+    sensor at ``sensor_origin``, each cloud in its own sensor's frame) and more than ``margin``
+    from any point of it. ``source`` (N, 3) and ``target`` (M, 3) metres, canonical samples. A
+    right pose leaves a few per cent (noise, and points a moving sensor saw from elsewhere); a
+    wrong one puts walls and furniture in front of surfaces the other sensor saw through.
+    ``target_tree``: a cKDTree of ``target`` the caller already built (register's overlap test)."""
+    t = np.asarray(transformation, dtype=np.float64)
+    o = np.asarray(sensor_origin, dtype=np.float64).reshape(3)
+    src = np.asarray(source, dtype=np.float64)
+    tgt = np.asarray(target, dtype=np.float64)
+    if len(src) == 0 or len(tgt) == 0:
+        return 0.0
+    inv = np.linalg.inv(t)
+    into_target = src @ t[:3, :3].T + t[:3, 3]
+    into_source = tgt @ inv[:3, :3].T + inv[:3, 3]
+    return max(_in_free_space(into_target, tgt, o, bin_deg, margin, target_tree),
+               _in_free_space(into_source, src, o, bin_deg, margin))
+
+
+def rule_failure(rule: SuccessRule, evidence: dict) -> str | None:
+    """Why ``evidence`` (``Registration.evidence``) fails ``rule``, or None when it passes."""
+    n, chance, overlap = evidence["inliers"], evidence["chance_inliers"], evidence["overlap"]
+    if n < rule.min_inliers:
+        return f"the transform is supported by {n} keypoint matches; at least {rule.min_inliers} are needed"
+    sample = evidence["sample"]
+    if rule.min_excess > 0 and n - sample < rule.min_excess * chance:
+        return (f"{n} supporting matches of {evidence['correspondences']}: random matches would give about "
+                f"{chance:.1f} beyond RANSAC's sample of {sample}, and {rule.min_excess:g}x that is needed")
+    if overlap is not None and overlap < rule.min_overlap:
+        return (f"the clouds overlap by {100 * overlap:.1f} % under the transform; at least "
+                f"{100 * rule.min_overlap:.0f} % is needed")
+    free = evidence.get("free_space")
+    if rule.max_free_space is not None and free is not None and free > rule.max_free_space:
+        return (f"the transform puts {100 * free:.1f} % of one cloud in space the other's sensor saw empty "
+                f"(in front of its surfaces); at most {100 * rule.max_free_space:.0f} % is allowed")
+    ref = evidence.get("refinement")
+    if rule.checks_refinement and ref is not None and not ref["returned"]:
+        if ref["inliers"] < rule.min_inliers:
+            return (f"ICP on the clouds moves the transform to a pose {ref['inliers']} keypoint matches support; "
+                    f"at least {rule.min_inliers} are needed")
+        far_deg = rule.max_refinement_deg is not None and ref["rotation_deg"] > rule.max_refinement_deg
+        far_m = rule.max_refinement_m is not None and ref["translation_m"] > rule.max_refinement_m
+        if far_deg or far_m:
+            return (f"the transform is {ref['rotation_deg']:.1f} degrees / {100 * ref['translation_m']:.0f} cm from "
+                    f"where ICP on the clouds converges; an unrefined pose may be at most "
+                    f"{_bound(rule.max_refinement_deg, 'degrees')} / {_bound(rule.max_refinement_m, 'cm', 100)} off "
+                    "(refine it with ICP: the default)")
+    return None
+
+
+def _bound(v: float | None, unit: str, scale: float = 1.0) -> str:
+    return "any" if v is None else f"{v * scale:g} {unit}"

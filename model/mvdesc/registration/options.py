@@ -1,0 +1,151 @@
+"""What a registration is asked for: RANSAC and ICP settings, the success rule, the reason codes.
+
+Distances in metres, angles in degrees.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+
+
+@dataclass(frozen=True)
+class RansacOptions:
+    """RANSAC on putative correspondences (Open3D). ``distance``: inlier threshold (m).
+
+    ``min_inliers``: the consensus a transform needs to count as a registration (a minimal
+    sample of ``ransac_n`` always agrees with itself, so the default asks for one more).
+
+    ``threads``: Open3D threads for the hypothesis loop. 1 (default) makes the result a
+    function of the inputs and ``seed`` alone. With more (0: Open3D's own limit, all cores by
+    default) the threads draw samples from one shared generator in whatever order they reach it,
+    so two runs on the same input may return different transforms.
+    """
+
+    distance: float = 0.05
+    ransac_n: int = 3
+    max_iterations: int = 50_000
+    confidence: float = 0.999
+    seed: int = 0
+    edge_length_check: float = 0.9
+    min_inliers: int = 4
+    threads: int = 1
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.distance) and self.distance > 0):
+            raise InputError("bad_parameter", "distance must be a positive number of metres")
+        if self.ransac_n < 3:
+            raise InputError("bad_parameter", "ransac_n must be at least 3")
+        if self.max_iterations < 1:
+            raise InputError("bad_parameter", "max_iterations must be at least 1")
+        if not 0 < self.confidence <= 1:
+            raise InputError("bad_parameter", "confidence must be in (0, 1]")
+        if not 0 <= self.seed < 2**31:
+            raise InputError("bad_parameter", "seed must be in [0, 2^31)")
+        if self.min_inliers < 1:
+            raise InputError("bad_parameter", "min_inliers must be at least 1")
+        if self.threads < 0:
+            raise InputError("bad_parameter", "threads must be 0 (Open3D's own limit) or a positive count")
+
+
+@dataclass(frozen=True)
+class IcpOptions:
+    """Point-to-plane ICP refinement on the clouds' canonical samples
+    (:func:`~mvdesc.ops.sampling.voxel_centroids` at ``voxel`` metres; the pipeline passes the
+    model's own voxel), coarse to fine: ``max_iterations`` at each correspondence distance
+    ``distance * s`` for ``s`` in ``scales``. ``distance`` (m) is also the threshold of the
+    keep-or-reject test (:func:`~mvdesc.registration.refinement.icp_verdict`)."""
+
+    distance: float = 0.05
+    voxel: float = 0.025
+    max_iterations: int = 30
+    scales: tuple[float, ...] = (1.0, 0.5, 0.25)
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.distance) and self.distance > 0 and np.isfinite(self.voxel) and self.voxel >= 0):
+            raise InputError("bad_parameter", "ICP distance must be > 0 and voxel >= 0 (metres)")
+        if self.max_iterations < 0 or not self.scales or not all(0 < v <= 1 for v in self.scales):
+            raise InputError("bad_parameter", "ICP needs max_iterations >= 0 and scales in (0, 1]")
+
+
+# How far ICP on the clouds may move an unrefined (RANSAC-only) pose that is still reported as
+# found (SuccessRule.max_refinement_deg / _m): what counts as a wrong pose throughout (15 degrees,
+# 30 cm; benchmarks/success_rule.py, docs/evaluation.md).
+REFINEMENT_DEG = 15.0
+REFINEMENT_M = 0.30
+
+
+@dataclass(frozen=True)
+class SuccessRule:
+    """When a registration counts as found (``success``): RANSAC's consensus of at least
+    ``RansacOptions.min_inliers`` keypoint matches is a candidate, not evidence, since a minimal
+    sample always agrees with itself and a few wrong matches can agree by chance. The transform
+    finally returned (after ICP) must also have
+
+    * at least ``min_inliers`` keypoint correspondences within the RANSAC distance, and more
+      than ``min_excess`` times what random matches would give under it beyond RANSAC's own
+      minimal sample (``chance``: :func:`~mvdesc.registration.evidence.chance_inliers`; 0: not
+      asked). Without the clouds this is all the evidence there is; with them it is weak either
+      way: at a few hundred keypoints a right pose after ICP often keeps only a couple of keypoint
+      matches within the RANSAC distance (its RANSAC "inliers" were near-misses of a slightly
+      wrong pose), so the default asks for one;
+    * where the clouds are given, an overlap (share of the source's canonical sample with a
+      target point within the RANSAC distance) of at least ``min_overlap``, and at most
+      ``max_free_space`` of either cloud put where the other's sensor saw empty space
+      (:func:`~mvdesc.registration.evidence.free_space_violation`; None: not asked). A wrong pose
+      that slides one room's floor or wall along the other's can overlap as much as a right one,
+      but it puts the rest of the cloud in front of surfaces the other sensor saw through; each
+      cloud is taken to be in its sensor's frame, with the sensor at ``register``'s
+      ``sensor_origin`` (the normals' assumption too; 3DMatch fragments are in their first
+      camera's frame);
+    * for a pose returned unrefined (RANSAC alone, ``icp`` None) where the clouds are given: ICP
+      on them is run from it as a check, and where it finds a better fit (``icp_verdict``), it
+      may move the pose by at most ``max_refinement_deg`` degrees and ``max_refinement_m`` metres
+      (:mod:`~mvdesc.registration.pose_errors` of the two; None: not asked, and both None skip
+      the check and its cost), and the pose it reaches must keep ``min_inliers`` keypoint
+      matches. RANSAC's near-misses (about a wrong pose's bound off) have the support, overlap
+      and free space of a right pose; ICP from them lands near the truth, so how far it moves
+      them is about how far off they are. A refined pose (the default) is judged as it is
+      returned.
+
+    Set on held-out simulated pairs (never the benchmark's): ``benchmarks/success_rule.py`` and
+    ``docs/evaluation.md`` give the wrong poses it stops and the correct ones it costs. Right
+    poses put at most a few per cent of a cloud in free space, so ``max_free_space`` stays above
+    that."""
+
+    min_inliers: int = 1
+    min_excess: float = 0.0
+    min_overlap: float = 0.1
+    max_free_space: float | None = 0.08
+    max_refinement_deg: float | None = REFINEMENT_DEG
+    max_refinement_m: float | None = REFINEMENT_M
+
+    def __post_init__(self) -> None:
+        if self.min_inliers < 1 or self.min_excess < 0 or not 0 <= self.min_overlap <= 1:
+            raise InputError("bad_parameter", "success rule: min_inliers >= 1, min_excess >= 0, min_overlap in [0, 1]")
+        if self.max_free_space is not None and not 0 <= self.max_free_space <= 1:
+            raise InputError("bad_parameter", "success rule: max_free_space in [0, 1] or None")
+        for v in (self.max_refinement_deg, self.max_refinement_m):
+            if v is not None and not (np.isfinite(v) and v >= 0):
+                raise InputError("bad_parameter", "success rule: max_refinement_deg / _m >= 0 or None")
+
+    @property
+    def checks_refinement(self) -> bool:
+        """Whether an unrefined (RANSAC-only) pose must lie near where ICP converges."""
+        return self.max_refinement_deg is not None or self.max_refinement_m is not None
+
+
+# Stable reason codes of a failed registration (``Registration.reason``) and of a rejected ICP
+# refinement (``Registration.icp["reason"]``).
+REASONS = {
+    "too_few_correspondences": "fewer mutual descriptor matches than RANSAC's sample size (ransac_n)",
+    "ransac_no_consensus": "RANSAC found no transform supported by at least min_inliers correspondences",
+    "insufficient_evidence": "the best transform's support is within what random matches give, its overlap is too "
+                             "small, it puts one cloud in space the other's sensor saw empty, or (returned "
+                             "unrefined) ICP on the clouds would move it far",
+    "icp_diverged": "ICP returned a non-finite transform or lost every point pair (RANSAC's transform kept)",
+    "icp_worse": "ICP lowered the fit on the clouds (RANSAC's transform kept)",
+}

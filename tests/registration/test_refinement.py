@@ -1,0 +1,65 @@
+"""ICP refinement on the full clouds and its keep-or-reject verdict."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from registration_cases import apply, rigid
+
+from mvdesc.errors import InputError
+from mvdesc.registration import ICP_COARSE_SLACK, IcpOptions, icp_refine, icp_verdict, translation_error
+
+
+def test_icp_refines_on_full_clouds(scene):
+    truth = rigid(5)
+    truth[:3, 3] *= 0.2
+    src_cloud = scene[::2].astype(np.float64)
+    tgt_cloud = apply(truth, src_cloud)
+    rough = truth.copy()
+    rough[:3, 3] += [0.01, -0.008, 0.006]  # a RANSAC-grade estimate, 1.4 cm off
+
+    refined, info = icp_refine(src_cloud, tgt_cloud, None, rough, IcpOptions(voxel=0.01))
+    assert translation_error(refined, truth) < 0.002 < translation_error(rough, truth)
+    assert info["after"]["fitness"] > 0.9
+    assert info["after"]["inlier_rmse"] < info["before"]["inlier_rmse"]
+    # the fits at the last scale's distance (1.25 cm), where the verdict looks: the 1.4 cm start
+    # holds far fewer points within it than the refined pose
+    fine = info["fine"]
+    assert fine["distance"] == pytest.approx(0.05 * 0.25)
+    assert fine["after"]["fitness"] > fine["before"]["fitness"] + 0.2
+    assert fine["after"]["inlier_rmse"] <= fine["distance"] and fine["before"]["inlier_rmse"] <= fine["distance"]
+
+    assert icp_verdict(refined, info) is None
+
+
+def test_bad_icp_options_rejected():
+    for kwargs in ({"distance": 0}, {"voxel": -0.01}, {"max_iterations": -1}, {"scales": ()}, {"scales": (1.0, 0.0)}):
+        with pytest.raises(InputError, match="ICP"):
+            IcpOptions(**kwargs)
+
+
+def test_icp_verdict_rules():
+    def info(coarse, fine):  # (fitness, rmse) before and after, at the RANSAC distance and at the finest scale's
+        fit = lambda f, r: {"fitness": f, "inlier_rmse": r}  # noqa: E731
+        return {"before": fit(*coarse[0]), "after": fit(*coarse[1]),
+                "fine": {"distance": 0.0125, "before": fit(*fine[0]), "after": fit(*fine[1])}}
+
+    good = info(((0.5, 0.02), (0.6, 0.03)), ((0.2, 0.008), (0.4, 0.006)))
+    assert icp_verdict(np.eye(4), good) is None
+    worse = info(((0.6, 0.02), (0.5, 0.01)), ((0.3, 0.008), (0.35, 0.006)))  # fell by 0.1 at the RANSAC distance
+    assert icp_verdict(np.eye(4), worse) == "icp_worse"
+    # a right refinement of a slightly wrong pose: a few fewer points within 5 cm, many more within 1.25 cm
+    tighter = info(((0.8188, 0.0198), (0.8166, 0.0163)), ((0.30, 0.008), (0.55, 0.006)))
+    assert icp_verdict(np.eye(4), tighter) is None
+    looser = info(((0.8188, 0.0198), (0.8188, 0.0190)), ((0.55, 0.006), (0.50, 0.006)))  # fewer within 1.25 cm
+    assert icp_verdict(np.eye(4), looser) == "icp_worse"
+    beyond = info(((0.8188, 0.0198), (0.8188 - ICP_COARSE_SLACK - 0.001, 0.0100)), ((0.30, 0.008), (0.60, 0.005)))
+    assert icp_verdict(np.eye(4), beyond) == "icp_worse"
+    within = info(((0.8188, 0.0198), (0.8188 - ICP_COARSE_SLACK + 0.001, 0.0100)), ((0.30, 0.008), (0.60, 0.005)))
+    assert icp_verdict(np.eye(4), within) is None
+    tie = info(((0.5, 0.02), (0.5, 0.02)), ((0.3, 0.006), (0.3, 0.007)))  # same share within 1.25 cm, looser
+    assert icp_verdict(np.eye(4), tie) == "icp_worse"
+    lost = info(((0.5, 0.02), (0.0, 0.0)), ((0.3, 0.006), (0.0, 0.0)))
+    assert icp_verdict(np.eye(4), lost) == "icp_diverged"
+    assert icp_verdict(np.full((4, 4), np.nan), good) == "icp_diverged"
+    assert icp_verdict(2 * np.eye(4), good) == "icp_diverged"
