@@ -134,7 +134,7 @@ def test_representative_subset_covers_every_refusal():
 
 
 def test_truncated_and_overdeclared_ply_are_refused(tmp_path, scene):
-    """The issue's two reproductions, on a synthetic cloud: `head -c` of a binary PLY, and a header
+    """Two reported failures, on a synthetic cloud: `head -c` of a binary PLY, and a header
     declaring 30 000 vertices over 20 000."""
     pts = np.resize(scene, (20_000, 3)).astype(np.float32)
     full = header(20_000) + pts.astype("<f4").tobytes()
