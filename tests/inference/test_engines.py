@@ -84,7 +84,7 @@ def test_engine_resolution_and_fallback(monkeypatch):
     cpu, cuda = torch.device("cpu"), torch.device("cuda")
     assert engines.resolve_engine("auto", "auto", cuda) == ("torch", "fp32")
     assert engines.resolve_engine("torch", "bf16", cpu) == ("torch", "bf16")
-    monkeypatch.setattr(engines, "openvino_available", lambda: False)
+    monkeypatch.setattr(engines.selection, "openvino_available", lambda: False)
     assert engines.resolve_engine("auto", "auto", cpu) == ("torch", "fp32")  # not installed: torch
     with pytest.raises(InputError) as err:
         engines.resolve_engine("openvino", "auto", cpu)
@@ -147,26 +147,26 @@ def test_the_disk_cached_network_is_the_converted_one_and_bad_entries_are_rebuil
     images = torch.rand(3, cfg.num_views, cfg.image_size, cfg.image_size) * 2.0
     blocked = tmp_path / "not-a-folder"
     blocked.write_text("")  # a cache "folder" that cannot be created (chmod does not stop root)
-    uncached = engines.OpenVINOEngine(engines._openvino_model(net, cfg.image_size, cfg.num_views, folder=blocked),
+    uncached = engines.OpenVINOEngine(engines.openvino_model(net, cfg.image_size, cfg.num_views, folder=blocked),
                                       "fp32")(images)  # converted, through a private temporary copy
     reference = engines.network_engine(net, "torch", "fp32")(images)
     assert (reference * uncached).sum(1).min() > 0.9999
-    first = engines._openvino_model(net, cfg.image_size, cfg.num_views)  # converts and writes the entry
+    first = engines.openvino_model(net, cfg.image_size, cfg.num_views)  # converts and writes the entry
     (entry,) = (tmp_path / "openvino").iterdir()
-    assert json.loads((entry / "key.json").read_text())["network_sha256"] == engines._network_sha256(net)
+    assert json.loads((entry / "key.json").read_text())["network_sha256"] == engines.cache.network_sha256(net)
     calls = []
-    monkeypatch.setattr(engines, "_convert", lambda *a: calls.append(a) or pytest.fail("converted again"))
-    second = engines._openvino_model(net, cfg.image_size, cfg.num_views)  # read back, not converted
+    monkeypatch.setattr(engines.openvino_engine, "convert", lambda *a: calls.append(a) or pytest.fail("converted again"))
+    second = engines.openvino_model(net, cfg.image_size, cfg.num_views)  # read back, not converted
     for m in (first, second):
         assert torch.equal(engines.OpenVINOEngine(m, "fp32")(images), uncached)  # bit-identical descriptors
     monkeypatch.undo()
     monkeypatch.setenv("MVDESC_CACHE_DIR", str(tmp_path))
     (entry / "network.bin").write_bytes(b"not a network")  # corrupt
-    assert torch.equal(engines.OpenVINOEngine(engines._openvino_model(net, cfg.image_size, cfg.num_views), "fp32")(images),
+    assert torch.equal(engines.OpenVINOEngine(engines.openvino_model(net, cfg.image_size, cfg.num_views), "fp32")(images),
                        uncached)
     key = json.loads((entry / "key.json").read_text())
     (entry / "key.json").write_text(json.dumps({**key, "network_sha256": "0" * 64}))  # foreign
-    engines._openvino_model(net, cfg.image_size, cfg.num_views)
+    engines.openvino_model(net, cfg.image_size, cfg.num_views)
     assert json.loads((entry / "key.json").read_text()) == key  # rebuilt with the right key
 
 
@@ -182,7 +182,7 @@ def test_cpu_features_are_booleans_and_native_bf16_follows_them():
 def test_openvino_bf16_warns_where_the_cpu_emulates_it(fresh_model, monkeypatch, native):
     import warnings
 
-    monkeypatch.setattr(engines, "_openvino_native_bf16", lambda core: native)
+    monkeypatch.setattr(engines.openvino_engine, "openvino_native_bf16", lambda core: native)
     net = fresh_model.model
     if native:
         with warnings.catch_warnings():

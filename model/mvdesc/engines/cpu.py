@@ -1,0 +1,37 @@
+"""What this machine offers the network engines: whether the ``openvino`` package imports, and
+whether the CPU has bf16 arithmetic in hardware (AMX or AVX-512 bf16). Without it OpenVINO
+emulates bf16, slower than fp32, so the OpenVINO engine warns when bf16 is asked for there."""
+
+from __future__ import annotations
+
+
+def openvino_available() -> bool:
+    try:
+        import openvino  # noqa: F401
+    except Exception:
+        return False
+    return True
+
+
+def cpu_features() -> dict[str, bool]:
+    """Which of the CPU features that decide the network's speed this machine has:
+    ``amx_bf16``, ``amx_int8``, ``avx512_bf16``, ``avx512f``, ``avx512_vnni`` (from
+    ``/proc/cpuinfo``; all False where it cannot be read) and ``native_bf16`` (either bf16 one)."""
+    names = ("amx_bf16", "amx_int8", "avx512_bf16", "avx512f", "avx512_vnni")
+    try:
+        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as fh:
+            flags = next((line.split(":", 1)[1].split() for line in fh if line.startswith("flags")), [])
+    except OSError:
+        flags = []
+    out = {n: n in flags for n in names}
+    out["native_bf16"] = out["amx_bf16"] or out["avx512_bf16"]
+    return out
+
+
+def openvino_native_bf16(core) -> bool:
+    """Whether OpenVINO's CPU plugin (``core``, an ``openvino.Core``) reports bf16 arithmetic in
+    hardware (AMX or AVX-512 bf16)."""
+    try:
+        return "BF16" in core.get_property("CPU", "OPTIMIZATION_CAPABILITIES")
+    except Exception:  # an OpenVINO without the property: trust /proc/cpuinfo
+        return cpu_features()["native_bf16"]

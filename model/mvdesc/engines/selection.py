@@ -1,0 +1,81 @@
+"""Which engine runs a model's network: the choice of ``auto`` and the engines built once per
+(model, engine, precision, device) (:mod:`mvdesc.engines.memory`)."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from ..errors import InputError
+from ..model_file import ModelFile, part_sha256
+from .cache import cached_export, export_key_of
+from .cpu import openvino_available
+from .memory import cached
+from .openvino_engine import OpenVINOEngine, openvino_model
+from .torch_engine import TorchEngine, inference_model
+from .trig import write_viewpoint_trig
+
+if TYPE_CHECKING:  # torch is imported where a torch model is used, never for a ModelFile
+    import torch
+    from torch import nn
+
+ENGINES = ("auto", "torch", "openvino")
+PRECISIONS = ("auto", "fp32", "bf16")
+
+
+def resolve_engine(engine: str, precision: str, device) -> tuple[str, str]:
+    """``(engine, precision)`` after resolving ``auto`` for ``device`` (a ``torch.device`` or
+    ``"cpu"``/``"cuda"``); validates both."""
+    kind = getattr(device, "type", str(device).split(":")[0])
+    if engine not in ENGINES:
+        raise InputError("bad_parameter", f"engine must be one of {ENGINES}, got {engine!r}")
+    if precision not in PRECISIONS:
+        raise InputError("bad_parameter", f"precision must be one of {PRECISIONS[1:]}, got {precision!r}")
+    if engine == "auto":
+        engine = "openvino" if kind == "cpu" and openvino_available() else "torch"
+    if engine == "openvino":
+        if kind != "cpu":
+            raise InputError("bad_parameter", "engine 'openvino' runs on the CPU only; use engine 'torch' on CUDA")
+        if not openvino_available():
+            raise InputError("engine_unavailable", "engine 'openvino' was requested but the openvino package is not installed")
+    if precision == "auto":
+        precision = "fp32"  # bf16 is opt-in: see mvdesc.engines
+    return engine, precision
+
+
+def network_engine(net: nn.Module, engine: str = "auto", precision: str = "auto",
+                   device: torch.device | str = "cpu") -> TorchEngine | OpenVINOEngine:
+    """The engine that runs ``net``'s network on ``device`` (see :mod:`mvdesc.engines`). Building
+    the OpenVINO engine also keeps the viewpoints' trigonometry on disk
+    (:func:`~mvdesc.engines.trig.write_viewpoint_trig`), so that later processes can run without torch."""
+    import torch
+
+    dev = torch.device(device)
+    name, prec = resolve_engine(engine, precision, dev)
+    model = inference_model(net, dev)
+    if name == "torch":
+        return TorchEngine(model, prec, dev)
+    cfg = net.cfg.render
+
+    def build():
+        converted = cached(net, ("openvino-model",), lambda: openvino_model(model, cfg.image_size, cfg.num_views))
+        write_viewpoint_trig(model)
+        return OpenVINOEngine(converted, prec)
+
+    return cached(net, ("openvino", prec), build)
+
+
+def model_file_engine(mf: ModelFile, engine: str = "auto", precision: str = "auto") -> OpenVINOEngine | None:
+    """The OpenVINO engine of a checkpoint read without torch, from the disk cache (CPU), or None
+    when torch is needed: the engine resolves to torch, OpenVINO is not installed, or this
+    network has not been exported yet (the first run of a checkpoint exports it)."""
+    name, prec = resolve_engine(engine, precision, "cpu")
+    if name != "openvino":
+        return None
+    cfg = mf.cfg.render
+
+    def build():
+        model = cached_export(export_key_of(part_sha256(mf.tensors, renderer=False), mf.cfg, cfg.image_size,
+                                            cfg.num_views))
+        return None if model is None else OpenVINOEngine(model, prec)
+
+    return cached(mf, ("openvino", prec), build)
