@@ -37,13 +37,13 @@ ifneq ($(wildcard $(PAIR)/cloud_bin_0.ply),)
 	$(BIN)/mvdesc register $(PAIR)/cloud_bin_1.ply $(PAIR)/cloud_bin_0.ply \
 	  --source-keypoints $(OUT)/cloud_bin_1.keypoints.txt --target-keypoints $(OUT)/cloud_bin_0.keypoints.txt \
 	  $(CKPT_ARG) --seed 0 --json $(OUT)/redkitchen_1_to_0.json
-	$(BIN)/python benchmarks/compare_transform.py $(OUT)/redkitchen_1_to_0.json $(PAIR)/gt.log 0 1
+	$(BIN)/python -m benchmarks.tools.compare_transform $(OUT)/redkitchen_1_to_0.json $(PAIR)/gt.log 0 1
 else
 	@echo "$(PAIR) not found: making a simulated pair instead (mvdesc synth, seed $(DEMO_SEED))"
 	$(BIN)/mvdesc synth $(OUT)/demo-synth --scenes 1 --fragments-per-scene 2 --seed $(DEMO_SEED)
 	$(BIN)/mvdesc register $(DEMO_SCENE)/cloud_bin_1.ply $(DEMO_SCENE)/cloud_bin_0.ply --num-keypoints 1000 \
 	  $(CKPT_ARG) --seed 0 --json $(OUT)/synth_1_to_0.json
-	$(BIN)/python benchmarks/compare_transform.py $(OUT)/synth_1_to_0.json $(DEMO_SCENE)/gt.log 0 1
+	$(BIN)/python -m benchmarks.tools.compare_transform $(OUT)/synth_1_to_0.json $(DEMO_SCENE)/gt.log 0 1
 endif
 
 # the same pair with the published weights (needs ../shared)
@@ -52,10 +52,10 @@ demo-published:
 
 BENCH_CKPT = $(or $(CHECKPOINT),$(PUBLISHED))
 bench: setup
-	$(BIN)/python benchmarks/redkitchen_pair.py --checkpoint $(BENCH_CKPT) --shared $(SHARED)
-	$(BIN)/python benchmarks/speed.py --checkpoint $(BENCH_CKPT) --shared $(SHARED)
-	$(BIN)/python benchmarks/soft_backward.py --checkpoint $(BENCH_CKPT) --shared $(SHARED)
-	$(BIN)/python benchmarks/load_test.py --checkpoint $(BENCH_CKPT) --shared $(SHARED)
+	$(BIN)/python -m benchmarks.redkitchen_pair --checkpoint $(BENCH_CKPT) --shared $(SHARED)
+	$(BIN)/python -m benchmarks.speed --checkpoint $(BENCH_CKPT) --shared $(SHARED)
+	$(BIN)/python -m benchmarks.soft_backward --checkpoint $(BENCH_CKPT) --shared $(SHARED)
+	$(BIN)/python -m benchmarks.load_test --checkpoint $(BENCH_CKPT) --shared $(SHARED)
 
 # The Kitchen benchmark: fuse redkitchen fragments 0-18 from the raw frames (the benchmark's recipe),
 # 5000 keypoints each, 3DMatch + 3DLoMatch, plain + rotated, published weights / FPFH / LMVCNN rule,
@@ -63,7 +63,7 @@ bench: setup
 # Smaller: make bench-redkitchen BENCH_ARGS="--keypoints 1000 --methods mvdesc,fpfh --fragments 0-5 --variants plain"
 BENCH_ARGS ?=
 bench-redkitchen: setup
-	$(BIN)/python benchmarks/redkitchen_benchmark.py --shared $(SHARED) --checkpoint $(BENCH_CKPT) \
+	$(BIN)/python -m benchmarks.redkitchen_benchmark --shared $(SHARED) --checkpoint $(BENCH_CKPT) \
 	  --out $(OUT)/redkitchen $(BENCH_ARGS)
 
 serve: setup
