@@ -1,4 +1,5 @@
-"""The ``mvdesc`` command-line contract (describe, register, import-weights, info)."""
+"""The ``mvdesc`` command-line contract: describe, register, import-weights, info, the help texts,
+and bad input as exit 2 with one ``error: <code>: <message>`` line."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from typer.testing import CliRunner
 from conftest import FRAGMENTS, WEIGHTS, assert_registered, need, redkitchen_counterparts, synthetic_scene
 from mvdesc.cli import app
 from mvdesc.threedmatch import read_gt_log
-from plyfiles import binary_ply, malformed_corpus
+from plyfiles import binary_ply, representative_corpus
 
 runner = CliRunner()
 
@@ -124,7 +125,7 @@ def test_register_json_contract(tmp_path, scene_ply, tiny_checkpoint):
 
 
 def test_register_failure_exits_3_with_one_line(tmp_path, scene_ply, tiny_checkpoint):
-    """Issue 10 item 2: with 2 keypoints per cloud no registration exists; it used to exit 0."""
+    """With 2 keypoints per cloud no registration exists: exit 3, one error line, the JSON still written."""
     (tmp_path / "k.txt").write_text("0\n5\n")
     out = tmp_path / "r.json"
     res = runner.invoke(app, ["register", str(scene_ply), str(scene_ply), "--source-keypoints", str(tmp_path / "k.txt"),
@@ -163,7 +164,7 @@ def test_register_saves_aligned_source_and_plot(tmp_path, tiny_checkpoint, scene
 
 
 def test_device_cuda_without_cuda_is_one_line(tmp_path, scene_ply, tiny_checkpoint):
-    """Issue 10 item 3: --device cuda on a CPU-only torch printed a 98-line traceback (exit 1)."""
+    """--device cuda on a CPU-only torch is one error line and exit 2, not a traceback."""
     import torch
 
     if torch.cuda.is_available():
@@ -176,7 +177,7 @@ def test_device_cuda_without_cuda_is_one_line(tmp_path, scene_ply, tiny_checkpoi
 
 
 def test_help_texts(monkeypatch):
-    """Issue 10 item 8: the sampling default is in --help; '[service]' survives the help renderer."""
+    """The sampling default is in --help; '[service]' survives the help renderer (rich markup)."""
     from mvdesc.pipeline import DEFAULT_NUM_KEYPOINTS
 
     monkeypatch.setenv("COLUMNS", "200")
@@ -184,6 +185,24 @@ def test_help_texts(monkeypatch):
     assert res.exit_code == 0 and f"{DEFAULT_NUM_KEYPOINTS} keypoints are sampled" in " ".join(res.output.split())
     res = runner.invoke(app, ["--help"])
     assert "pip install 'mvdesc[service]'" in res.output, res.output
+
+
+COMMANDS = ("describe", "register", "import-weights", "info", "eval", "train", "synth", "fuse", "serve")
+
+
+def test_every_command_is_listed_and_has_help(monkeypatch):
+    """`mvdesc --help` lists the nine commands in order, each with its own --help; `mvdesc` alone
+    prints the help and exits 2 (no command given)."""
+    monkeypatch.setenv("COLUMNS", "200")
+    res = runner.invoke(app, ["--help"])
+    assert res.exit_code == 0
+    listed = [ln.split()[1] for ln in res.output.splitlines() if ln.startswith("│ ") and len(ln.split()) > 2
+              and ln.split()[1] in COMMANDS]
+    assert listed == list(COMMANDS), res.output
+    for command in COMMANDS:
+        res = runner.invoke(app, [command, "--help"])
+        assert res.exit_code == 0 and f" {command} [OPTIONS]" in res.output, (command, res.output)
+    assert runner.invoke(app, []).exit_code == 2
 
 
 def real_pair_keypoints(tmp_path, count=64):
@@ -207,14 +226,14 @@ def test_register_real_pair_through_console_script(tmp_path):
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
-    # RANSAC + ICP (the default): measured 0.018 deg / 0.38 cm on these 64 keypoints
+    # RANSAC + ICP (the default)
     assert out["transform_source"] == "icp"
     assert_registered(out["success"], out["transformation"], truth, 0.1, 0.01)
 
 
 @pytest.mark.slow
 def test_register_acceptance_500_keypoints(tmp_path):
-    """Issue acceptance: ``mvdesc register`` on the first 500 keypoints of each fragment."""
+    """``mvdesc register`` on the first 500 keypoints of each fragment of the shared pair."""
     need(WEIGHTS, FRAGMENTS / "cloud_bin_0.ply")
     for i in (0, 1):
         lines = list(dict.fromkeys((FRAGMENTS / f"cloud_bin_{i}.keypoints.txt").read_text().split()[:500]))
@@ -227,7 +246,7 @@ def test_register_acceptance_500_keypoints(tmp_path):
     assert res.exit_code == 0, res.output
     truth = read_gt_log(FRAGMENTS / "gt.log")[(0, 1)]
     out = json.loads(res.stdout)
-    assert_registered(out["success"], out["transformation"], truth, 0.1, 0.01)  # measured 0.018 deg / 0.38 cm
+    assert_registered(out["success"], out["transformation"], truth, 0.1, 0.01)
 
 
 def test_import_weights_and_info(tmp_path):
@@ -243,11 +262,11 @@ def test_import_weights_and_info(tmp_path):
     assert len(info["viewpoints"]["rho"]) == 8 and "3DMatch" in info["meta"]["trained_on"]
 
 
-# --- issue 10: bad input is exit 2 with one line; warnings on stderr ------------------------------
+# --- bad input is exit 2 with one line; warnings on stderr ---------------------------------------
 
-CORPUS = malformed_corpus(synthetic_scene()[::4])
-SUBPROCESS_CASES = ("truncated_binary", "header_declares_more_binary", "nan_ascii", "empty_file", "huge_vertex_count",
-                    "pcd_truncated_binary", "xyz_non_numeric", "random_bytes")
+# one broken file per kind of refusal (tests/io runs the whole corpus through the reader the CLI calls)
+CORPUS = representative_corpus(synthetic_scene()[::4])
+SUBPROCESS_CASES = ("truncated_binary", "pcd_points_lie", "random_bytes")
 
 
 def _corpus_file(tmp_path, case):
@@ -266,8 +285,7 @@ def _one_error_line(text: str, m, path) -> None:
 
 @pytest.mark.parametrize("case", list(CORPUS))
 def test_malformed_corpus_through_the_cli(tmp_path, tiny_checkpoint, case):
-    """Issue 10.1: every broken file is exit 2 with one `error: code: message` line (before, e.g. a
-    truncated PLY wrote descriptors and exited 0)."""
+    """A broken file is exit 2 with one `error: code: message` line and no output file."""
     m, path = _corpus_file(tmp_path, case)
     res = runner.invoke(app, ["describe", str(path), "--keypoints", str(tmp_path / "k.txt"),
                               "--checkpoint", str(tiny_checkpoint), "--out", str(tmp_path / "d.npy")])
@@ -288,7 +306,7 @@ def test_malformed_files_through_the_console_script(tmp_path, tiny_checkpoint, c
 
 
 def test_truncated_real_fragment_is_refused(tmp_path):
-    """The issue's reproduction: `head -c 1500000 cloud_bin_0.ply > t.ply; mvdesc describe t.ply`."""
+    """A real fragment cut short (`head -c 1500000 cloud_bin_0.ply > t.ply`) is refused, naming its size."""
     need(FRAGMENTS / "cloud_bin_0.ply")
     (tmp_path / "t.ply").write_bytes((FRAGMENTS / "cloud_bin_0.ply").read_bytes()[:1_500_000])
     (tmp_path / "k.txt").write_text("0\n")
@@ -298,8 +316,7 @@ def test_truncated_real_fragment_is_refused(tmp_path):
 
 
 def test_keypoint_rule_is_the_services(tmp_path, scene_ply, tiny_checkpoint):
-    """Issue 10.6: an empty keypoint file and repeated indices are refused, with the codes the
-    service uses (before: exit 0 with 0 descriptors / repeated rows)."""
+    """An empty keypoint file and repeated indices are refused, with the codes the service uses."""
     (tmp_path / "empty.txt").write_text("\n")
     (tmp_path / "dup.txt").write_text("3\n0\n3\n")
     for kfile, code in (("empty.txt", "keypoints_empty"), ("dup.txt", "keypoint_duplicate")):
@@ -312,7 +329,7 @@ def test_keypoint_rule_is_the_services(tmp_path, scene_ply, tiny_checkpoint):
 
 
 def test_more_keypoints_than_points_warns(tmp_path, scene, tiny_checkpoint):
-    """Issue 10.7: `--num-keypoints 200` on an 8-point cloud says so on stderr (before: silently 8)."""
+    """`--num-keypoints 200` on an 8-point cloud describes its 8 points and says so on stderr."""
     path = tmp_path / "small.ply"
     path.write_bytes(binary_ply(scene[::500][:8]))
     res = runner.invoke(app, ["describe", str(path), "--num-keypoints", "200", "--checkpoint", str(tiny_checkpoint),
@@ -325,9 +342,8 @@ def test_more_keypoints_than_points_warns(tmp_path, scene, tiny_checkpoint):
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_register_100_keypoints_reports_no_wrong_pose_as_success(tmp_path, seed):
-    """The issue's case: 100 sampled keypoints per cloud of the shared pair with the bundled default
-    gave a pose 54 degrees and 175 cm off as success (4 inliers of 44). Whatever the model finds,
-    success now agrees with the pose being right."""
+    """100 sampled keypoints per cloud of the shared pair with the bundled default: few inliers can
+    make a wrong pose look found. Whatever the model finds, success agrees with the pose being right."""
     need(FRAGMENTS / "cloud_bin_0.ply", FRAGMENTS / "cloud_bin_1.ply")
     truth = read_gt_log(FRAGMENTS / "gt.log")[(0, 1)]
     res = runner.invoke(app, ["register", str(FRAGMENTS / "cloud_bin_1.ply"), str(FRAGMENTS / "cloud_bin_0.ply"),
