@@ -12,17 +12,17 @@ from contextlib import asynccontextmanager
 
 from fastapi import Depends, FastAPI
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 
 from mvdesc import __version__
 from mvdesc.checkpoint import LoadedModel, load_model, resolve_checkpoint
 
-from . import errors
+from . import errors, openapi
 from .deps import ServiceState, get_model, get_state, require_api_key  # noqa: F401  (re-exported)
 from .errors import error_response
 from .metrics import Metrics
 from .pool import InferencePool
 from .routers import describe, health, model_info, register
-from .schemas import ErrorResponse
 from .settings import Settings
 
 log = logging.getLogger("mvdesc_service")
@@ -34,13 +34,18 @@ class BodyTooLarge(StarletteHTTPException):
 
 
 class RequestGuard:
-    """Pure ASGI middleware: request-body size limit, multipart check on uploads, metrics."""
+    """Pure ASGI middleware: request-body size limit, multipart check on uploads, metrics.
+
+    Metrics label a request by its route's path template (``routes``: the app's), also for the
+    routes FastAPI adds itself (``/openapi.json``, ``/docs``) and for uploads refused before
+    routing; only a path no route matches is ``unmatched``."""
 
     UPLOAD_PATHS = ("/v1/describe", "/v1/register", "/describe", "/register")
 
-    def __init__(self, app, state: ServiceState):
+    def __init__(self, app, state: ServiceState, routes: list):
         self.app = app
         self.state = state
+        self.routes = routes
 
     async def __call__(self, scope, receive, send):
         if scope["type"] != "http":
@@ -87,11 +92,26 @@ class RequestGuard:
         finally:
             self._observe(scope, status_holder["status"], time.perf_counter() - start)
 
+    def route_label(self, scope) -> str:
+        """The path template of the route serving ``scope`` (a method mismatch: the path's route)."""
+        path = getattr(scope.get("route"), "path", None)  # FastAPI's API routes
+        if path is not None:
+            return path
+        partial = None
+        for route in self.routes:  # the plain routes FastAPI adds (/openapi.json, /docs, ...)
+            if not hasattr(route, "path"):
+                continue
+            match, _ = route.matches(scope)
+            if match is Match.FULL:
+                return route.path
+            if match is Match.PARTIAL and partial is None:
+                partial = route.path
+        if partial is None and scope["path"] in self.UPLOAD_PATHS:  # refused before routing (e.g. 415)
+            partial = scope["path"]
+        return partial or "unmatched"
+
     def _observe(self, scope, status: int, seconds: float) -> None:
-        route = scope.get("route")
-        path = getattr(route, "path", None)
-        if path is None:  # refused before routing (e.g. 415 on an upload path)
-            path = scope["path"] if scope["path"] in self.UPLOAD_PATHS else "unmatched"
+        path = self.route_label(scope)
         m = self.state.metrics
         m.requests.labels(path, scope["method"], str(status)).inc()
         m.latency.labels(path).observe(seconds)
@@ -141,11 +161,11 @@ def create_app(settings: Settings | None = None, model: LoadedModel | None = Non
         # text fields up to the body limit reach the handlers, which apply their own limits
         # (a long keypoint list is a 413 too_many_keypoints, not Starlette's 400)
         form_limits={"max_part_size": settings.max_upload_bytes},
-        responses={code: {"model": ErrorResponse} for code in (400, 401, 413, 415, 422, 503)},
     )
     app.state.service = state
     errors.install(app)
-    app.add_middleware(RequestGuard, state=state)
+    openapi.install(app, settings)
+    app.add_middleware(RequestGuard, state=state, routes=app.router.routes)
     app.include_router(health.router)
     protected = [Depends(require_api_key)]
     app.include_router(model_info.router, dependencies=protected)

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from http import HTTPStatus
 from typing import Any
 
 from pydantic import BaseModel, Field
+
+from .errors import STATUS
 
 
 class ErrorBody(BaseModel):
@@ -14,6 +17,19 @@ class ErrorBody(BaseModel):
 
 class ErrorResponse(BaseModel):
     error: ErrorBody
+
+
+def error_responses(*statuses: int) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI ``responses`` for the error statuses an endpoint can answer: each in the one error
+    shape, described by the stable codes that give that status."""
+    out: dict[int | str, dict[str, Any]] = {}
+    for status in statuses:
+        codes = ", ".join(code for code, s in STATUS.items() if s == status)
+        out[status] = {"model": ErrorResponse, "description": f"{HTTPStatus(status).phrase}: {codes}"}
+        if status == 503:
+            out[status]["headers"] = {"Retry-After": {"description": "seconds to wait (sent with overloaded)",
+                                                      "schema": {"type": "integer"}}}
+    return out
 
 
 class ModelRef(BaseModel):

@@ -16,7 +16,7 @@ from mvdesc.ops.normals import estimate_normals
 from mvdesc_service import Settings, create_app
 from mvdesc_service.app import get_model
 from mvdesc_service.errors import STATUS, ApiError
-from plyfiles import ascii_ply, binary_ply, header, malformed_corpus
+from plyfiles import REPRESENTATIVE_MALFORMED, ascii_ply, binary_ply, header, malformed_corpus
 
 
 @pytest.fixture(scope="module")
@@ -124,7 +124,7 @@ def test_failed_registration_says_so(client, points):
     assert {"success", "reason", "transform_source", "stages"} <= set(schema["required"]) | set(schema["properties"])
 
 
-@pytest.mark.parametrize("case", list(malformed_corpus(np.zeros((100, 3), np.float32))))
+@pytest.mark.parametrize("case", REPRESENTATIVE_MALFORMED)  # the whole corpus: tests/io
 def test_malformed_corpus_gets_documented_4xx(client, points, case):
     m = malformed_corpus(points)[case]
     r = client.post("/v1/describe", files={"cloud": (m.filename, m.data)}, data={"keypoints": "[0]"})

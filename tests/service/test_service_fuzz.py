@@ -1,47 +1,96 @@
-"""Property-based fuzzing of the OpenAPI schema (schemathesis + hypothesis): no request may get
-a 5xx, and every error has the one error shape. Bounded: 30 valid-by-schema examples per operation
-and 30 invalid ones for the two upload operations, derandomized so CI runs are repeatable."""
+"""Property-based fuzzing of the OpenAPI schema (schemathesis + hypothesis) with all of
+schemathesis's checks: no request gets a 5xx, every answer is one the schema documents (status,
+content type, body: errors in the one error shape), schema-valid requests are accepted and
+schema-invalid ones refused. Bounded: 25 examples per operation and mode, derandomized so CI runs
+are repeatable, through ASGI (no socket).
+
+The schema states the rules the server checks by hand (exactly one of keypoints or num_keypoints,
+the radius and origin formats, the frame names, the limits). Two things no schema can state are
+supplied here: what a point cloud file is (a strategy for the cloud uploads' media type) and that
+keypoint indices must exist in the uploaded cloud (schema-valid index lists are mapped into it)."""
 
 from __future__ import annotations
 
+import json
+import re
+
+import numpy as np
 import pytest
 import schemathesis
 from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from schemathesis import GenerationMode
+from schemathesis.checks import CHECKS
 
+from conftest import synthetic_scene
 from mvdesc.checkpoint import load_checkpoint
 from mvdesc_service import Settings, create_app
+from mvdesc_service.forms import KEYPOINT_FIELDS, keypoints_pattern
+from plyfiles import ascii_ply, binary_ply
 
-CASES = [(op, GenerationMode.POSITIVE) for op in ("healthz", "readyz", "metrics", "model_info", "describe", "register")]
+OPERATIONS = ("healthz", "readyz", "metrics", "model_info", "describe", "register")
+CASES = [(op, GenerationMode.POSITIVE) for op in OPERATIONS]
 CASES += [(op, GenerationMode.NEGATIVE) for op in ("describe", "register")]  # the others take no input
+CLOUD_POINTS = 64  # every generated cloud has this many points
+MAX_KEYPOINTS = 16
+PLY = "application/x-ply"
+
+
+def cloud_files() -> st.SearchStrategy[bytes]:
+    """PLY files (binary or ascii) of CLOUD_POINTS points drawn from the synthetic scene, metres."""
+    scene = synthetic_scene()[::7]
+
+    def make(seed: int, binary: bool) -> bytes:
+        pts = scene[np.random.default_rng(seed).choice(len(scene), CLOUD_POINTS, replace=False)]
+        return binary_ply(pts) if binary else ascii_ply(pts)
+
+    return st.builds(make, st.integers(0, 2**16), st.booleans())
+
+
+def indices_into_the_cloud(ctx, body):
+    """Schema-valid keypoint lists, mapped to distinct indices of the CLOUD_POINTS-point cloud."""
+    fields = getattr(body, "body", body)  # a form body with per-part media types wraps the fields
+    if isinstance(fields, dict):
+        for name in KEYPOINT_FIELDS:
+            value = fields.get(name)
+            if isinstance(value, str) and KEYPOINTS.fullmatch(value):
+                fields[name] = json.dumps(list(dict.fromkeys(i % CLOUD_POINTS for i in json.loads(value))))
+    return body
+
+
+KEYPOINTS = re.compile(keypoints_pattern(MAX_KEYPOINTS))
 
 
 @pytest.fixture(scope="module")
 def api_schema(tiny_checkpoint):
     # small limits keep every generated request cheap
-    app = create_app(Settings(max_keypoints=16, max_points=50_000, request_timeout_s=60),
+    app = create_app(Settings(max_keypoints=MAX_KEYPOINTS, max_points=50_000, request_timeout_s=60),
                      model=load_checkpoint(tiny_checkpoint))
-    return schemathesis.openapi.from_asgi("/openapi.json", app)
+    schemathesis.openapi.media_type(PLY, cloud_files())  # one of the media types the schema gives cloud uploads
+    schema = schemathesis.openapi.from_asgi("/openapi.json", app)
+    schema.hooks.hook("map_body")(indices_into_the_cloud)
+    return schema
 
 
 @pytest.mark.parametrize("operation_id,mode", CASES, ids=[f"{o}-{m.value}" for o, m in CASES])
-def test_no_server_errors(api_schema, operation_id, mode):
+def test_schema_holds_under_all_checks(api_schema, operation_id, mode):
     operation = api_schema.find_operation_by_id(operation_id)
     seen = []
 
     @given(case=operation.as_strategy(generation_mode=mode))
-    @settings(max_examples=30, deadline=None, derandomize=True, database=None,
+    @settings(max_examples=25, deadline=None, derandomize=True, database=None,
               suppress_health_check=list(HealthCheck))
     def check(case):
-        response = case.call()
+        response = case.call_and_validate(checks=CHECKS.get_all())
         seen.append(response.status_code)
-        assert response.status_code < 500, (case.method, case.path, response.status_code, response.text[:300])
         if response.status_code >= 400:
             body = response.json()
             assert set(body) == {"error"} and set(body["error"]) == {"code", "message"}, body
 
     check()
     assert seen  # the strategy produced requests
+    if mode is GenerationMode.POSITIVE:
+        assert 200 in seen, seen
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,7 @@ from mvdesc.ops.keypoints import unique_keypoints
 from mvdesc.ops.normals import with_normals
 from mvdesc.threedmatch import read_gt_log
 from mvdesc_client import AsyncClient, Client, InvalidInput, Overloaded
-from plyfiles import binary_ply, malformed_corpus
+from plyfiles import binary_ply, representative_corpus
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +70,7 @@ def test_async_client_and_register(tiny_server, points):
 
 
 def test_malformed_corpus_never_5xx_on_a_real_server(tiny_server, points):
-    corpus = malformed_corpus(points)
+    corpus = representative_corpus(points)  # one case per refusal kind; the whole corpus: tests/io
     with httpx.Client(base_url=tiny_server, timeout=60) as h:
         for name, m in corpus.items():
             r = h.post("/v1/describe", files={"cloud": (m.filename, m.data)}, data={"keypoints": "[0]"})

@@ -17,6 +17,14 @@ from ..errors import ApiError
 from ..pool import Overloaded
 
 NPY = "application/x-npy"
+# the error statuses an upload endpoint can answer (see errors.STATUS)
+UPLOAD_ERRORS = (400, 401, 413, 415, 422, 503, 504)
+
+
+def body_rules(keywords: dict[str, Any]) -> dict[str, Any]:
+    """``openapi_extra`` adding JSON-schema keywords to an operation's multipart body (rules the
+    handler checks itself; :mod:`mvdesc_service.openapi` merges them into the body's schema)."""
+    return {"requestBody": {"content": {"multipart/form-data": {"schema": keywords}}}}
 
 
 async def run_job(state: ServiceState, fn: Callable[..., Any], *args: Any) -> Any:

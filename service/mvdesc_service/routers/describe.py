@@ -10,9 +10,10 @@ from mvdesc.pipeline import describe_cloud
 
 from ..deps import ServiceState, get_model, get_state
 from ..errors import ApiError
-from ..schemas import DescribeResponse
-from ..uploads import UPLOAD_FORMATS, parse_keypoints, parse_origin, parse_radius, read_cloud_upload
-from .common import NPY, Timer, cloud_warnings, ms, npy_response, read_upload, run_job, wants_npy
+from ..forms import check_num_keypoints, describe_options
+from ..schemas import DescribeResponse, error_responses
+from ..uploads import UPLOAD_FORMATS, parse_keypoints, read_cloud_upload
+from .common import NPY, UPLOAD_ERRORS, Timer, body_rules, cloud_warnings, ms, npy_response, read_upload, run_job, wants_npy
 from .model_info import model_ref
 
 router = APIRouter(tags=["descriptors"])
@@ -27,7 +28,9 @@ DOC = dict(
         "above the cloud's size is capped with a warning). "
         "With `Accept: application/x-npy` the body is a float32 K x dim .npy array instead of JSON."
     ),
-    responses={200: {"content": {NPY: {}}, "description": "descriptors (JSON, or .npy with Accept: application/x-npy)"}},
+    responses={200: {"content": {NPY: {}}, "description": "descriptors (JSON, or .npy with Accept: application/x-npy)"},
+               **error_responses(*UPLOAD_ERRORS)},
+    openapi_extra=body_rules({"oneOf": [{"required": ["keypoints"]}, {"required": ["num_keypoints"]}]}),
 )
 
 
@@ -39,25 +42,14 @@ async def describe_endpoint(
     keypoints: str | None = Form(None, description="JSON array of point indices, e.g. [0, 17, 256]"),
     num_keypoints: int | None = Form(None, ge=1, description="sample this many keypoints instead"),
     seed: int = Form(0, ge=0, lt=2**31, description="sampling seed for num_keypoints"),
-    radius: str | None = Form(None, description="point radius in metres, or 'per-point' (default: the model's)"),
-    dist_factor: float | None = Form(None, gt=0, description="viewpoint distance multiplier (3 for outdoor scans)"),
-    sensor_origin: str | None = Form(None, description="JSON [x, y, z]: normals are oriented toward it (default origin)"),
-    frame: str | None = Form(None, description="keypoint frame (default: the one the model was trained in): 'up' (the checkpoint's up vector: upright scans) "
-                                        "or 'local' (each keypoint's own tangent axis: the same descriptor however the "
-                                        "cloud is turned)"),
+    options: DescribeOptions = Depends(describe_options),
     state: ServiceState = Depends(get_state),
     lm: LoadedModel = Depends(get_model),
 ):
     s = state.settings
     if (keypoints is None) == (num_keypoints is None):
         raise ApiError("bad_parameter", "give exactly one of keypoints or num_keypoints")
-    if num_keypoints is not None and num_keypoints > s.max_keypoints:
-        raise ApiError("too_many_keypoints", f"num_keypoints={num_keypoints}; this server accepts at most {s.max_keypoints}")
-    r = parse_radius(radius)
-    origin = parse_origin(sensor_origin)
-    # checked here, before the upload is read (InputError bad_parameter: 422)
-    options = DescribeOptions(radius=r, dist_factor=dist_factor, sensor_origin=origin, device=s.device,
-                              precision=s.precision, engine=s.engine, frame=frame)
+    check_num_keypoints(num_keypoints, s)
     data = await read_upload(cloud)
 
     def work(deadline):

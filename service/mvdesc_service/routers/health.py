@@ -6,7 +6,7 @@ from fastapi import APIRouter, Depends, Response
 
 from ..deps import ServiceState, get_state
 from ..errors import ApiError
-from ..schemas import Health
+from ..schemas import Health, error_responses
 
 router = APIRouter(tags=["health"])
 
@@ -17,7 +17,7 @@ async def healthz() -> Health:
 
 
 @router.get("/readyz", operation_id="readyz", response_model=Health, summary="The model is loaded",
-            responses={503: {"description": "model not loaded"}})
+            responses=error_responses(503))
 async def readyz(state: ServiceState = Depends(get_state)) -> Health:
     if state.model is None:
         raise ApiError("not_ready", "the model is not loaded yet")

@@ -7,7 +7,7 @@ from fastapi import APIRouter, Depends
 from mvdesc.checkpoint import LoadedModel
 
 from ..deps import ServiceState, get_model, get_state
-from ..schemas import ModelInfo, ModelRef
+from ..schemas import ModelInfo, ModelRef, error_responses
 
 router = APIRouter(prefix="/v1", tags=["model"])
 
@@ -17,7 +17,7 @@ def model_ref(lm: LoadedModel) -> ModelRef:
 
 
 @router.get("/model", operation_id="model_info", response_model=ModelInfo,
-            summary="Model config, learned viewpoints and checkpoint metadata")
+            summary="Model config, learned viewpoints and checkpoint metadata", responses=error_responses(401, 503))
 async def model_info(state: ServiceState = Depends(get_state), lm: LoadedModel = Depends(get_model)) -> ModelInfo:
     r = lm.model.renderer
     rho, phi, theta = (t.detach().cpu().tolist() for t in r.clamped_viewpoints())

@@ -13,10 +13,10 @@ from mvdesc.pipeline import register_clouds
 from mvdesc.registration import RansacOptions, SuccessRule
 
 from ..deps import ServiceState, get_model, get_state
-from ..errors import ApiError
-from ..schemas import RegisterResponse
-from ..uploads import UPLOAD_FORMATS, parse_keypoints, parse_origin, parse_radius, read_cloud_upload
-from .common import Timer, cloud_warnings, ms, read_upload, run_job
+from ..forms import check_num_keypoints, describe_options
+from ..schemas import RegisterResponse, error_responses
+from ..uploads import UPLOAD_FORMATS, parse_keypoints, read_cloud_upload
+from .common import UPLOAD_ERRORS, Timer, cloud_warnings, ms, read_upload, run_job
 from .model_info import model_ref
 
 router = APIRouter(tags=["registration"])
@@ -36,6 +36,7 @@ DOC = dict(
         "transform is refined by ICP on the clouds' canonical samples unless `icp` is false, and ICP is kept only "
         "when it does not lower the fit (`stages` reports RANSAC and ICP, `transform_source` which one was returned)."
     ),
+    responses=error_responses(*UPLOAD_ERRORS),
 )
 
 
@@ -54,29 +55,17 @@ async def register_endpoint(
     icp: bool = Form(True, description="refine RANSAC's transform with point-to-plane ICP on the clouds' canonical samples "
                                        "(kept only when it does not lower the fit); false: RANSAC's transform, counted as found "
                                        "only if ICP would move it by at most 15 degrees / 30 cm"),
-    radius: str | None = Form(None),
-    dist_factor: float | None = Form(None, gt=0),
-    sensor_origin: str | None = Form(None, description="JSON [x, y, z]: where each cloud's sensor was, in that cloud's "
-                                                       "frame (normals face it; the free-space check looks from it)"),
     free_space_check: bool = Form(True, description="count a pose as found only if it puts at most 8 % of either cloud "
                                                     "in space the other's sensor saw empty; false for clouds not in "
                                                     "their sensor's frame (e.g. already in a world frame)"),
-    frame: str | None = Form(None, description="keypoint frame (default: the one the model was trained in): 'up' (the checkpoint's up vector: upright scans) "
-                                        "or 'local' (each keypoint's own tangent axis: the same descriptor however the "
-                                        "cloud is turned)"),
+    options: DescribeOptions = Depends(describe_options),
     state: ServiceState = Depends(get_state),
     lm: LoadedModel = Depends(get_model),
 ):
     s = state.settings
-    if num_keypoints is not None and num_keypoints > s.max_keypoints:
-        raise ApiError("too_many_keypoints", f"num_keypoints={num_keypoints}; this server accepts at most {s.max_keypoints}")
+    check_num_keypoints(num_keypoints, s)
     default_count = min(s.default_register_keypoints, s.max_keypoints)
     opts = RansacOptions(distance=distance, max_iterations=max_iterations, confidence=confidence, seed=seed)
-    r = parse_radius(radius)
-    origin = parse_origin(sensor_origin)
-    # checked here, before the upload is read (InputError bad_parameter: 422)
-    options = DescribeOptions(radius=r, dist_factor=dist_factor, sensor_origin=origin, device=s.device,
-                              precision=s.precision, engine=s.engine, frame=frame)
     src_bytes = await read_upload(source)
     tgt_bytes = await read_upload(target)
 
