@@ -1,6 +1,9 @@
 # mvdesc service, CPU. Build from the repository root:
 #   docker build -t mvdesc:cpu .
 #   docker run --rm -p 8000:8000 mvdesc:cpu
+# With podman: the docker image format (its default OCI format drops HEALTHCHECK), then the
+# untagged build stage removed by its label:
+#   podman build --format docker -t mvdesc:cpu . && podman image prune -f --filter label=mvdesc.stage=build
 # The image carries the mvdesc package, so it serves the bundled default checkpoint
 # (model/mvdesc/weights/default.safetensors) when the tree has one. Another checkpoint:
 #   docker run --rm -p 8000:8000 -v $PWD/ckpt.safetensors:/models/mvdesc.safetensors:ro \
@@ -11,6 +14,8 @@
 ARG BASE_IMAGE=python:3.11-slim
 
 FROM ${BASE_IMAGE} AS build
+# only on this stage's image (the runtime stage starts from the base again): what to prune after a build
+LABEL mvdesc.stage=build
 ARG TORCH_INDEX=https://download.pytorch.org/whl/cpu
 ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
 RUN python3 -m venv /opt/venv

@@ -110,3 +110,20 @@ def test_dockerfiles(name, app_paths):
         assert (ROOT / src).exists(), src  # every copied path is in the repository
     if name == "Dockerfile":
         assert "download.pytorch.org/whl/cpu" in text  # the CPU build of torch
+
+
+def test_image_build_keeps_the_healthcheck_and_leaves_nothing_behind():
+    """podman's default OCI format drops HEALTHCHECK: every podman build the Dockerfiles and the
+    image test give uses the docker format. The CPU image's build stage is labelled, so the untagged
+    image it leaves can be pruned by that label; the build's scratch files are ignored by git."""
+    for name in ("Dockerfile", "Dockerfile.cuda"):
+        builds = re.findall(r"podman[^\n]* build [^\n]*", (ROOT / name).read_text())
+        assert builds and all("--format docker" in b for b in builds), (name, builds)
+    text = (ROOT / "Dockerfile").read_text()
+    stage = re.search(r"^FROM \S+ AS build\n(?:#.*\n)*LABEL mvdesc\.stage=build$", text, re.M)
+    assert stage, "the build stage's first instruction labels it (every image it leaves carries the label)"
+    assert "podman image prune -f --filter label=mvdesc.stage=build" in text
+    image_test = (ROOT / "tests" / "deploy" / "test_image.py").read_text()
+    assert '"build", "--format", "docker"' in image_test and '"prune", "-f", "--filter", BUILD_STAGE' in image_test
+    ignored = (ROOT / ".gitignore").read_text().split()
+    assert {"/base.tar", "/containers.conf"} <= set(ignored)

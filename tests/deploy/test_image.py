@@ -6,14 +6,18 @@ How (no image registry is reachable here):
   libraries, ``podman import`` it as ``localhost/debian-py:bookworm`` (kept between runs);
 * wheelhouse: ``pip download`` on the host (the CPU torch wheel comes from the local wheel folder
   pip is configured with), cached under ``~/.cache/mvdesc-image-test``;
-* ``podman --runtime runc build --network none --build-arg BASE_IMAGE=...`` of a copy of what the
-  Dockerfile COPYs plus the wheelhouse (the source tree is left untouched); ``CONTAINERS_CONF``
-  points at a file with ``default_ulimits = []`` (this sandbox refuses setrlimit);
+* ``podman --runtime runc build --format docker --network none --build-arg BASE_IMAGE=...`` of a copy
+  of what the Dockerfile COPYs plus the wheelhouse (the source tree is left untouched; the docker
+  format keeps HEALTHCHECK, which podman's default OCI format drops), then ``podman image prune
+  --filter label=mvdesc.stage=build`` (no untagged build stage left); ``CONTAINERS_CONF`` points at
+  a file with ``default_ulimits = []`` (this sandbox refuses setrlimit), outside the tree like
+  every scratch file of the build;
 * ``podman run --network host``: the server inside listens on 127.0.0.1:<free port>.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -35,6 +39,7 @@ ROOT = Path(__file__).resolve().parents[2]
 CACHE = Path(os.environ.get("MVDESC_IMAGE_CACHE", Path.home() / ".cache" / "mvdesc-image-test"))
 BASE_TAG = "localhost/debian-py:bookworm"
 IMAGE_TAG = "localhost/mvdesc:test"
+BUILD_STAGE = "label=mvdesc.stage=build"  # the Dockerfile's build stage carries this label
 BASE_PACKAGES = "python3,python3-venv,ca-certificates,passwd,libgl1,libegl1,libgomp1,libusb-1.0-0"
 TIMINGS: dict[str, float] = {}
 
@@ -114,8 +119,10 @@ def image(podman, tmp_path_factory):
     timed("base image (mmdebstrap + podman import, or reused)", ensure_base, podman, work)
     ctx = timed("context + wheelhouse (pip download, cached)", build_context, work)
     # --layers=false: no intermediate image per step (less disk and I/O on a small machine)
-    timed("podman build --network none", podman, "build", "--network", "none", "--layers=false",
-          "--build-arg", f"BASE_IMAGE={BASE_TAG}", "-t", IMAGE_TAG, "-f", str(ctx / "Dockerfile"), str(ctx), timeout=1800)
+    timed("podman build --format docker --network none", podman, "build", "--format", "docker", "--network", "none",
+          "--layers=false", "--build-arg", f"BASE_IMAGE={BASE_TAG}", "-t", IMAGE_TAG, "-f", str(ctx / "Dockerfile"),
+          str(ctx), timeout=1800)
+    podman("image", "prune", "-f", "--filter", BUILD_STAGE)
     shutil.rmtree(ctx, ignore_errors=True)
     yield IMAGE_TAG
     podman("rmi", "-f", IMAGE_TAG, check=False)
@@ -131,6 +138,14 @@ def test_image_runs_as_10001_and_can_read_everything_it_carries(podman, image):
 
     # the image carries the package's bundled default checkpoint exactly when the tree has one
     assert (out[-1] != "None") == (default_checkpoint() is not None), out
+
+
+def test_image_keeps_its_healthcheck_and_no_build_stage(podman, image):
+    info = json.loads(podman("image", "inspect", image).stdout)[0]
+    health = info.get("Healthcheck") or info.get("Config", {}).get("Healthcheck") or {}
+    assert any("/healthz" in part for part in health.get("Test", [])), health
+    left = podman("images", "-q", "--filter", BUILD_STAGE, "--filter", "dangling=true").stdout.split()
+    assert left == [], f"untagged build-stage images left: {left}"
 
 
 @pytest.fixture(scope="module")
