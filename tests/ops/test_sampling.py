@@ -132,7 +132,7 @@ def test_training_draws_what_describe_draws(sampled_model, scene, monkeypatch, f
     """render_views (training: torch cameras) and describe() (numpy cameras) render the same
     images for the same keypoints, bit for bit, in the keypoint frame the model's config names
     (``ModelConfig.frame``)."""
-    from mvdesc import inference
+    from mvdesc.inference import stages
     from mvdesc.training import loop as L
     from mvdesc.training.config import TrainConfig
     from mvdesc.training.pairs import Fragment
@@ -145,14 +145,14 @@ def test_training_draws_what_describe_draws(sampled_model, scene, monkeypatch, f
     with torch.no_grad():
         train_images = L.render_views(net, Fragment(pts, None), kp, TrainConfig(model=net.cfg), "cpu")
     captured = []
-    original = inference.render_culled_np
+    original = stages.render_culled_np
 
     def spy(*args, **kwargs):
         out = original(*args, **kwargs)
         captured.append(out.copy())
         return out
 
-    monkeypatch.setattr(inference, "render_culled_np", spy)
+    monkeypatch.setattr(stages, "render_culled_np", spy)
     describe(pts, kp, sampled_model)  # the default path: culled rendering, OpenVINO or torch network
     np.testing.assert_array_equal(np.concatenate(captured).reshape(train_images.shape), train_images.numpy())
 

@@ -1,0 +1,188 @@
+"""The describe loop: which path a request takes (the torch-free default, or the torch model),
+its input, and the batches rendered on a worker thread while the network runs the previous one."""
+
+from __future__ import annotations
+
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .._open3d import open3d
+from ..engines import model_file_engine, read_viewpoint_trig
+from ..io import as_cloud
+from ..model_file import ModelFile
+from ..ops.keypoints import check_keypoints
+from ..ops.radii import scale_warning
+from ..pointcloud import CloudLike
+from ..render.culling import kernels_loaded
+from ..render.zbuffer import resolve_backend
+from .options import DeadlineExceeded, DescribeOptions, DescribeStats
+from .stages import compiled_stages, torch_stages
+from .views import frame_radius, view_input
+
+if TYPE_CHECKING:
+    from ..checkpoint import LoadedModel
+    from ..network import MVDescModel
+
+# keypoints up to which a process that has not loaded the compiled kernels draws in numpy
+# instead (cheaper for so few than the kernels' one-off set-up)
+NUMPY_KEYPOINTS = 8
+
+
+def _compiled_cpu_path(opts: DescribeOptions) -> bool:
+    """Whether ``opts`` take the default path: the compiled culled renderer on the CPU."""
+    return (not opts.exact and str(opts.device) == "cpu"
+            and resolve_backend(opts.backend, "cpu") == "numba")
+
+
+def _torch_free(mf: ModelFile, opts: DescribeOptions):
+    """``(engine, viewpoint trig)`` for describing with ``mf`` without torch, on the default path
+    (:func:`_compiled_cpu_path`), or None when this machine's caches need torch (:mod:`mvdesc.engines`)."""
+    engine = model_file_engine(mf, opts.engine, opts.precision)  # validates engine and precision
+    trig = read_viewpoint_trig(mf) if engine is not None else None
+    return None if trig is None else (engine, trig)
+
+
+def describe(
+    cloud: CloudLike,
+    keypoints,
+    model: MVDescModel | LoadedModel | ModelFile,
+    options: DescribeOptions | None = None,
+    *,
+    progress: bool | None = None,
+    stats: DescribeStats | None = None,
+    deadline: float | None = None,
+    **overrides,
+) -> np.ndarray:
+    """Descriptors of ``keypoints`` in ``cloud``, one row per keypoint, in keypoint order.
+
+    ``cloud``: a path (PLY/PCD/XYZ/PTS), an (N, 3) array in metres or a :class:`PointCloud`.
+    ``keypoints``: (K,) distinct 0-based indices, at least one
+    (:func:`~mvdesc.ops.keypoints.check_keypoints`). ``model``: a torch model, a
+    :class:`~mvdesc.checkpoint.LoadedModel`, or a :class:`~mvdesc.model_file.ModelFile` (torch
+    is then imported only where :mod:`mvdesc.inference` says). ``options``: a
+    :class:`DescribeOptions` (default: the model's input scale, default path); keyword
+    ``overrides`` replace its fields (``describe(c, kp, m, radius=0.05)``).
+
+    Default path: the model's canonical sampling (``voxel_size``), normals at the keypoints
+    alone, culled rendering (bit-identical images to the whole-cloud renderer), the network
+    on the fastest engine that meets the fidelity bar (:mod:`mvdesc.engines`: OpenVINO fp32 on
+    CPU when installed, else torch fp32; bf16 is opt-in), rendering of the next batch
+    overlapped with the network. Every kind of ``model`` gives the same bits. ``model`` is never
+    modified (safe to share across threads). ``deadline`` (a ``time.monotonic()`` value) stops
+    the work between batches with :class:`DeadlineExceeded`. Returns (K, D) float32 unit vectors.
+    """
+    opts = options if options is not None else DescribeOptions()
+    if overrides:
+        unknown = sorted(set(overrides) - set(DescribeOptions.__dataclass_fields__))
+        if unknown:
+            raise TypeError(f"describe() got unexpected keyword arguments {unknown}")
+        opts = replace(opts, **overrides)
+    st = stats if stats is not None else DescribeStats()
+    compiled_path = _compiled_cpu_path(opts)
+    light = _torch_free(model, opts) if isinstance(model, ModelFile) and compiled_path else None
+    if light is not None:
+        cfg, (run_net, trig), net = model.cfg, light, None
+    else:
+        from ..devices import resolve_device
+        from ..engines import network_engine
+
+        dev = resolve_device(opts.device)
+        if isinstance(model, ModelFile):
+            from ..checkpoint import model_of_file
+
+            model = model_of_file(model, dev)
+        net = getattr(model, "model", model)  # a LoadedModel's, or the model itself
+        engine, precision = ("torch", "fp32") if opts.exact else (opts.engine, opts.precision)
+        run_net = network_engine(net, engine, precision, dev)  # validates both before any work
+        cfg, trig = net.cfg, None
+    voxel = opts.resolved_voxel_size(cfg)
+    st.extra.update(engine=run_net.name, precision=run_net.precision, exact=bool(opts.exact), voxel_size=voxel,
+                    torch_free=light is not None)
+    t0 = time.perf_counter()
+    pc = as_cloud(cloud)
+    kp = check_keypoints(keypoints, len(pc))
+    # a few keypoints in a process without the compiled kernels: numpy (the same bits)
+    in_numpy = compiled_path and len(kp) <= NUMPY_KEYPOINTS and not kernels_loaded()
+    vi = view_input(pc, kp, voxel_size=voxel, radius=cfg.default_radius if opts.radius is None else opts.radius,
+                    knn=opts.knn, sensor_origin=opts.sensor_origin, whole_cloud_normals=opts.exact,
+                    frame_radius=frame_radius(cfg, opts.frame, opts.frame_radius), compiled=not in_numpy)
+    renderer = "numpy" if in_numpy else "culled" if compiled_path else "torch"
+    st.extra.update(drawn_points=len(vi.points), renderer=renderer)
+    df = cfg.dist_factor if opts.dist_factor is None else float(opts.dist_factor)
+    batch_size = opts.batch_size
+    out = np.zeros((len(kp), cfg.net.desc_dim), dtype=np.float32)
+    st.keypoints = len(kp)
+    st.prepare_s += time.perf_counter() - t0
+    if compiled_path:
+        render, embed = compiled_stages(vi, cfg, net, trig, df, batch_size, run_net, st, in_numpy)
+    else:
+        render, embed = torch_stages(vi, net, dev, df, batch_size, opts.backend, run_net)
+    show = progress if progress is not None else len(kp) >= 500
+    bar = None
+    if show:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(kp), unit="kp", desc=f"describe {len(kp)} keypoints")
+
+    def timed_render(a: int):
+        t = time.perf_counter()
+        images = render(a)
+        st.render_s += time.perf_counter() - t
+        return images
+
+    def check_deadline(a: int) -> None:
+        if deadline is not None and time.monotonic() > deadline:
+            raise DeadlineExceeded(f"describe stopped after {a} of {len(kp)} keypoints: time limit reached")
+
+    starts = list(range(0, len(kp), batch_size))
+    # Overlap: render batch i+1 on a worker thread (the numba kernel releases the GIL) while
+    # the network runs batch i. The exact path runs the stages one after the other.
+    pool = (ThreadPoolExecutor(max_workers=1, thread_name_prefix="mvdesc-render")
+            if not opts.exact and len(starts) > 1 else None)
+    try:
+        pending = None
+        for i, a in enumerate(starts):
+            check_deadline(a)
+            images = pending.result() if pending is not None else timed_render(a)
+            pending = None
+            if pool is not None and i + 1 < len(starts):
+                pending = pool.submit(timed_render, starts[i + 1])
+            t2 = time.perf_counter()
+            desc = embed(images)
+            out[a:a + len(desc)] = desc
+            st.network_s += time.perf_counter() - t2
+            if bar is not None:
+                bar.update(len(desc))
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+        if bar is not None:
+            bar.close()
+    return out
+
+
+def warm_up(model: MVDescModel | LoadedModel | ModelFile, options: DescribeOptions | None = None) -> float:
+    """Describe a few keypoints of a small generated surface, so that what the first real call
+    would pay once is paid now: the compiled rendering kernels load (or compile), the network's
+    engine is built (its export read from the disk cache, :mod:`mvdesc.engines`) and compiled;
+    and run the unit check every uploaded cloud gets (:func:`~mvdesc.ops.radii.scale_warning`,
+    a compiled kernel of its own, otherwise set up by the first request); and Open3D is
+    imported (the neighbour searches then use its tree). The service runs it before it reports
+    ready. Returns the seconds it took."""
+    t0 = time.perf_counter()
+    g = np.linspace(-0.5, 0.5, 41, dtype=np.float32)
+    u, v = np.meshgrid(g, g)
+    plane = np.stack([u.ravel(), v.ravel(), np.full(u.size, 1.5, np.float32)], axis=1)
+    bump = np.stack([u.ravel() * 0.3, np.full(u.size, 0.2, np.float32), 1.2 + v.ravel() * 0.3], axis=1)
+    cloud = np.concatenate([plane, bump])
+    # more keypoints than a cold process draws in numpy: the compiled renderer is what must load
+    describe(cloud, np.arange(NUMPY_KEYPOINTS + 1) * 97, model, options, progress=False)
+    scale_warning(cloud)
+    # a warm process finds the keypoints' neighbours with Open3D's tree, faster once it is loaded
+    # (mvdesc.ops.neighbours; the same answers as the direct search a cold process uses)
+    open3d()
+    return time.perf_counter() - t0
