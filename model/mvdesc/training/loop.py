@@ -1,4 +1,4 @@
-"""The training loop (``mvdesc train``): one readable loop and small pure helpers.
+"""The training loop (``mvdesc train``): one readable loop, the run's configuration and its saving.
 
 Per step and process: one fragment pair (``p_i = T p_j``), ``point_pairs`` matching points
 sampled in its overlap, both fragments rendered around them (hard z-buffer forward), both
@@ -13,297 +13,55 @@ steps.
 
 Everything a step draws comes from generators seeded by (seed, step, rank), so a run resumed
 from its saved state reproduces the uninterrupted run bit for bit.
+
+Beside it: the schedule (:mod:`.schedule`: pair order, step generators, learning rate, loss,
+renderer steps), one step's work (:mod:`.step`: batch, views, descriptors, loss) and the model
+set-up (:mod:`.setup`: model and optimizers). Their names used by callers (``build_model``,
+``make_optimizers``, ``Batch``, ``make_batch``, ``render_views``, ``embed``, ...) stay importable
+from here.
 """
 
 from __future__ import annotations
 
-import contextlib
 import json
-import math
 import time
-import warnings
-import weakref
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Collection
 
 import numpy as np
 import torch
-import torch.nn.functional as F
-from torch.optim.lr_scheduler import LambdaLR
 
-from ..checkpoint import load_model, save_checkpoint
-from ..config import ModelConfig
+from ..checkpoint import save_checkpoint
 from ..devices import host_info
 from ..errors import InputError
-from ..inference import frame_radius, view_input
-from ..losses import descriptor_loss, pairwise_distances, viewpoint_range_loss
 from ..network import MVDescModel
-from ..render.rasterize import resolve_backend
 from . import distributed as D
-from .augment import Augmentation, augment_fragment, draw_augmentation
 from .config import TrainConfig, load_config
-from .pairs import Fragment, FragmentStore, PairRecord, TrainingData, load_training_data, sample_point_pairs
+from .pairs import FragmentStore, PairRecord, TrainingData, load_training_data, sample_point_pairs  # noqa: F401 - re-exported
 from .plots import plot_curves, plot_viewpoints, read_metrics
 from .runlog import RunLog, StopRequest
+from .schedule import (
+    advance,
+    epoch_of,
+    epoch_order,
+    loss_at,
+    make_schedulers,
+    pair_index,
+    renderer_due,
+    step_rng,
+    train_weights,
+)
+from .setup import build_model, make_optimizers
 from .state import read_train_state, restore_train_state, save_train_state
+from .step import Batch, batch_loss, embed, make_batch, render_views  # noqa: F401 - re-exported
 from .validate import choose_val_pairs, validate
 
 STATE_FILE = "state.safetensors"
 
 
-# ---------------------------------------------------------------------------- pure helpers
-
-def epoch_of(step: int, steps_per_epoch: int) -> int:
-    """0-based epoch of a 0-based step."""
-    return step // steps_per_epoch
-
-
-def lr_at(step: int, base: float, steps_per_epoch: int, decay: float = 0.1, decay_epochs: int = 4) -> float:
-    """Step decay: ``base * decay ** (epoch // decay_epochs)``."""
-    return base * decay ** (epoch_of(step, steps_per_epoch) // decay_epochs)
-
-
-def _stream_key(seed: int, kind: int, *rest: int, stream: int = 0) -> list[int]:
-    # stream 0 keeps the keys runs have always used, so their recipes replay unchanged
-    return [seed, kind, *rest] + ([stream] if stream else [])
-
-
-def epoch_order(n_pairs: int, epoch: int, seed: int, stream: int = 0, weights: np.ndarray | None = None) -> np.ndarray:
-    """The order in which an epoch visits the training pairs (a seeded permutation; ``stream``
-    is ``TrainConfig.data_stream``). With ``weights`` (n_pairs,) > 0 it is a weighted draw
-    without replacement, so an epoch shorter than the pairs (``steps_per_epoch``) visits a pair
-    of weight w about w times as often as one of weight 1; None keeps the plain permutation."""
-    rng = np.random.default_rng(_stream_key(seed, 1, epoch, stream=stream))
-    if weights is None:
-        return rng.permutation(n_pairs)
-    weights = np.asarray(weights, dtype=np.float64)
-    if weights.shape != (n_pairs,) or not np.all(weights > 0):
-        raise ValueError("weights must be (n_pairs,) and positive")
-    # Efraimidis-Spirakis: sorting the keys u ** (1 / w) gives the weighted draw without replacement;
-    # in logs, as the keys of small weights underflow
-    keys = np.log(rng.random(n_pairs)) / weights
-    return np.argsort(-keys, kind="stable")
-
-
-def pair_weights(overlaps: Collection[float], low_overlap: float, weight: float) -> np.ndarray | None:
-    """The sampling weights of :func:`epoch_order`: ``weight`` for the pairs whose overlap is
-    below ``low_overlap``, 1 for the others; None when ``weight`` is 1 (the plain order)."""
-    if weight == 1.0:
-        return None
-    return np.where(np.asarray(list(overlaps), dtype=np.float64) < low_overlap, weight, 1.0)
-
-
-def pair_index(step: int, rank: int, world: int, steps_per_epoch: int, order: np.ndarray) -> int:
-    """Which training pair process ``rank`` uses at ``step``."""
-    return int(order[((step % steps_per_epoch) * world + rank) % len(order)])
-
-
-def step_rng(seed: int, step: int, rank: int, stream: int = 0) -> np.random.Generator:
-    """The generator of everything drawn at one step on one process (point pairs,
-    augmentations, rotations)."""
-    return np.random.default_rng(_stream_key(seed, 2, step, rank, stream=stream))
-
-
-def loss_at(step: int, cfg: TrainConfig) -> str:
-    """The metric loss of 0-based ``step``: ``warmup_loss`` for the first ``warmup_steps``, then ``loss``."""
-    return cfg.warmup_loss if cfg.warmup_loss and step < cfg.warmup_steps else cfg.loss
-
-
-def renderer_due(step: int, every: int) -> bool:
-    """Whether 0-based iteration ``step`` is a renderer step (the every-th, 2 every-th, ... iteration)."""
-    return (step + 1) % every == 0
-
-
-def random_rotation(rng: np.random.Generator, max_degrees: float) -> np.ndarray:
-    """A rotation (3, 3) about a uniform random axis by a uniform angle in [0, max_degrees]."""
-    axis = rng.normal(size=3)
-    axis /= np.linalg.norm(axis)
-    angle = math.radians(max_degrees) * rng.random()
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * (k @ k)
-
-
-# ---------------------------------------------------------------------------- one step
-
-@dataclass
-class Batch:
-    """One step's input: fragments i and j, (B, 2) point pairs (index in i, index in j) and
-    each fragment's augmentation (:mod:`.augment`; ``rotate_degrees`` turns j as well)."""
-
-    pair: PairRecord
-    frag_i: Fragment
-    frag_j: Fragment
-    rows: np.ndarray
-    aug_i: Augmentation = field(default_factory=Augmentation.identity)
-    aug_j: Augmentation = field(default_factory=Augmentation.identity)
-
-
-def make_batch(data: TrainingData, store: FragmentStore, pair: PairRecord, cfg: TrainConfig,
-               rng: np.random.Generator) -> Batch:
-    fi = store.get(pair.scene, data.fragment_path(pair.scene, pair.i))
-    fj = store.get(pair.scene, data.fragment_path(pair.scene, pair.j))
-    rows = sample_point_pairs(pair.candidates, fi.points, cfg.point_pairs, cfg.min_separation, rng)
-    aug_i, aug_j = Augmentation.identity(), Augmentation.identity()
-    if cfg.rotate_degrees > 0:
-        aug_j = Augmentation(random_rotation(rng, cfg.rotate_degrees))
-    settings = cfg.augment
-    if settings.active:  # drawn only when asked for: runs without augmentation draw exactly what they did
-        aug_i = draw_augmentation(rng, settings)
-        extra = draw_augmentation(rng, settings)
-        aug_j = replace(extra, rotation=extra.rotation @ aug_j.rotation)
-    return Batch(pair, fi, fj, rows, aug_i, aug_j)
-
-
-def render_views(model: MVDescModel, frag: Fragment, idx: np.ndarray, cfg: TrainConfig, device,
-                 aug: Augmentation | None = None) -> torch.Tensor:
-    """Depth images (B, V, S, S) around points ``idx`` (B,) of ``frag`` after its augmentation
-    ``aug``, drawn through the inference path's own input function
-    (:func:`~mvdesc.inference.view_input`: the model's canonical sampling, normals, radii and
-    keypoint frame, as :func:`~mvdesc.inference.describe` draws them). The
-    renderer's backward-only crop (:attr:`MultiViewRenderer.soft_crop_radius`) follows
-    ``cfg.crop_radius`` (0: off, the whole cloud feeds the gradient, as published)."""
-    model.renderer.soft_crop_radius = cfg.crop_radius if cfg.crop_radius > 0 else None
-    cloud, kp = augment_fragment(frag.points, frag.normals, idx, aug or Augmentation.identity())
-    vi = view_input(cloud, kp, voxel_size=cfg.model.voxel_size, radius=cfg.radius or cfg.model.default_radius, knn=cfg.knn,
-                    frame_radius=frame_radius(cfg.model))
-    pts, rad, ctr, nrm = (torch.from_numpy(a).to(device) for a in (vi.points, vi.radii, vi.centres, vi.normals))
-    ups = None if vi.ups is None else torch.from_numpy(vi.ups).to(device)
-    # the culled forward where the compiled CPU renderer draws: describe()'s images, bit for bit,
-    # for a fraction of the work (the backward is the soft one over the whole cloud either way)
-    index = model.renderer.cloud_index(pts, rad) if resolve_backend(cfg.backend, pts.device) == "numba" else None
-    return model.render(pts, rad, ctr, nrm, backend=cfg.backend, ups=ups, index=index)
-
-
-def autocast(cfg: TrainConfig, device):
-    if cfg.precision == "bf16":
-        return torch.autocast(torch.device(device).type, dtype=torch.bfloat16)
-    return contextlib.nullcontext()
-
-
-_compiled: "weakref.WeakKeyDictionary[MVDescModel, Callable | None]" = weakref.WeakKeyDictionary()
-
-
-def network_fn(model: MVDescModel, compile_network: bool) -> Callable[[torch.Tensor], torch.Tensor]:
-    """``model.embed_views``, or its ``torch.compile`` version (built once per model; None in
-    the cache marks a compiler that failed here, and the eager network is used, with a warning)."""
-    if not compile_network:
-        return model.embed_views
-    if model not in _compiled:
-        _compiled[model] = torch.compile(model.embed_views, dynamic=False)
-    return _compiled[model] or model.embed_views
-
-
-def embed(model: MVDescModel, images: torch.Tensor, cfg: TrainConfig, device) -> torch.Tensor:
-    """(B, V, S, S) views -> (B, D) float32 unit descriptors (network under bf16 autocast when
-    asked; compiled with ``cfg.compile``: about 1.5x faster on CPU, same graph)."""
-    fn = network_fn(model, cfg.compile)
-    with autocast(cfg, device):
-        try:
-            desc = fn(images)
-        except Exception as exc:  # noqa: BLE001 - a missing C++ compiler etc.: train on, eagerly
-            if fn is model.embed_views:
-                raise
-            warnings.warn(f"torch.compile failed ({type(exc).__name__}: {exc}); training the eager network",
-                          RuntimeWarning, stacklevel=2)
-            _compiled[model] = None
-            desc = model.embed_views(images)
-    return F.normalize(desc.float(), dim=1)
-
-
-def learned_viewpoints(model: MVDescModel) -> bool:
-    return model.cfg.render.viewpoints == "learned"
-
-
-def batch_loss(model: MVDescModel, batch: Batch, cfg: TrainConfig, device,
-               renderer_grad: bool = True, loss_name: str | None = None) -> tuple[torch.Tensor, dict]:
-    """Loss of one batch and its parts: ``metric + range_weight * range``, the metric loss
-    ``loss_name`` (default ``cfg.loss``; the published batch-hard triplet loss). With
-    ``renderer_grad`` false (or fixed viewpoints) the views are rendered without a graph and
-    the range loss is left out: the loss then reaches the network only."""
-    renderer_grad = renderer_grad and learned_viewpoints(model)
-    with torch.set_grad_enabled(renderer_grad and torch.is_grad_enabled()):
-        img_i = render_views(model, batch.frag_i, batch.rows[:, 0], cfg, device, batch.aug_i)
-        img_j = render_views(model, batch.frag_j, batch.rows[:, 1], cfg, device, batch.aug_j)
-    desc = embed(model, torch.cat((img_i, img_j), 0), cfg, device)  # instance norm: per view, so one call is exact
-    d_i, d_j = desc[:len(img_i)], desc[len(img_i):]
-    metric = descriptor_loss(loss_name or cfg.loss, d_i, d_j, cfg.margin, cfg.temperature)
-    range_loss = viewpoint_range_loss(model.renderer) if renderer_grad else metric.new_zeros(())
-    loss = metric + cfg.range_weight * range_loss
-    with torch.no_grad():
-        dist = pairwise_distances(d_i, d_j)
-        pos = dist.diagonal()
-        neg = dist.masked_fill(torch.eye(len(pos), dtype=torch.bool, device=dist.device), float("inf")).min(1).values
-    stats = {"loss": float(loss.detach()), "metric": float(metric.detach()), "range": float(range_loss.detach()),
-             "pos_dist": float(pos.mean()), "neg_dist": float(neg.mean()), "batch_acc": float((pos < neg).float().mean())}
-    return loss, stats
-
-
-# ---------------------------------------------------------------------------- model, optimizers
-
-def build_model(cfg: TrainConfig, init: str | Path | None,
-                given: Collection[str] | None = None) -> tuple[MVDescModel, TrainConfig, dict]:
-    """A fresh model (seeded) or the model of ``init`` (our checkpoint or published weights).
-
-    With ``init`` the model is the checkpoint's, except the input settings and the number of
-    in-plane rotations that ``cfg`` sets: those named in ``given`` (the dotted keys the user wrote,
-    :func:`~mvdesc.training.config.given_keys`), or, when ``given`` is None, those that differ
-    from the defaults."""
-    if init is None:
-        torch.manual_seed(cfg.seed)
-        return MVDescModel(cfg.model), cfg, {}
-    loaded = load_model(init)
-    ck, default = loaded.model.cfg, ModelConfig()
-
-    def weights_shape(net_cfg):  # the in-plane rotations share the CNN's weights: not part of their shape
-        return replace(net_cfg, num_rotations=default.net.num_rotations)
-
-    if (cfg.model.render, weights_shape(cfg.model.net)) not in ((default.render, default.net),
-                                                                (ck.render, weights_shape(ck.net))):
-        raise InputError("bad_config", "with --init the model settings come from the checkpoint: drop the model.render.* "
-                                       "and model.net.* settings (the input: model.voxel_size, default_radius, "
-                                       "dist_factor, frame and frame_radius, and model.net.num_rotations, may be set)")
-    # a written model.render.* / model.net.* value the checkpoint does not have cannot apply: say so
-    # (without given, a value equal to the default cannot be told from an unset one)
-    mine, theirs = cfg.model.to_dict(), ck.to_dict()
-    for key in sorted(given or ()):
-        if not key.startswith(("model.render.", "model.net.")) or key == "model.net.num_rotations":
-            continue
-        part, _, name = key.removeprefix("model.").partition(".")
-        if name in mine[part] and mine[part][name] != theirs[part][name]:
-            raise InputError("bad_config", f"{key}={mine[part][name]!r}: the checkpoint has {theirs[part][name]!r}, "
-                                           "and with --init the model settings come from it (the input's and "
-                                           "model.net.num_rotations may be set)")
-    # the input: what the config sets, else the checkpoint's (fine-tuning to a new input sampling or
-    # frame, or to fewer in-plane rotations: the same weights on fewer rotated copies of each view)
-    def wanted(key: str, value, default_value) -> bool:  # does cfg set this one?
-        return value != default_value if given is None else key in given
-
-    scale = {k: getattr(cfg.model if wanted(f"model.{k}", getattr(cfg.model, k), getattr(default, k)) else ck, k)
-             for k in ("default_radius", "dist_factor", "voxel_size", "frame", "frame_radius")}
-    rotations = (cfg.model.net if wanted("model.net.num_rotations", cfg.model.net.num_rotations,
-                                         default.net.num_rotations) else ck.net).num_rotations
-    model_cfg = replace(ck, **scale, net=replace(ck.net, num_rotations=rotations))
-    torch.manual_seed(cfg.seed)
-    model = loaded.model
-    if model_cfg != ck:
-        model = MVDescModel(model_cfg)
-        model.load_state_dict(loaded.model.state_dict())
-    return model.train(), replace(cfg, model=model_cfg), {"path": str(init), "model": loaded.model_id,
-                                                          "meta": loaded.meta}
-
-
-def make_optimizers(model: MVDescModel, cfg: TrainConfig) -> dict[str, torch.optim.Optimizer]:
-    """Adam for the network; the renderer's own Adam (learned viewpoints only)."""
-    net = [p for n, p in model.named_parameters() if not n.startswith("renderer.")]
-    opts = {"net": torch.optim.Adam(net, lr=cfg.lr)}
-    rend = list(model.renderer.parameters())
-    if rend:
-        opts["renderer"] = torch.optim.Adam(rend, lr=cfg.renderer_lr)
-    return opts
-
-
 def viewpoints(model: MVDescModel) -> dict:
+    """The renderer's viewpoints (lists ``rho``, ``phi``, ``theta``), as the log and the plots record them."""
     rho, phi, theta = (t.detach().cpu().tolist() for t in model.renderer.clamped_viewpoints())
     return {"rho": rho, "phi": phi, "theta": theta}
 
@@ -341,32 +99,6 @@ def run_config(out: str | Path, config: str | Path | None, overrides: list[str],
         raise InputError("bad_config", "the model settings of a resumed run cannot change")
     return cfg
 
-
-def make_schedulers(opts: dict[str, torch.optim.Optimizer], cfg: TrainConfig, steps_per_epoch: int,
-                    step: int) -> list[LambdaLR]:
-    """One :class:`LambdaLR` per optimizer on :func:`lr_at`'s step decay of its base rate
-    (``cfg.lr``, ``cfg.renderer_lr``), set to the rate of 0-based ``step``. The position is
-    recomputed from the step rather than restored, so a resumed run (whatever its saved
-    optimizer groups hold) continues with exactly the rates of the uninterrupted one."""
-    def factor(s: int) -> float:  # 1.0 * decay ** k: the same float as lr_at(s, base) / base would be
-        return lr_at(s, 1.0, steps_per_epoch, cfg.lr_decay, cfg.lr_decay_epochs)
-
-    schedulers = []
-    for name, opt in opts.items():
-        for g in opt.param_groups:
-            g["initial_lr"] = cfg.lr if name == "net" else cfg.renderer_lr
-        schedulers.append(LambdaLR(opt, factor, last_epoch=step - 1))
-    return schedulers
-
-
-def advance(schedulers: list[LambdaLR]) -> None:
-    """Every scheduler to the next step. The renderer's optimizer steps only every
-    ``renderer_every``-th iteration while its rate follows the step count: torch's warning
-    about a scheduler stepping before its optimizer does not apply."""
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=r"Detected call of `lr_scheduler.step\(\)` before `optimizer.step\(\)`")
-        for sched in schedulers:
-            sched.step()
 
 
 @dataclass
@@ -423,11 +155,6 @@ def save_run(run: Run, progress: Progress, tag: str | None) -> None:
         plot_curves(rows, run.out / "curves.png")
         plot_viewpoints([r for r in rows if r.get("kind") == "train" and "viewpoints" in r][::max(1, step // 200)]
                         + [{"step": step, "viewpoints": viewpoints(run.model)}], run.out / "viewpoints.png")
-
-
-def train_weights(cfg: TrainConfig, data: TrainingData) -> np.ndarray | None:
-    """The training pairs' sampling weights (:func:`pair_weights`) under ``cfg``."""
-    return pair_weights([p.overlap for p in data.train], cfg.low_overlap, cfg.low_overlap_weight)
 
 
 def low_val_pairs(val: list[PairRecord], chosen: list[PairRecord], cfg: TrainConfig) -> list[PairRecord]:
