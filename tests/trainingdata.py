@@ -5,14 +5,22 @@ is the part of it inside a window that slides along x, moved into its own frame 
 pose ``P_k`` (fragment -> world, a few degrees and centimetres from the identity, so the
 fragment's origin stays where the sensor is). Ground truth: ``cloud_bin_k.info.txt`` (header
 + ``P_k``) and/or ``gt.log`` (``p_i = P_i^-1 P_j p_j``).
+
+Also what the training tests share: their three scenes (:func:`write_training_scenes`), the
+tiny config (:func:`tiny`, :func:`tiny_overrides`) and :func:`raises_code`.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 from pathlib import Path
 
 import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SPACING = 0.03  # metres between the points of the training tests' scenes
 
 
 def world_points(seed: int, spacing: float = 0.02) -> np.ndarray:
@@ -83,7 +91,7 @@ def write_scene(root: Path, name: str, fragments: int = 3, seed: int = 0, truth:
 
 
 def tiny_overrides(**extra) -> list[str]:
-    """Settings that make a step take well under a second on these scenes."""
+    """Settings that make a training step small: tiny views, few views, rotations and point pairs."""
     base = {"model.render.image_size": 16, "model.render.num_views": 4, "model.net.num_rotations": 2,
             "point_pairs": 4, "min_separation": 0.05, "progress": False, "val_keypoints": 40, "val_pairs": 1,
             "plots": False, "tensorboard": False}
@@ -91,3 +99,29 @@ def tiny_overrides(**extra) -> list[str]:
     import json
 
     return [f"{k}={json.dumps(v)}" for k, v in base.items()]
+
+
+def write_training_scenes(root: Path) -> Path:
+    """The training tests' data under ``root``: scene-a (info.txt truth), scene-b (gt.log) and
+    scene-c (both; the validation scene of :func:`tiny`), three fragments each."""
+    write_scene(root, "scene-a", 3, seed=0, truth="info", spacing=SPACING)
+    write_scene(root, "scene-b", 3, seed=1, truth="gt", spacing=SPACING)
+    write_scene(root, "scene-c", 3, seed=2, truth="both", spacing=SPACING)
+    return root
+
+
+def tiny(**extra):
+    """A :class:`~mvdesc.training.TrainConfig` of :func:`tiny_overrides` validating on scene-c."""
+    from mvdesc.training import load_config
+
+    return load_config(None, tiny_overrides(val_scenes=["scene-c"], **extra))
+
+
+@contextlib.contextmanager
+def raises_code(code: str):
+    """Expects an :class:`~mvdesc.errors.InputError` with ``code``."""
+    from mvdesc.errors import InputError
+
+    with pytest.raises(InputError) as err:
+        yield
+    assert err.value.code == code, (err.value.code, err.value.message)
