@@ -14,7 +14,7 @@ of the run's first frame, exactly as the 3DMatch recipe does. Output::
 
 Overlap of a pair: the smaller of the two shares of points (a seeded subsample of at most
 20 000 per fragment) that have a point of the other fragment within 3 cm under the true
-transform (on the real redkitchen pair (0, 1) this gives 0.80, the benchmark's 0.8017).
+transform.
 
 ``bounds="tight"`` fuses only the parts of the recipe grid that can hold surface voxels: blocks of
 25^3 voxels within 3 cm of a back-projected depth sample, grouped per z-slab of blocks into
@@ -41,7 +41,7 @@ from .sensor import DepthCamera, render_depth
 from .trajectories import FPS, hand_held
 
 BLOCK = 16  # voxels per side of an occupancy block for tight bounds
-MERGE_BLOCKS = 40  # empty blocks worth one more fuse_fragment call (~0.1 s of overhead per call)
+MERGE_BLOCKS = 40  # empty blocks worth one more fuse_fragment call (its fixed overhead)
 OVERLAP_TOLERANCE = 0.03  # metres
 OVERLAP_SAMPLES = 20_000
 MIN_POINTS = 1000  # fragments with fewer points are not written (their number is skipped)

@@ -95,7 +95,7 @@ class TrainConfig:
     precision: str = "fp32"
     backend: str = "auto"
     threads: int = 0  # torch threads (0: torch's default)
-    compile: bool = False  # torch.compile the network (CPU: about 1.5x faster training steps; needs a C++ compiler)
+    compile: bool = False  # torch.compile the network (the same graph; needs a C++ compiler)
     log_every: int = 1
     checkpoint_every: int = 0  # extra checkpoints every N steps (0: only per epoch and on interrupt)
     progress: bool = True
