@@ -73,7 +73,7 @@ class IcpOptions:
 
 # How far ICP on the clouds may move an unrefined (RANSAC-only) pose that is still reported as
 # found (SuccessRule.max_refinement_deg / _m): what counts as a wrong pose throughout (15 degrees,
-# 30 cm; benchmarks/success_rule.py, docs/evaluation.md).
+# 30 cm; benchmarks/studies/success_rule.py, docs/results.md).
 REFINEMENT_DEG = 15.0
 REFINEMENT_M = 0.30
 
@@ -111,8 +111,8 @@ class SuccessRule:
       them is about how far off they are. A refined pose (the default) is judged as it is
       returned.
 
-    Set on held-out simulated pairs (never the benchmark's): ``benchmarks/success_rule.py`` and
-    ``docs/evaluation.md`` give the wrong poses it stops and the correct ones it costs. Right
+    Set on held-out simulated pairs (never the benchmark's): ``benchmarks/studies/success_rule.py`` and
+    ``docs/results.md`` give the wrong poses it stops and the correct ones it costs. Right
     poses put at most a few per cent of a cloud in free space, so ``max_free_space`` stays above
     that."""
 

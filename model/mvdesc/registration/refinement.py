@@ -66,7 +66,7 @@ def icp_refine(
 
 # Largest drop of the fitness at the RANSAC distance (share of the source's canonical sample with
 # a target point within it) an ICP result may have and still be kept (icp_verdict). Set on the
-# validation rooms (benchmarks/success_rule.py, icp_verdict_table; docs/evaluation.md).
+# validation rooms (benchmarks/studies/success_rule.py, icp_verdict_table; docs/results.md, "Keeping ICP's pose").
 ICP_COARSE_SLACK = 0.02
 
 
