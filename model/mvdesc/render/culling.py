@@ -70,8 +70,8 @@ def build_index(points, radii, dtype=np.float32,
     """Grid index of ``points`` (N, 3) metres with world disc radii ``radii`` (N,) metres
     (numpy arrays or torch tensors).
 
-    ``cell_size`` (metres) defaults to a size giving about 256 points per non-empty cell of a
-    surface-like cloud (at least 1/64 of the largest extent).
+    ``cell_size`` (metres) defaults to a size giving about :data:`TARGET_POINTS_PER_CELL` points
+    per non-empty cell of a surface-like cloud (at least 1/64 of the largest extent).
     """
     pts = np.ascontiguousarray(_numpy(points), dtype=dtype)
     rad = np.ascontiguousarray(_numpy(radii), dtype=dtype)

@@ -30,9 +30,8 @@ products per entry; relative drift below 1e-13 over a window), so a pair costs o
 one division. Discs so large that a factor could overflow (``dist_ratio^2 r^2 / sigma^2 > 600``)
 evaluate ``exp`` per pixel instead. Radii and points get no gradient (data, not parameters).
 
-Cost: the per-point work (projection, window set-up, about 60k-110k valid points per view)
-plus the (point, pixel) pairs in the soft windows, about 4e6 per 64 x 64 view of the 258k-point
-redkitchen fragment; see ``benchmarks/soft_backward.py`` (about 100x faster than the torch reference).
+Cost: the per-point work (projection, window set-up) plus the (point, pixel) pairs in the soft
+windows; ``benchmarks/soft_backward.py`` times it against the torch reference.
 Memory: per image two (S, S) float64 buffers and an index list of its valid points.
 """
 
