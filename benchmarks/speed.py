@@ -34,6 +34,7 @@ import torch
 
 from benchmarks.common import machine, print_table, write_json
 from mvdesc import engines
+from mvdesc.engines.openvino_engine import embedder
 from mvdesc.baselines import fpfh
 from mvdesc.checkpoint import load_model
 from mvdesc.inference import DescribeStats, describe
@@ -147,7 +148,7 @@ def _engine_fn(net, name: str, prec: str, images: torch.Tensor, n_threads: int):
         eng = engines.network_engine(net, "torch", prec)
         return lambda: eng(images).numpy()
     if name == "torch.compile":
-        emb = torch.compile(engines._Embedder(copy.deepcopy(net)).eval())
+        emb = torch.compile(embedder(copy.deepcopy(net)).eval())
         with torch.inference_mode():
             emb(images)
 
@@ -159,7 +160,7 @@ def _engine_fn(net, name: str, prec: str, images: torch.Tensor, n_threads: int):
         import onnxruntime as ort
 
         path = Path(tempfile.mkdtemp()) / "net.onnx"
-        torch.onnx.export(engines._Embedder(copy.deepcopy(net)).eval(), (images[:2],), str(path), input_names=["images"],
+        torch.onnx.export(embedder(copy.deepcopy(net)).eval(), (images[:2],), str(path), input_names=["images"],
                           output_names=["desc"], dynamic_axes={"images": {0: "b"}, "desc": {0: "b"}}, dynamo=False)
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = n_threads
