@@ -247,6 +247,10 @@ def main() -> None:
                          "(fragments at 2.5 cm, the plain keypoints moved to their cell's point)")
     ap.add_argument("--ransac-iterations", type=int, default=50_000)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--estimator", default="ransac", choices=("ransac", "sc2"),
+                    help="registration estimator (the protocol's: ransac)")
+    ap.add_argument("--candidates", default="mutual", choices=("mutual", "both"),
+                    help="the estimator's correspondences (the protocol's: mutual)")
     ap.add_argument("--jobs", type=int, default=1, help="worker processes for matching and RANSAC (same results)")
     ap.add_argument("--device", default="cpu", help="describe on cpu or cuda")
     ap.add_argument("--fusion-device", default="cpu")
@@ -293,6 +297,7 @@ def main() -> None:
             print(f"== {name}", file=sys.stderr, flush=True)
             cfg = EvalConfig(benchmark=bench, keypoints=args.keypoints, variant=variant,
                              ransac_iterations=args.ransac_iterations, ransac_seed=args.seed,
+                             estimator=args.estimator, candidates=args.candidates,
                              keypoint_seed=args.seed, gt_root=str(gt_root), scenes=[SCENE],
                              sample_sizes=sizes or None, cache_dir=str(out), fragments=fragments,
                              jobs=args.jobs)

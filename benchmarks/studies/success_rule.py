@@ -3,14 +3,16 @@ measured on every pair of a benchmark, at several keypoint counts, plain and rot
 
 For each pair (source = fragment j, target = i) and each keypoint count n (the first n of the
 evaluation's cached keypoints and descriptors, so the keypoints are the benchmark's own), the
-one registration path runs twice: RANSAC alone (the protocol's path) and the default
-``register`` (RANSAC + ICP on the canonical samples). Each candidate transform's error against
-the ground truth and the evidence the rule weighs (keypoint inliers, what random matches would
-give, cloud overlap, free space, and how far ICP moves RANSAC's pose: on the RANSAC-only path
-ICP runs as a check and its pose is not returned) are recorded. The "today" columns are the rule
-without SuccessRule, RANSAC's consensus alone (at least 4 inliers); a pose is wrong when it is off by more than 15 degrees or 30 cm.
+one registration path runs twice, with the estimator and candidates of ``--estimator`` /
+``--candidates``: the estimator's pose alone (path ``ransac``, named for the protocol's path) and
+the default ``register`` (the estimator + ICP on the canonical samples). Each candidate
+transform's error against the ground truth and the evidence the rule weighs (keypoint inliers,
+what random matches would give, cloud overlap, free space, and how far ICP moves the estimator's
+pose: on the unrefined path ICP runs as a check and its pose is not returned) are recorded. The
+"today" columns are the rule without SuccessRule, the estimator's consensus alone (at least 4
+inliers); a pose is wrong when it is off by more than 15 degrees or 30 cm.
 
-Reads the descriptor cache that ``mvdesc eval`` / ``benchmarks/redkitchen_benchmark.py`` wrote
+Reads the descriptor cache that ``mvdesc eval`` / ``python -m benchmarks.redkitchen_benchmark`` wrote
 (``--cache OUT`` of that run, ``--key`` the describer's cache key), so nothing is described here.
 
     python -m benchmarks.studies.success_rule --root /work/redkitchen-fused --gt-root ../shared/data/3dmatch/benchmarks \\
@@ -56,10 +58,13 @@ def candidate(reg) -> np.ndarray | None:
     """The transform the registration found before its success verdict (None: RANSAC gave none)."""
     if reg.icp is not None and reg.icp.get("accepted"):
         return np.array(reg.icp["keypoints"]["transformation"])
-    return None if reg.ransac_fit is None else reg.ransac_fit.transformation
+    return None if reg.estimate_fit is None else reg.estimate_fit.transformation
 
 
-def pair_rows(scene, i: int, j: int, variant: Variant, cache: Path, sizes: list[int], clouds: dict) -> list[dict]:
+def pair_rows(scene, i: int, j: int, variant: Variant, cache: Path, sizes: list[int], clouds: dict,
+              opts: RansacOptions = RansacOptions()) -> list[dict]:
+    """One row per keypoint count and path (``ransac``: the estimator's pose alone, whatever
+    ``opts.estimator`` is; ``default``: with ICP)."""
     zi = np.load(cache / variant.key / scene.name / f"cloud_bin_{i}.npz")
     zj = np.load(cache / variant.key / scene.name / f"cloud_bin_{j}.npz")
     truth_v = zi["rotation"] @ scene.gt[(i, j)] @ np.linalg.inv(zj["rotation"])
@@ -67,16 +72,16 @@ def pair_rows(scene, i: int, j: int, variant: Variant, cache: Path, sizes: list[
     for n in sizes:
         for path, icp in (("ransac", None), ("default", IcpOptions())):
             reg = register(zj["coords"][:n], zi["coords"][:n], zj["descriptors"][:n], zi["descriptors"][:n],
-                           RansacOptions(seed=0), icp, source_cloud=clouds[j], target_cloud=clouds[i], rule=None)
+                           opts, icp, source_cloud=clouds[j], target_cloud=clouds[i], rule=None)
             t = candidate(reg)
             row = {"scene": scene.name, "i": i, "j": j, "variant": variant.kind, "keypoints": n, "path": path,
                    "ransac_reason": reg.reason, "evidence": reg.evidence, "confidence": reg.confidence}
             if t is not None:
                 row.update(rotation_error_deg=rotation_error_deg(t, truth_v), translation_error_m=translation_error(t, truth_v))
                 row["correct"] = bool(row["rotation_error_deg"] <= WRONG_DEG and row["translation_error_m"] <= WRONG_M)
-            if reg.icp is not None and reg.ransac_fit is not None:  # the ICP stage, for icp_verdict_table
+            if reg.icp is not None and reg.estimate_fit is not None:  # the ICP stage, for icp_verdict_table
                 row["icp_cloud"], row["icp_reason"] = reg.icp["cloud"], reg.icp["reason"]
-                for stage, tr in (("ransac", reg.ransac_fit.transformation),
+                for stage, tr in (("ransac", reg.estimate_fit.transformation),
                                   ("icp", reg.icp["keypoints"]["transformation"] if reg.icp["keypoints"] else None)):
                     if tr is not None:
                         row[f"{stage}_error"] = [rotation_error_deg(np.array(tr), truth_v),
@@ -194,6 +199,7 @@ def compute_rows(args) -> list[dict]:
         print(f"error: no descriptor cache {args.key!r} under --cache; there: {', '.join(keys) or 'none'}", file=sys.stderr)
         sys.exit(2)
     sizes = [int(v) for v in args.sizes.split(",")]
+    opts = RansacOptions(seed=0, estimator=args.estimator, candidates=args.candidates)
     rows: list[dict] = []
     gt_roots = [Path(args.gt_root) / b for b in args.benchmarks.split(",")] if args.gt_root else [None]
     for kind in args.variants.split(","):
@@ -213,7 +219,7 @@ def compute_rows(args) -> list[dict]:
                 for i, j in pairs:
                     if not (cache / variant.key / scene.name / f"cloud_bin_{i}.npz").is_file():
                         continue
-                    for r in pair_rows(scene, i, j, variant, cache, sizes, clouds):
+                    for r in pair_rows(scene, i, j, variant, cache, sizes, clouds, opts):
                         r["benchmark"] = bench
                         rows.append(r)
                 print(f"{bench} {kind} {scene.name}: {len(pairs)} pairs, {len(rows)} rows so far", file=sys.stderr)
@@ -233,6 +239,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="the evaluation's seed (variants)")
     ap.add_argument("--rows", default=None, help="judge the rows of an earlier run's JSON (its --out) instead of "
                                                  "registering again: the rules' tables from the same registrations")
+    ap.add_argument("--estimator", default="sc2", choices=("sc2", "ransac"), help="the registration's estimator")
+    ap.add_argument("--candidates", default="both", choices=("both", "mutual"), help="the estimator's candidates")
     ap.add_argument("--out", default="benchmarks/results/success_rule.json")
     args = ap.parse_args()
     t0 = time.perf_counter()

@@ -33,11 +33,13 @@ class Registration:
     (C, 2) int64 point indices (source, target); ``inliers``: indices into ``correspondences``.
 
     ``success`` is False when the server found no registration: ``reason`` is then
-    ``too_few_correspondences``, ``ransac_no_consensus`` or ``insufficient_evidence`` and
+    ``too_few_correspondences``, ``degenerate_correspondences``, ``ransac_no_consensus`` or
+    ``insufficient_evidence`` and
     ``transformation`` the identity. ``confidence`` (0-1) and ``evidence`` say how well the
     transform found is supported.
-    ``transform_source``: ``ransac``, ``icp`` or ``none``; ``stages``: ``{"ransac": ..., "icp": ...}``
-    with each stage's transform and fit (ICP is kept only when it does not lower the fit)."""
+    ``transform_source``: the estimator (``sc2`` or ``ransac``), ``icp`` or ``none``; ``stages``:
+    ``{"estimator": ..., "icp": ...}`` with each stage's transform and fit (ICP is kept only when it
+    does not lower the fit); ``estimator``: what the estimator did (name, candidates, counts)."""
 
     transformation: np.ndarray
     fitness: float
@@ -51,13 +53,14 @@ class Registration:
     target_keypoints: np.ndarray
     model: str
     ransac: dict[str, Any] = field(default_factory=dict)
+    estimator: dict[str, Any] = field(default_factory=dict)
     icp: dict[str, Any] | None = None
     warnings: list[str] = field(default_factory=list)
     timing_ms: dict[str, float] = field(default_factory=dict)
     success: bool = True
     reason: str | None = None
     message: str = ""
-    transform_source: str = "ransac"
+    transform_source: str = "sc2"
     stages: dict[str, Any] = field(default_factory=dict)
     confidence: float = 0.0
     evidence: dict[str, Any] | None = None
@@ -72,9 +75,10 @@ class Registration:
             num_correspondences=int(d["num_correspondences"]), num_inliers=int(d["num_inliers"]), seed=int(d["seed"]),
             source_keypoints=np.asarray(d["source_keypoints"], dtype=np.int64),
             target_keypoints=np.asarray(d["target_keypoints"], dtype=np.int64),
-            model=d["model"]["id"], ransac=dict(d.get("ransac", {})), icp=d.get("icp"),
+            model=d["model"]["id"], ransac=dict(d.get("ransac", {})), estimator=dict(d.get("estimator") or {}),
+            icp=d.get("icp"),
             warnings=list(d.get("warnings", [])), timing_ms=dict(d.get("timing_ms", {})),
             success=bool(d.get("success", True)), reason=d.get("reason"), message=str(d.get("message", "")),
-            transform_source=str(d.get("transform_source", "ransac")), stages=dict(d.get("stages") or {}),
+            transform_source=str(d.get("transform_source", "none")), stages=dict(d.get("stages") or {}),
             confidence=float(d.get("confidence", 0.0)), evidence=d.get("evidence"),
         )

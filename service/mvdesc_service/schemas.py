@@ -49,13 +49,13 @@ class DescribeResponse(BaseModel):
 
 class StageFit(BaseModel):
     transformation: list[list[float]] = Field(description="4x4 transform of this stage, source -> target")
-    num_inliers: int = Field(description="keypoint correspondences within the RANSAC distance under it")
+    num_inliers: int = Field(description="keypoint correspondences within the inlier distance under it")
     fitness: float = Field(description="num_inliers / num_correspondences")
     inlier_rmse: float = Field(description="RMSE of those residuals, metres")
 
 
 class Stages(BaseModel):
-    ransac: StageFit | None = Field(None, description="RANSAC's transform and fit (null when RANSAC could not run)")
+    estimator: StageFit | None = Field(None, description="the estimator's transform and fit (null when it found none)")
     icp: dict[str, Any] | None = Field(
         None, description="ICP stage when requested: accepted, reason (icp_diverged / icp_worse / a failure that "
                           "skipped it), keypoints (its StageFit), cloud (fitness and inlier_rmse before/after on the "
@@ -65,11 +65,12 @@ class Stages(BaseModel):
 class RegisterResponse(BaseModel):
     success: bool = Field(description="false when no registration was found: then reason says why and "
                                       "transformation is the identity")
-    reason: str | None = Field(None, description="too_few_correspondences, ransac_no_consensus or insufficient_evidence "
-                                                 "when success is false")
+    reason: str | None = Field(None, description="too_few_correspondences, degenerate_correspondences, "
+                                                 "ransac_no_consensus or insufficient_evidence when success is false")
     message: str = Field("", description="the reason in words")
     transformation: list[list[float]] = Field(description="4x4 rigid transform mapping source into target's frame")
-    transform_source: str = Field(description="which stage produced transformation: ransac, icp or none")
+    transform_source: str = Field(description="which stage produced transformation: the estimator (sc2 or ransac), "
+                                              "icp, or none")
     confidence: float = Field(0.0, description="1 - the chance that random matches support a transform this well "
                                                "(0 when no transform was found)")
     evidence: dict[str, Any] | None = Field(None, description="what the success verdict weighed: inliers, "
@@ -84,7 +85,11 @@ class RegisterResponse(BaseModel):
     source_keypoints: list[int]
     target_keypoints: list[int]
     stages: Stages
-    ransac: dict[str, Any] = Field(description="the RANSAC options used")
+    ransac: dict[str, Any] = Field(description="the registration options used (estimator, candidates, RANSAC's and "
+                                               "SC2's settings)")
+    estimator: dict[str, Any] = Field(description="what the estimator did: name, candidates, candidates_left_out (beyond "
+                                                  "its cap, the farthest in descriptor space), hypotheses and its own "
+                                                  "counts")
     icp: dict[str, Any] | None = Field(None, description="the ICP stage (same as stages.icp), null without icp")
     model: ModelRef
     warnings: list[str] = Field(default_factory=list)

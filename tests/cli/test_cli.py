@@ -103,14 +103,14 @@ def test_register_json_contract(tmp_path, scene_ply, tiny_checkpoint):
     # ICP refines by default and is kept: it does not lower the fit
     assert printed["success"] is True and printed["reason"] is None and printed["transform_source"] == "icp"
     assert np.allclose(t, np.eye(4), atol=1e-6)  # the same cloud and keypoints: the identity
-    assert printed["stages"]["ransac"]["num_inliers"] == printed["num_inliers"] == 20
+    assert printed["stages"]["estimator"]["num_inliers"] == printed["num_inliers"] == 20
     assert printed["stages"]["icp"]["accepted"] is True and printed["evidence"]["overlap"] > 0.99
     assert 0 <= printed["confidence"] <= 1 and printed["evidence"]["inliers"] == 20
     res = runner.invoke(app, ["register", str(scene_ply), str(scene_ply), "--source-keypoints", str(tmp_path / "k.txt"),
                               "--target-keypoints", str(tmp_path / "k.txt"), "--checkpoint", str(tiny_checkpoint),
                               "--seed", "7", "--no-icp"])
     plain = json.loads(res.stdout)
-    assert res.exit_code == 0 and plain["transform_source"] == "ransac" and plain["stages"]["icp"] is None
+    assert res.exit_code == 0 and plain["transform_source"] == "sc2" and plain["stages"]["icp"] is None
     # RANSAC's pose, checked by an ICP whose pose is not returned: it barely moves the identity
     check = plain["evidence"]["refinement"]
     assert plain["success"] is True and check["returned"] is False and check["translation_m"] < 0.005, plain["evidence"]

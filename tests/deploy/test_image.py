@@ -209,6 +209,6 @@ def test_image_serves_like_the_library(served):
     live.test_sdk_and_raw_http_agree_with_the_library(url, ckpt, points)
     with Client(url) as c:
         r = c.register(points, points, num_keypoints=20, seed=0)
-    assert isinstance(r.success, bool) and r.transform_source in ("ransac", "none")
+    assert isinstance(r.success, bool) and r.transform_source in ("sc2", "none")
     TIMINGS["service test on the container"] = round(time.perf_counter() - t0, 1)
     print(f"[image] timings: {TIMINGS}", file=sys.stderr)

@@ -85,7 +85,7 @@ def test_reduced_real_pair_matches_and_registers(published_model, fragments):
     res = residuals(clouds[1].points[kp1], clouds[0].points[kp0], corr, truth)
     correct = int((res < TAU1).sum())
     assert len(corr) >= 24 and correct >= 15 and correct / len(corr) >= 0.45, (len(corr), correct)
-    reg = register(clouds[1].points[kp1], clouds[0].points[kp0], d1, d0, RansacOptions(seed=0))
+    reg = register(clouds[1].points[kp1], clouds[0].points[kp0], d1, d0, RansacOptions(seed=0, estimator="ransac", candidates="mutual"))
     assert_registered(reg.success, reg.transformation, truth, 1.0, 0.025)  # RANSAC alone: 0.42 deg / 1.06 cm
 
 
@@ -102,7 +102,7 @@ def test_full_acceptance_500_keypoints(published_model, fragments, tmp_path):
     ratio = float((res < TAU1).mean())
     print(json.dumps({"mutual": len(corr), "correct": int((res < TAU1).sum()), "inlier_ratio": ratio}))
     assert ratio >= 0.24
-    reg = register(clouds[1].points[kp1], clouds[0].points[kp0], d1, d0, RansacOptions(seed=0))
+    reg = register(clouds[1].points[kp1], clouds[0].points[kp0], d1, d0, RansacOptions(seed=0, estimator="ransac", candidates="mutual"))
     assert_registered(reg.success, reg.transformation, truth, 2.5, 0.08)  # RANSAC alone: measured 1.64 deg / 5.7 cm
 
 

@@ -1,4 +1,4 @@
-"""Candidate correspondences: mutual nearest neighbours in descriptor space, residuals, fits."""
+"""Candidate correspondences: nearest neighbours in descriptor space (mutual, both sides, capped), residuals, fits."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from registration_cases import apply, rigid
 
-from mvdesc.registration import keypoint_fit, mutual_matches, residuals
+from mvdesc.registration import candidate_matches, keypoint_fit, mutual_matches, nearest_matches, residuals
 
 
 def test_mutual_matches():
@@ -32,3 +32,30 @@ def test_residuals_and_keypoint_fit():
     assert fit.num_inliers == 15 and fit.fitness == pytest.approx(0.75) and fit.inlier_rmse < 1e-9
     empty, none = keypoint_fit(src, tgt, corr[:0], t, 0.05)
     assert (empty.num_inliers, empty.fitness, empty.inlier_rmse, len(none)) == (0, 0.0, 0.0, 0)
+
+
+def test_nearest_matches_from_both_sides():
+    a = np.eye(4, dtype=np.float32)
+    b = np.array([[0, 1, 0, 0], [1, 0, 0, 0], [0, 0, 0.9, 0.1], [0, 0, 0.8, 0.2]], dtype=np.float32)
+    # a -> b: 0->1, 1->0, 2->2, 3->3; b -> a: 0->1, 1->0, 2->2, 3->2 (the one row mutual_matches leaves out)
+    np.testing.assert_array_equal(nearest_matches(a, b), [[0, 1], [1, 0], [2, 2], [2, 3], [3, 3]])
+    g = np.random.default_rng(0)
+    da, db = g.normal(size=(300, 8)).astype(np.float32), g.normal(size=(200, 8)).astype(np.float32)
+    both, mutual = nearest_matches(da, db), mutual_matches(da, db)
+    assert {tuple(r) for r in mutual} <= {tuple(r) for r in both} and len(both) <= 500
+    assert len(np.unique(both[:, 0])) == 300 and len(np.unique(both[:, 1])) == 200  # every keypoint has a partner
+    assert nearest_matches(da[:0], db).shape == (0, 2)
+
+
+def test_candidate_cap_keeps_the_nearest_and_says_how_many_went():
+    g = np.random.default_rng(1)
+    da, db = g.normal(size=(100, 8)).astype(np.float32), g.normal(size=(100, 8)).astype(np.float32)
+    full, none_out = candidate_matches(da, db, "both")
+    assert none_out == 0 and np.array_equal(full, nearest_matches(da, db))
+    capped, out = candidate_matches(da, db, "both", limit=50)
+    assert len(capped) == 50 and out == len(full) - 50
+    d = np.linalg.norm(da[full[:, 0]] - db[full[:, 1]], axis=1)
+    kept = {tuple(r) for r in capped}
+    assert max(d[i] for i, r in enumerate(full) if tuple(r) in kept) <= min(d[i] for i, r in enumerate(full) if tuple(r) not in kept)
+    assert np.array_equal(capped, np.unique(capped, axis=0))  # still sorted
+    assert np.array_equal(candidate_matches(da, db, "mutual")[0], mutual_matches(da, db))

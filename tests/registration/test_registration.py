@@ -12,8 +12,8 @@ from mvdesc.registration import (
     IcpOptions,
     RansacOptions,
     SuccessRule,
+    candidate_matches,
     icp_refine,
-    mutual_matches,
     register,
     residuals,
     rotation_error_deg,
@@ -34,21 +34,24 @@ def synthetic_problem(seed=0, n=300, outliers=0.6, noise=0.003):
     return src, tgt, codes[perm], codes, truth
 
 
-def test_recovers_a_known_transform_source_to_target():
+@pytest.mark.parametrize("estimator", ["sc2", "ransac"])
+def test_recovers_a_known_transform_source_to_target(estimator):
     src, tgt, dsrc, dtgt, truth = synthetic_problem()
-    r = register(src, tgt, dsrc, dtgt, RansacOptions(seed=3))
+    r = register(src, tgt, dsrc, dtgt, RansacOptions(seed=3, estimator=estimator))
+    assert r.transform_source == estimator and r.summary()["estimator"]["name"] == estimator
+    assert set(r.timing_s) == {"estimator", "icp", "evidence"} and "timing_s" not in r.summary()
     assert rotation_error_deg(r.transformation, truth) < 0.5
     assert translation_error(r.transformation, truth) < 0.01
     assert np.allclose(r.transformation[3], [0, 0, 0, 1])
     det = np.linalg.det(r.transformation[:3, :3])
     assert det == pytest.approx(1.0, abs=1e-6)  # rigid: no scaling, no reflection
-    assert r.num_correspondences == len(mutual_matches(dsrc, dtgt))
+    assert r.num_correspondences == len(candidate_matches(dsrc, dtgt, RansacOptions().candidates)[0])
     res = residuals(src, tgt, r.correspondences, r.transformation)
     np.testing.assert_array_equal(r.inliers, np.nonzero(res < 0.05)[0])
     assert r.fitness == pytest.approx(r.num_inliers / r.num_correspondences)
     assert 0 < r.inlier_rmse < 0.01
     # swapping roles gives the inverse
-    back = register(tgt, src, dtgt, dsrc, RansacOptions(seed=3))
+    back = register(tgt, src, dtgt, dsrc, RansacOptions(seed=3, estimator=estimator))
     assert rotation_error_deg(back.transformation, np.linalg.inv(truth)) < 0.5
 
 
@@ -65,11 +68,11 @@ def test_too_few_matches_is_a_reported_failure():
     """Fewer than 3 mutual matches: a failure with its reason, never the identity unflagged."""
     src, tgt, dsrc, dtgt, _ = synthetic_problem(n=2, outliers=0.0)
     r = register(src, tgt, dsrc, dtgt)
-    assert r.success is False and r.reason == "too_few_correspondences" and "2 mutual" in r.message
+    assert r.success is False and r.reason == "too_few_correspondences" and "2 candidate" in r.message
     assert np.array_equal(r.transformation, np.eye(4)) and r.transform_source == "none"
     s = r.summary()
     assert s["success"] is False and s["reason"] == "too_few_correspondences"
-    assert s["stages"] == {"ransac": None, "icp": None} and s["num_inliers"] == 0
+    assert s["stages"] == {"estimator": None, "icp": None} and s["num_inliers"] == 0
 
 
 def test_no_consensus_is_a_reported_failure():
@@ -77,11 +80,11 @@ def test_no_consensus_is_a_reported_failure():
     src, tgt, dsrc, dtgt, _ = synthetic_problem(seed=2, outliers=1.0)
     r = register(src, tgt, dsrc, dtgt)
     assert r.num_correspondences >= 3
-    assert r.success is False and r.reason == "ransac_no_consensus", (r.ransac_fit, r.message)
-    assert r.ransac_fit is not None and r.ransac_fit.num_inliers < RansacOptions().min_inliers
+    assert r.success is False and r.reason == "ransac_no_consensus", (r.estimate_fit, r.message)
+    assert r.estimate_fit is not None and r.estimate_fit.num_inliers < RansacOptions().min_inliers
     assert np.array_equal(r.transformation, np.eye(4)) and r.num_inliers == 0
     good = register(*synthetic_problem(seed=2, outliers=0.6)[:4])
-    assert good.success and good.reason is None and good.transform_source == "ransac"
+    assert good.success and good.reason is None and good.transform_source == RansacOptions().estimator
 
 
 def keypoint_problem(scene, seed=5, n=200):
@@ -101,7 +104,7 @@ def test_icp_kept_and_both_stages_reported(scene):
                  source_cloud=cloud, target_cloud=moved)
     assert r.success and r.transform_source == "icp" and r.icp["accepted"] and r.icp["reason"] is None
     st = r.summary()["stages"]
-    assert st["ransac"]["num_inliers"] == 200 and st["icp"]["keypoints"]["num_inliers"] == 200
+    assert st["estimator"]["num_inliers"] == 200 and st["icp"]["keypoints"]["num_inliers"] == 200
     assert st["icp"]["cloud"]["after"]["fitness"] >= st["icp"]["cloud"]["before"]["fitness"]
     # the top-level numbers are the returned transform's, on the keypoint correspondences
     assert np.array_equal(r.transformation, np.array(st["icp"]["keypoints"]["transformation"]))
@@ -127,9 +130,9 @@ def test_icp_that_makes_the_fit_worse_is_rejected(scene, monkeypatch):
     monkeypatch.setattr(core, "icp_refine", icp_from_a_wrong_start)
     r = register(cloud[kp], moved[kp], codes, codes, RansacOptions(seed=0), IcpOptions(voxel=0.01),
                  source_cloud=cloud, target_cloud=moved)
-    assert r.success and r.transform_source == "ransac"
+    assert r.success and r.transform_source == RansacOptions().estimator
     assert r.icp["accepted"] is False and r.icp["reason"] == "icp_worse"
-    assert np.array_equal(r.transformation, r.ransac_fit.transformation)
+    assert np.array_equal(r.transformation, r.estimate_fit.transformation)
     assert translation_error(r.transformation, truth) < 0.01
 
 
@@ -160,11 +163,11 @@ def test_a_planted_wrong_consensus_is_not_a_success(scene, planted):
     cloud, target, skp, tkp, ds, dt, truth, wrong = planted_wrong_consensus(scene, planted)
     r = register(cloud[skp], target[tkp], ds, dt, RansacOptions(seed=0), IcpOptions(), source_cloud=cloud,
                  target_cloud=target)
-    assert r.ransac_fit is not None and r.ransac_fit.num_inliers >= planted  # RANSAC found the planted transform
-    assert rotation_error_deg(r.ransac_fit.transformation, wrong) < 2.0
+    assert r.estimate_fit is not None and r.estimate_fit.num_inliers >= planted  # RANSAC found the planted transform
+    assert rotation_error_deg(r.estimate_fit.transformation, wrong) < 2.0
     assert r.success is False and r.reason == "insufficient_evidence", (r.evidence, r.message)
     assert np.array_equal(r.transformation, np.eye(4)) and r.transform_source == "none"
-    assert r.evidence["overlap"] < SuccessRule().min_overlap and r.summary()["stages"]["ransac"] is not None
+    assert r.evidence["overlap"] < SuccessRule().min_overlap and r.summary()["stages"]["estimator"] is not None
     strict = SuccessRule(min_inliers=planted + 1, min_overlap=0.0)  # without the clouds only the keypoint evidence
     alone = register(cloud[skp], target[tkp], ds, dt, RansacOptions(seed=0), rule=strict)
     assert alone.success is False and alone.reason == "insufficient_evidence" and alone.evidence["overlap"] is None
@@ -198,7 +201,7 @@ def test_a_sliding_wrong_consensus_is_stopped_by_the_free_space_check(scene):
     args = (source[skp], target[tkp], codes, codes, RansacOptions(seed=0), None)
     r = register(*args, source_cloud=source, target_cloud=target)
     # RANSAC found the slide (its matches are nearest points, up to 1 cm off)
-    assert rotation_error_deg(r.ransac_fit.transformation, wrong) < 3 and translation_error(r.ransac_fit.transformation, wrong) < 0.1
+    assert rotation_error_deg(r.estimate_fit.transformation, wrong) < 3 and translation_error(r.estimate_fit.transformation, wrong) < 0.1
     assert r.evidence["overlap"] > 0.2 and r.evidence["inliers"] >= 12  # overlap and support let it through...
     assert r.evidence["free_space"] > 2 * SuccessRule().max_free_space  # ...the free space does not
     assert r.success is False and r.reason == "insufficient_evidence" and "saw empty" in r.message
@@ -221,11 +224,11 @@ def test_an_unrefined_near_miss_is_not_a_success(scene):
     skp = g.choice(len(source), 60, replace=False)
     tkp = cKDTree(target).query(apply(near, source[skp]))[1]  # each match agrees with the near-miss
     codes = g.normal(size=(60, 16)).astype(np.float32)
-    args = (source[skp], target[tkp], codes, codes, RansacOptions(seed=0))
+    args = (source[skp], target[tkp], codes, codes, RansacOptions(seed=0, estimator="ransac"))
     clouds = dict(source_cloud=source, target_cloud=target, voxel=0.02)
     rule = SuccessRule()
     alone = register(*args, None, **clouds)
-    found = alone.ransac_fit.transformation
+    found = alone.estimate_fit.transformation
     # a wrong pose by the success table's measure, with a right pose's evidence
     assert rotation_error_deg(found, near) < 3 and translation_error(found, sensor) > 0.3
     assert alone.evidence["overlap"] > 0.5 and alone.evidence["free_space"] < rule.max_free_space

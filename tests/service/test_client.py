@@ -122,12 +122,12 @@ def test_registration_result_carries_success_and_stages():
     body = {"success": False, "reason": "ransac_no_consensus", "message": "3 of 40", "transform_source": "none",
             "transformation": np.eye(4).tolist(), "fitness": 0.0, "inlier_rmse": 0.0, "correspondences": [[1, 2]],
             "inliers": [], "num_correspondences": 1, "num_inliers": 0, "seed": 0, "source_keypoints": [1],
-            "target_keypoints": [2], "stages": {"ransac": None, "icp": None}, "ransac": {}, "icp": None,
+            "target_keypoints": [2], "stages": {"estimator": None, "icp": None}, "ransac": {}, "icp": None,
             "model": {"id": "mvdesc-x", "sha256": "x"}, "warnings": [], "timing_ms": {}}
     c = Client("http://x", transport=httpx.MockTransport(lambda r: httpx.Response(200, json=body)), retries=0)
     r = c.register(np.zeros((5, 3)), np.zeros((5, 3)), num_keypoints=3)
     assert r.success is False and r.reason == "ransac_no_consensus" and r.message == "3 of 40"
-    assert r.transform_source == "none" and r.stages == {"ransac": None, "icp": None}
+    assert r.transform_source == "none" and r.stages == {"estimator": None, "icp": None}
     sent = []
     c = Client("http://x", transport=httpx.MockTransport(lambda r: sent.append(r.content) or httpx.Response(200, json=body)),
                retries=0)

@@ -107,8 +107,16 @@ def test_register_returns_point_index_pairs(client, points):
     assert all(s in src and t_ in tgt for s, t_ in body["correspondences"])
     assert all(0 <= i < body["num_correspondences"] for i in body["inliers"])
     assert body["ransac"]["max_iterations"] == 50_000
-    assert isinstance(body["success"], bool) and body["transform_source"] in ("ransac", "none")
-    assert set(body["stages"]) == {"ransac", "icp"}
+    assert isinstance(body["success"], bool) and body["transform_source"] in ("sc2", "icp", "none")
+    assert set(body["stages"]) == {"estimator", "icp"}
+    assert body["estimator"]["name"] == "sc2" and body["estimator"]["candidates"] == "both"
+    assert {"estimator", "icp", "evidence"} <= set(body["timing_ms"])
+    again = client.post("/v1/register", files={"source": ("s.ply", binary_ply(points)), "target": ("t.ply", binary_ply(points))},
+                        data={"num_keypoints": "40", "seed": "5", "estimator": "ransac", "candidates": "mutual"}).json()
+    assert again["estimator"]["name"] == "ransac" and again["ransac"]["candidates"] == "mutual"
+    bad = client.post("/v1/register", files={"source": ("s.ply", binary_ply(points)), "target": ("t.ply", binary_ply(points))},
+                      data={"num_keypoints": "40", "estimator": "teaser"})
+    assert bad.status_code == 422 and bad.json()["error"]["code"] == "invalid_request"
 
 
 def test_failed_registration_says_so(client, points):
@@ -119,7 +127,7 @@ def test_failed_registration_says_so(client, points):
     body = r.json()
     assert body["success"] is False and body["reason"] == "too_few_correspondences" and body["message"]
     assert body["transform_source"] == "none" and body["transformation"] == np.eye(4).tolist()
-    assert body["stages"]["ransac"] is None and body["stages"]["icp"]["accepted"] is False
+    assert body["stages"]["estimator"] is None and body["stages"]["icp"]["accepted"] is False
     schema = client.get("/openapi.json").json()["components"]["schemas"]["RegisterResponse"]
     assert {"success", "reason", "transform_source", "stages"} <= set(schema["required"]) | set(schema["properties"])
 

@@ -9,7 +9,6 @@ from concurrent.futures import ThreadPoolExecutor
 import httpx
 import numpy as np
 import pytest
-from servers import running_server
 
 from conftest import FRAGMENTS, WEIGHTS, assert_registered, need, redkitchen_counterparts
 from mvdesc.checkpoint import load_checkpoint, load_model
@@ -20,6 +19,7 @@ from mvdesc.ops.normals import with_normals
 from mvdesc.threedmatch import read_gt_log
 from mvdesc_client import AsyncClient, Client, InvalidInput, Overloaded
 from plyfiles import binary_ply, representative_corpus
+from servers import running_server
 
 
 @pytest.fixture(scope="module")

@@ -45,11 +45,25 @@ class Frame(str, Enum):
     local = "local"
 
 
+class Estimator(str, Enum):
+    sc2 = "sc2"
+    ransac = "ransac"
+
+
+class Candidates(str, Enum):
+    both = "both"
+    mutual = "mutual"
+
+
 FRAME_HELP = ("Keypoint frame (default: the one the model was trained in): up (the checkpoint's up vector, the cloud's "
               "-y axis: for upright scans) or local (each keypoint's own tangent axis within 0.3 m: the same descriptor "
               "however the cloud is turned, for scans that are not upright).")
 PRECISION_HELP = "Network precision (auto: fp32; bf16 is about 3x faster on the OpenVINO engine, slightly less faithful)."
 ENGINE_HELP = "Network engine (auto: OpenVINO on CPU when installed, else torch; torch on CUDA)."
+ESTIMATOR_HELP = ("Pose estimator: sc2 (second-order spatial compatibility: seeds grown into consensus sets, "
+                  "default) or ransac (Open3D's correspondence RANSAC: --max-iterations, --confidence).")
+CANDIDATES_HELP = ("Correspondences the estimator sees: both (each keypoint's nearest neighbour in descriptor space, "
+                   "from both clouds; default) or mutual (mutual nearest neighbours only).")
 EXACT_HELP = "Reference path: the cloud as given (no sampling), whole-cloud normals and rendering, torch fp32 (slower; for checking)."
 VOXEL_HELP = ("Canonical input sampling in metres: the cloud is drawn as the centroids of its points per voxel "
               "(default: the model's, from its checkpoint; 0: the cloud as given). Keypoints stay indices into CLOUD.")

@@ -16,8 +16,10 @@ from .common import (
     FRAME_HELP,
     PRECISION_HELP,
     VOXEL_HELP,
+    Candidates,
     Device,
     Engine,
+    Estimator,
     Frame,
     Precision,
     _fail,
@@ -58,6 +60,8 @@ def evaluate_cmd(
     out: Path = typer.Option(Path("out/eval"), "--out", help="Results, tables, plots and the descriptor cache."),
     ransac_iterations: int = typer.Option(50_000, "--ransac-iterations", min=1, help="Paper: 55000 (tau2=0.05) / 860 (0.2)."),
     seed: int = typer.Option(0, "--seed", min=0, help="Seed of RANSAC, keypoint sampling and the variants."),
+    estimator: Estimator = typer.Option(Estimator.ransac, "--estimator", help="Registration estimator (the protocol's: ransac; sc2 as in mvdesc register)."),
+    candidates: Candidates = typer.Option(Candidates.mutual, "--candidates", help="The estimator's correspondences (the protocol's: mutual)."),
     gt_root: Optional[Path] = typer.Option(None, "--gt-root", help="Where gt.log/gt.info live when not beside the fragments."),
     scenes: Optional[str] = typer.Option(None, "--scenes", help="Comma-separated scene names (default: all)."),
     precision: Precision = typer.Option(Precision.auto, "--precision", help=PRECISION_HELP),
@@ -99,6 +103,7 @@ def evaluate_cmd(
         typer.echo(f"model: {lm.model_id} ({lm.path})", err=True)
     cfg = EvalConfig(benchmark=benchmark.value, keypoints=keypoints, variant=variant, ransac_iterations=ransac_iterations,
                      ransac_seed=seed, keypoint_seed=seed, gt_root=str(gt_root) if gt_root else None,
+                     estimator=estimator.value, candidates=candidates.value,
                      scenes=scenes.split(",") if scenes else None,
                      sample_sizes=[int(n) for n in _numbers(sample_sizes, len(sample_sizes.split(",")), "--sample-sizes", int)]
                      if sample_sizes else None, cache_dir=str(cache_dir) if cache_dir else None, jobs=jobs)

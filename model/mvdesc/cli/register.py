@@ -11,15 +11,19 @@ from typing import Optional
 import typer
 
 from .common import (
+    CANDIDATES_HELP,
     CHECKPOINT_HELP,
     ENGINE_HELP,
+    ESTIMATOR_HELP,
     EXACT_HELP,
     EXIT_REGISTRATION_FAILED,
     FRAME_HELP,
     PRECISION_HELP,
     VOXEL_HELP,
+    Candidates,
     Device,
     Engine,
+    Estimator,
     Frame,
     Precision,
     _fail,
@@ -40,14 +44,16 @@ def register(
     num_keypoints: Optional[int] = typer.Option(None, "--num-keypoints", min=1, help="Keypoints sampled per cloud without a keypoint file (default 1000)."),
     checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", help=CHECKPOINT_HELP),
     seed: int = typer.Option(0, "--seed", min=0, help="RANSAC (and keypoint sampling) seed."),
+    estimator: Estimator = typer.Option(Estimator.sc2, "--estimator", help=ESTIMATOR_HELP),
+    candidates: Candidates = typer.Option(Candidates.both, "--candidates", help=CANDIDATES_HELP),
     icp: bool = typer.Option(True, "--icp/--no-icp", help=(
-        "Refine RANSAC's transform with point-to-plane ICP on the clouds' canonical samples (default; kept only when "
-        "it does not lower the fit); --no-icp: RANSAC's transform, reported as found only if ICP would move it by at "
-        "most 15 degrees / 30 cm.")),
+        "Refine the estimator's transform with point-to-plane ICP on the clouds' canonical samples (default; kept only "
+        "when it does not lower the fit); --no-icp: the estimator's transform, reported as found only if ICP would "
+        "move it by at most 15 degrees / 30 cm.")),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the JSON result here."),
     save_aligned: Optional[Path] = typer.Option(None, "--save-aligned", help="Write SOURCE moved into TARGET's frame (PLY, with normals)."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="Write a top-down picture of the registered pair (PNG)."),
-    distance: float = typer.Option(0.05, "--distance", help="RANSAC inlier distance, metres."),
+    distance: float = typer.Option(0.05, "--distance", help="Inlier distance of every fit and verdict, metres."),
     max_iterations: int = typer.Option(50_000, "--max-iterations", min=1),
     confidence: float = typer.Option(0.999, "--confidence"),
     device: Device = typer.Option(Device.cpu, "--device"),
@@ -67,7 +73,7 @@ def register(
 ) -> None:
     """Register SOURCE onto TARGET; prints the rigid transform (source -> target) as JSON.
 
-    Exit code 3 when no registration was found (too few matches, no RANSAC consensus): one
+    Exit code 3 when no registration was found (too few matches, no consensus, too little evidence): one
     line on stderr says why, and the JSON (with "success": false) is still written."""
     from ..errors import InputError
     from ..io import read_cloud, read_keypoints
@@ -89,7 +95,8 @@ def register(
     lm = _load_for(checkpoint, device.value)
     t0 = time.perf_counter()
     try:
-        opts = RansacOptions(distance=distance, max_iterations=max_iterations, confidence=confidence, seed=seed)
+        opts = RansacOptions(distance=distance, max_iterations=max_iterations, confidence=confidence, seed=seed,
+                             estimator=estimator.value, candidates=candidates.value)
         stats = DescribeStats()
         result, src, tgt = register_clouds(
             *clouds, lm, options, source_keypoints=skp, target_keypoints=tkp, num_keypoints=num_keypoints,
@@ -107,7 +114,8 @@ def register(
             "num_target_keypoints": int(len(tgt.keypoints)),
             "model": lm.model_id,
             "timing_s": {"total": round(time.perf_counter() - t0, 3), "render": round(stats.render_s, 3),
-                         "network": round(stats.network_s, 3)},
+                         "network": round(stats.network_s, 3),
+                         **{stage: round(v, 3) for stage, v in result.timing_s.items()}},
         }
     )
     text = json.dumps(summary, indent=2)

@@ -15,6 +15,10 @@ class EvalConfig:
     variant: Variant = field(default_factory=Variant)
     ransac_iterations: int = 50_000
     ransac_seed: int = 0
+    # the registration's estimator and candidates (mvdesc.registration.RansacOptions); the
+    # 3DMatch protocol's: RANSAC on mutual matches
+    estimator: str = "ransac"
+    candidates: str = "mutual"
     keypoint_seed: int = 0
     tau1: float = M.TAU1
     gt_root: str | None = None

@@ -1,8 +1,9 @@
 """One pair's evaluation as a picklable job (worker processes run :func:`evaluate_pair`):
 mutual matches, their inliers under the ground truth, and the registration.
 
-Registration uses the one registration path (:func:`mvdesc.registration.register`: mutual
-matches + Open3D RANSAC on the keypoints) with source = fragment j, target = fragment i.
+Registration uses the one registration path (:func:`mvdesc.registration.register`; the
+protocol's RANSAC on mutual matches unless the run asks for another estimator or candidates)
+with source = fragment j, target = fragment i.
 """
 
 from __future__ import annotations
@@ -35,12 +36,14 @@ class PairJob:
     tau1: float
     ransac_iterations: int
     ransac_seed: int
+    estimator: str = "ransac"
+    candidates: str = "mutual"
 
 
 def make_job(scene: Scene, i: int, j: int, fi: FragmentResult, fj: FragmentResult, cfg: EvalConfig) -> PairJob:
     """The job of pair ``(i, j)`` of ``scene`` with its fragments' described keypoints."""
     return PairJob(scene.name, i, j, scene.gt[(i, j)], scene.info.get((i, j)), fi, fj, cfg.tau1,
-                   cfg.ransac_iterations, cfg.ransac_seed)
+                   cfg.ransac_iterations, cfg.ransac_seed, cfg.estimator, cfg.candidates)
 
 
 def evaluate_pair(job: PairJob) -> dict:
@@ -50,9 +53,10 @@ def evaluate_pair(job: PairJob) -> dict:
     truth_v = fi.rotation @ truth @ np.linalg.inv(fj.rotation)
     matches = mutual_matches(fj.descriptors, fi.descriptors)  # source = j, target = i
     inl = M.match_inliers(fj.coords, fi.coords, matches, truth_v, job.tau1)
-    opts = RansacOptions(max_iterations=job.ransac_iterations, seed=job.ransac_seed)
-    # the protocol's path: RANSAC alone on the keypoints, judged by its error (no ICP, no success rule);
-    # a failed registration (fewer than 4 RANSAC inliers: the identity) counts as a failure
+    opts = RansacOptions(max_iterations=job.ransac_iterations, seed=job.ransac_seed, estimator=job.estimator,
+                         candidates=job.candidates)
+    # the protocol's path: the estimator alone on the keypoints, judged by its error (no ICP, no success
+    # rule); a failed registration (fewer than 4 inliers: the identity) counts as a failure
     reg = register(fj.coords, fi.coords, fj.descriptors, fi.descriptors, opts, rule=None)
     estimate = np.linalg.inv(fi.rotation) @ reg.transformation @ fj.rotation  # back to the original frames
     ok, rule, value = M.registration_success(estimate, truth, job.info)

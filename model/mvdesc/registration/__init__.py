@@ -1,5 +1,5 @@
-"""Registration of two point clouds from their keypoints' descriptors: mutual matching, a pose
-estimator (Open3D RANSAC), optional ICP, and a success verdict on the evidence.
+"""Registration of two point clouds from their keypoints' descriptors: candidate matches, a pose
+estimator (SC2 or Open3D RANSAC), optional ICP, and a success verdict on the evidence.
 
 Direction: every transform maps **source into target's frame** (``p_target = T p_source``).
 For a 3DMatch pair ``(i, j)`` with ``gt.log`` ``p_i = T p_j``, source = j and target = i.
@@ -7,7 +7,7 @@ All transforms are rigid (no scaling). Distances in metres.
 
 Modules: :mod:`.options` (what is asked), :mod:`.result` (what is returned), :mod:`.matching`
 (correspondences and their fit), :mod:`.estimators` (poses from correspondences),
-:mod:`.refinement` (ICP and its verdict), :mod:`.evidence` (the success rule's measures and
+:mod:`.sc2` (second-order spatial compatibility), :mod:`.refinement` (ICP and its verdict), :mod:`.evidence` (the success rule's measures and
 verdict), :mod:`.pose_errors` (how far one pose is from another), :mod:`.core` (:func:`register`).
 """
 
@@ -23,13 +23,14 @@ from .evidence import (
     rule_failure,
     support_confidence,
 )
-from .matching import keypoint_fit, mutual_matches, residuals
-from .options import REASONS, REFINEMENT_DEG, REFINEMENT_M, IcpOptions, RansacOptions, SuccessRule
+from .matching import candidate_matches, keypoint_fit, mutual_matches, nearest_matches, residuals
+from .options import CANDIDATE_KINDS, ESTIMATOR_NAMES, REASONS, REFINEMENT_DEG, REFINEMENT_M, IcpOptions, RansacOptions, Sc2Options, SuccessRule
 from .pose_errors import rotation_error_deg, translation_error
 from .refinement import ICP_COARSE_SLACK, icp_refine, icp_verdict, refinement_summary
-from .result import Registration, StageFit
+from .result import NoEstimate, Registration, StageFit
 
 __all__ = [
+    "CANDIDATE_KINDS", "ESTIMATOR_NAMES", "NoEstimate", "Sc2Options", "candidate_matches", "nearest_matches",
     "ESTIMATORS", "Estimator", "FREE_SPACE_BIN_DEG", "FREE_SPACE_MARGIN", "ICP_COARSE_SLACK", "IcpOptions", "REASONS",
     "REFINEMENT_DEG", "REFINEMENT_M", "RansacOptions", "Registration", "StageFit", "SuccessRule", "chance_inliers",
     "cloud_overlap", "free_space_violation", "icp_refine", "icp_verdict", "keypoint_fit", "mutual_matches", "ransac",

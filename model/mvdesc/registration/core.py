@@ -1,19 +1,20 @@
-"""The one registration path: mutual matching in descriptor space, an estimator (Open3D RANSAC)
-on the keypoints, optional ICP on the clouds, and the success verdict on the evidence."""
+"""The one registration path: candidate matches in descriptor space, an estimator (SC2 or Open3D
+RANSAC) on the keypoints, optional ICP on the clouds, and the success verdict on the evidence."""
 
 from __future__ import annotations
 
+import time
 from dataclasses import asdict
 
 import numpy as np
 
 from ..errors import InputError
-from .estimators import ransac
+from .estimators import ESTIMATORS
 from .evidence import chance_inliers, cloud_overlap, free_space_violation, rule_failure, support_confidence
-from .matching import keypoint_fit, mutual_matches
+from .matching import candidate_matches, keypoint_fit
 from .options import IcpOptions, RansacOptions, SuccessRule
 from .refinement import icp_refine, icp_verdict, refinement_summary
-from .result import Registration, StageFit
+from .result import NoEstimate, Registration, StageFit
 
 
 def register(
@@ -37,11 +38,13 @@ def register(
     (:func:`~mvdesc.registration.evidence.free_space_violation`; each cloud in its own sensor's
     frame, the sensor at ``sensor_origin``, metres).
 
-    Never fails silently: fewer than ``ransac_n`` mutual matches or a RANSAC consensus below
-    ``min_inliers`` give ``success=False`` with the identity and a reason (ICP is then skipped);
-    an ICP result is returned only when :func:`~mvdesc.registration.refinement.icp_verdict`
-    keeps it, else RANSAC's stays; the transform then found must pass ``rule``
-    (:class:`~mvdesc.registration.options.SuccessRule`; None: RANSAC's consensus alone decides),
+    Candidates (``RansacOptions.candidates``) go to the estimator (``RansacOptions.estimator``);
+    ``result.timing_s`` has each stage's seconds. Never fails silently: fewer candidates than a
+    hypothesis needs, an estimator that finds no pose, or a consensus below ``min_inliers`` give
+    ``success=False`` with the identity and a reason (ICP is then skipped); an ICP result is
+    returned only when :func:`~mvdesc.registration.refinement.icp_verdict` keeps it, else the
+    estimator's stays; the transform then found must pass ``rule``
+    (:class:`~mvdesc.registration.options.SuccessRule`; None: the consensus alone decides),
     else ``success=False``, reason ``insufficient_evidence``, the identity, and the candidate in
     ``stages``.
     """
@@ -57,33 +60,49 @@ def register(
     have_clouds = source_cloud is not None and target_cloud is not None
     if icp is not None and not have_clouds:
         raise InputError("bad_parameter", "ICP refinement needs the full source and target clouds")
-    corr = mutual_matches(source_descriptors, target_descriptors)
-    extra = {"ransac": asdict(opts)}
-    if len(corr) < opts.ransac_n:
+    timing: dict[str, float] = {}
+    t0 = time.perf_counter()
+    limit = opts.sc2.max_candidates if opts.estimator == "sc2" else None
+    corr, left_out = candidate_matches(source_descriptors, target_descriptors, opts.candidates, limit)
+    extra = {"ransac": asdict(opts),
+             "estimator": {"name": opts.estimator, "candidates": opts.candidates, "candidates_left_out": left_out}}
+    need = opts.ransac_n if opts.estimator == "ransac" else 3
+    if len(corr) < need:
         return _failed(corr, opts, icp, extra, "too_few_correspondences",
-                       f"{len(corr)} mutual descriptor matches; RANSAC needs at least ransac_n={opts.ransac_n}")
-    ransac_fit, inl = keypoint_fit(src, tgt, corr, ransac(src, tgt, corr, opts), opts.distance)
-    if ransac_fit.num_inliers < opts.min_inliers:
+                       f"{len(corr)} candidate correspondences ({opts.candidates} nearest neighbours); "
+                       f"{opts.estimator} needs at least {need}", timing=timing)
+    try:
+        pose, info = ESTIMATORS[opts.estimator](src, tgt, corr, opts)
+    except NoEstimate as exc:
+        timing["estimator"] = time.perf_counter() - t0
+        return _failed(corr, opts, icp, extra, exc.reason, exc.message, timing=timing)
+    extra["estimator"].update(info)
+    timing["estimator"] = time.perf_counter() - t0
+    estimate_fit, inl = keypoint_fit(src, tgt, corr, pose, opts.distance)
+    if estimate_fit.num_inliers < opts.min_inliers:
         return _failed(corr, opts, icp, extra, "ransac_no_consensus",
-                       f"the best RANSAC transform is supported by {ransac_fit.num_inliers} of {len(corr)} matches "
-                       f"within {opts.distance} m; at least min_inliers={opts.min_inliers} are needed",
-                       ransac_fit=ransac_fit)
-    chosen, source_name, icp_stage, refinement = ransac_fit, "ransac", None, None
+                       f"the best {opts.estimator} transform is supported by {estimate_fit.num_inliers} of {len(corr)} "
+                       f"candidates within {opts.distance} m; at least min_inliers={opts.min_inliers} are needed",
+                       estimate_fit=estimate_fit, timing=timing)
+    chosen, source_name, icp_stage, refinement = estimate_fit, opts.estimator, None, None
+    t0 = time.perf_counter()
     refine = icp
     if icp is None and have_clouds and (rule is None or rule.checks_refinement):
         # RANSAC alone: the same refinement, run only to see whether RANSAC's pose sits where the
         # clouds' fit converges (a near-miss has the support of a right pose)
         refine = IcpOptions(distance=opts.distance, voxel=voxel if voxel > 0 else IcpOptions().voxel)
     if refine is not None:
-        icp_t, cloud = icp_refine(source_cloud, target_cloud, target_normals, ransac_fit.transformation, refine)
+        icp_t, cloud = icp_refine(source_cloud, target_cloud, target_normals, estimate_fit.transformation, refine)
         verdict = icp_verdict(icp_t, cloud)
         icp_fit, icp_inl = keypoint_fit(src, tgt, corr, icp_t, opts.distance) if np.isfinite(icp_t).all() else (None, None)
-        refinement = refinement_summary(ransac_fit.transformation, icp_t, verdict, icp_fit, returned=icp is not None)
+        refinement = refinement_summary(estimate_fit.transformation, icp_t, verdict, icp_fit, returned=icp is not None)
         if icp is not None:
             icp_stage = {"accepted": verdict is None, "reason": verdict, "cloud": cloud,
                          "keypoints": icp_fit.to_dict() if icp_fit is not None else None}
             if verdict is None:
                 chosen, source_name, inl = icp_fit, "icp", icp_inl
+    timing["icp"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
     overlap = free_space = None
     if have_clouds:
         v = icp.voxel if icp is not None else voxel
@@ -93,28 +112,29 @@ def register(
         overlap = cloud_overlap(src_v, target_tree, chosen.transformation, opts.distance)
         free_space = free_space_violation(src_v, tgt_v, chosen.transformation, sensor_origin, target_tree=target_tree)
     chance = chance_inliers(src, tgt, corr, chosen.transformation, opts.distance)
-    evidence = {"inliers": chosen.num_inliers, "correspondences": int(len(corr)), "sample": opts.ransac_n,
+    evidence = {"inliers": chosen.num_inliers, "correspondences": int(len(corr)), "sample": opts.sample,
                 "chance_inliers": chance, "overlap": overlap, "free_space": free_space, "refinement": refinement}
-    confidence = support_confidence(chosen.num_inliers, chance, opts.ransac_n, opts.max_iterations)
+    confidence = support_confidence(chosen.num_inliers, chance, opts.sample, extra["estimator"]["hypotheses"])
     why = rule_failure(rule, evidence) if rule is not None else None
+    timing["evidence"] = time.perf_counter() - t0
     if why is not None:
-        failed = _failed(corr, opts, None, extra, "insufficient_evidence", why, ransac_fit=ransac_fit)
+        failed = _failed(corr, opts, None, extra, "insufficient_evidence", why, estimate_fit=estimate_fit, timing=timing)
         failed.icp, failed.evidence, failed.confidence = icp_stage, evidence, confidence
         return failed
     return Registration(
         transformation=chosen.transformation, correspondences=corr, inliers=inl, fitness=chosen.fitness,
-        inlier_rmse=chosen.inlier_rmse, seed=opts.seed, transform_source=source_name, ransac_fit=ransac_fit,
-        icp=icp_stage, extra=extra, evidence=evidence, confidence=confidence,
+        inlier_rmse=chosen.inlier_rmse, seed=opts.seed, transform_source=source_name, estimate_fit=estimate_fit,
+        icp=icp_stage, extra=extra, evidence=evidence, confidence=confidence, timing_s=timing,
     )
 
 
 def _failed(corr, opts: RansacOptions, icp: IcpOptions | None, extra: dict, reason: str, message: str,
-            ransac_fit: StageFit | None = None) -> Registration:
+            estimate_fit: StageFit | None = None, timing: dict | None = None) -> Registration:
     """A failed registration: the identity, no inliers, ``reason`` (a REASONS code) and ``message``;
     an ICP stage marked skipped when ``icp`` was asked."""
     icp_stage = {"accepted": False, "reason": reason, "cloud": None, "keypoints": None} if icp is not None else None
     return Registration(
         transformation=np.eye(4), correspondences=corr, inliers=np.zeros(0, dtype=np.int64), fitness=0.0,
         inlier_rmse=0.0, seed=opts.seed, success=False, reason=reason, message=message, transform_source="none",
-        ransac_fit=ransac_fit, icp=icp_stage, extra=extra,
+        estimate_fit=estimate_fit, icp=icp_stage, extra=extra, timing_s=dict(timing or {}),
     )

@@ -1,10 +1,13 @@
 """Pose estimators: a rigid transform from putative keypoint correspondences.
 
 Every estimator has the :data:`Estimator` signature ``(src_kp (Ks, 3), tgt_kp (Kt, 3), corr
-(C, 2) int64 rows (source row, target row), opts) -> (4, 4) float64`` source -> target, rigid,
-metres, and is a function of its inputs and ``opts.seed`` alone. It only proposes: the caller
-measures the transform's fit and weighs the evidence. :data:`ESTIMATORS` names them; Open3D's
-correspondence RANSAC (:func:`ransac`) is the one the registration path uses.
+(C, 2) int64 rows (source row, target row), opts) -> ((4, 4) float64, info)``: the pose source
+-> target, rigid, metres, a function of its inputs and ``opts.seed`` alone, and a dict with at
+least ``hypotheses`` (how many poses it weighed). It only proposes: the caller measures the
+transform's fit and weighs the evidence; where it finds none it raises
+:class:`~mvdesc.registration.result.NoEstimate`. :data:`ESTIMATORS` names them, as
+``RansacOptions.estimator`` does: ``sc2`` (:func:`~mvdesc.registration.sc2.sc2_estimate`, the
+default) and ``ransac`` (Open3D's correspondence RANSAC).
 """
 
 from __future__ import annotations
@@ -16,8 +19,9 @@ import numpy as np
 from .._open3d import RNG_LOCK, point_cloud
 from ..errors import InputError
 from .options import RansacOptions
+from .sc2 import sc2_estimate
 
-Estimator = Callable[[np.ndarray, np.ndarray, np.ndarray, RansacOptions], np.ndarray]
+Estimator = Callable[[np.ndarray, np.ndarray, np.ndarray, RansacOptions], tuple[np.ndarray, dict]]
 
 
 def ransac(src_kp: np.ndarray, tgt_kp: np.ndarray, corr: np.ndarray, opts: RansacOptions) -> np.ndarray:
@@ -52,4 +56,14 @@ def ransac(src_kp: np.ndarray, tgt_kp: np.ndarray, corr: np.ndarray, opts: Ransa
     return np.asarray(result.transformation, dtype=np.float64).copy()
 
 
-ESTIMATORS: dict[str, Estimator] = {"ransac": ransac}
+def ransac_estimate(src_kp: np.ndarray, tgt_kp: np.ndarray, corr: np.ndarray, opts: RansacOptions) -> tuple[np.ndarray, dict]:
+    """:func:`ransac` with the :data:`Estimator` signature (``hypotheses``: its iteration budget)."""
+    return ransac(src_kp, tgt_kp, corr, opts), {"hypotheses": int(opts.max_iterations)}
+
+
+def sc2(src_kp: np.ndarray, tgt_kp: np.ndarray, corr: np.ndarray, opts: RansacOptions) -> tuple[np.ndarray, dict]:
+    """:func:`~mvdesc.registration.sc2.sc2_estimate` with ``opts.sc2``."""
+    return sc2_estimate(src_kp, tgt_kp, corr, opts.sc2)
+
+
+ESTIMATORS: dict[str, Estimator] = {"sc2": sc2, "ransac": ransac_estimate}

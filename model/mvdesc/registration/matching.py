@@ -31,6 +31,35 @@ def mutual_matches(desc_source: np.ndarray, desc_target: np.ndarray) -> np.ndarr
     return np.stack((s[ok], s2t[ok]), axis=1).astype(np.int64)
 
 
+def nearest_matches(desc_source: np.ndarray, desc_target: np.ndarray) -> np.ndarray:
+    """Each keypoint's nearest neighbour in the other cloud's descriptors, from both sides:
+    (C, 2) int64 rows ``(s, t)``, ``Ks + Kt`` at most (a mutual pair once), sorted by ``(s, t)``.
+    At low overlap most of a keypoint's right partners are not mutual nearest neighbours."""
+    from scipy.spatial import cKDTree
+
+    ds = np.asarray(desc_source, dtype=np.float32)
+    dt = np.asarray(desc_target, dtype=np.float32)
+    if len(ds) == 0 or len(dt) == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    _, s2t = cKDTree(dt).query(ds, k=1)
+    _, t2s = cKDTree(ds).query(dt, k=1)
+    rows = np.concatenate([np.stack((np.arange(len(ds)), s2t), 1), np.stack((t2s, np.arange(len(dt))), 1)])
+    return np.unique(rows.astype(np.int64), axis=0)
+
+
+def candidate_matches(desc_source: np.ndarray, desc_target: np.ndarray, kind: str, limit: int | None = None) -> tuple[np.ndarray, int]:
+    """The candidate correspondences of ``kind`` (``"mutual"``: :func:`mutual_matches`,
+    ``"both"``: :func:`nearest_matches`) and how many were left out: beyond ``limit`` rows only
+    the ``limit`` nearest in descriptor space are kept (ties by row order), still sorted by ``(s, t)``."""
+    corr = mutual_matches(desc_source, desc_target) if kind == "mutual" else nearest_matches(desc_source, desc_target)
+    if limit is None or len(corr) <= limit:
+        return corr, 0
+    d = np.linalg.norm(np.asarray(desc_source, dtype=np.float32)[corr[:, 0]]
+                       - np.asarray(desc_target, dtype=np.float32)[corr[:, 1]], axis=1)
+    keep = np.sort(np.argsort(d, kind="stable")[:limit])
+    return corr[keep], int(len(corr) - limit)
+
+
 def residuals(src: np.ndarray, tgt: np.ndarray, corr: np.ndarray, transformation: np.ndarray) -> np.ndarray:
     """|T s - t| for every correspondence row, metres."""
     if len(corr) == 0:

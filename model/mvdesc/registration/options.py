@@ -11,10 +11,55 @@ import numpy as np
 
 from ..errors import InputError
 
+ESTIMATOR_NAMES = ("sc2", "ransac")
+CANDIDATE_KINDS = ("both", "mutual")
+
+
+@dataclass(frozen=True)
+class Sc2Options:
+    """Second-order spatial compatibility (:mod:`~mvdesc.registration.sc2`), with the SC2-PCR
+    paper's 3DMatch settings: ``compat``: length difference (m) under which two correspondences
+    are compatible; ``distance``: residual (m) under which a correspondence supports a
+    hypothesis; ``seed_ratio``: seeds kept, as a share of the candidates; ``nms_radius``: metres
+    between seeds' source points; ``k1`` / ``k2``: the two consensus stages' sizes;
+    ``max_candidates``: the most correspondences it takes (its products are N x N: the ones
+    nearest in descriptor space are kept, and the result says how many were left out);
+    ``refits``: least-squares refits of the winning pose on its supporters."""
+
+    compat: float = 0.10
+    distance: float = 0.10
+    seed_ratio: float = 0.2
+    nms_radius: float = 0.10
+    k1: int = 30
+    k2: int = 20
+    max_candidates: int = 5000
+    refits: int = 3
+
+    def __post_init__(self) -> None:
+        for name in ("compat", "distance", "nms_radius"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise InputError("bad_parameter", f"sc2 {name} must be a positive number of metres")
+        if not 0 < self.seed_ratio <= 1:
+            raise InputError("bad_parameter", "sc2 seed_ratio must be in (0, 1]")
+        if not 3 <= self.k2 <= self.k1:
+            raise InputError("bad_parameter", "sc2 needs 3 <= k2 <= k1")
+        if self.max_candidates < 3 or self.refits < 0:
+            raise InputError("bad_parameter", "sc2 needs max_candidates >= 3 and refits >= 0")
+
 
 @dataclass(frozen=True)
 class RansacOptions:
-    """RANSAC on putative correspondences (Open3D). ``distance``: inlier threshold (m).
+    """How a pose is estimated from the keypoints' descriptor matches (the registration options).
+
+    ``estimator``: ``"sc2"`` (second-order spatial compatibility, :mod:`~mvdesc.registration.sc2`,
+    settings in ``sc2``) or ``"ransac"`` (Open3D's correspondence RANSAC, settings below);
+    ``candidates``: the correspondences it sees, ``"both"`` (each keypoint's nearest neighbour
+    in descriptor space, from both sides) or ``"mutual"`` (mutual nearest neighbours only).
+    ``distance``: the inlier threshold (m) every fit and verdict is measured at.
+
+    RANSAC: ``ransac_n`` points per hypothesis, ``max_iterations``, ``confidence``,
+    ``edge_length_check`` (0: off), seeded by ``seed``.
 
     ``min_inliers``: the consensus a transform needs to count as a registration (a minimal
     sample of ``ransac_n`` always agrees with itself, so the default asks for one more).
@@ -33,6 +78,9 @@ class RansacOptions:
     edge_length_check: float = 0.9
     min_inliers: int = 4
     threads: int = 1
+    estimator: str = "sc2"
+    candidates: str = "both"
+    sc2: Sc2Options = Sc2Options()
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.distance) and self.distance > 0):
@@ -49,6 +97,17 @@ class RansacOptions:
             raise InputError("bad_parameter", "min_inliers must be at least 1")
         if self.threads < 0:
             raise InputError("bad_parameter", "threads must be 0 (Open3D's own limit) or a positive count")
+        if self.estimator not in ESTIMATOR_NAMES:
+            raise InputError("bad_parameter", f"estimator must be one of {', '.join(ESTIMATOR_NAMES)}, got {self.estimator!r}")
+        if self.candidates not in CANDIDATE_KINDS:
+            raise InputError("bad_parameter", f"candidates must be one of {', '.join(CANDIDATE_KINDS)}, got {self.candidates!r}")
+        if not isinstance(self.sc2, Sc2Options):
+            object.__setattr__(self, "sc2", Sc2Options(**dict(self.sc2)))
+
+    @property
+    def sample(self) -> int:
+        """How many correspondences one hypothesis is fitted to (they support it whatever it is)."""
+        return self.ransac_n if self.estimator == "ransac" else self.sc2.k2
 
 
 @dataclass(frozen=True)
@@ -141,8 +200,9 @@ class SuccessRule:
 # Stable reason codes of a failed registration (``Registration.reason``) and of a rejected ICP
 # refinement (``Registration.icp["reason"]``).
 REASONS = {
-    "too_few_correspondences": "fewer mutual descriptor matches than RANSAC's sample size (ransac_n)",
-    "ransac_no_consensus": "RANSAC found no transform supported by at least min_inliers correspondences",
+    "too_few_correspondences": "fewer candidate correspondences than a hypothesis needs (ransac_n for RANSAC, 3 for SC2)",
+    "ransac_no_consensus": "the estimator found no transform supported by at least min_inliers correspondences",
+    "degenerate_correspondences": "no three non-collinear correspondences agree on a transform",
     "insufficient_evidence": "the best transform's support is within what random matches give, its overlap is too "
                              "small, it puts one cloud in space the other's sensor saw empty, or (returned "
                              "unrefined) ICP on the clouds would move it far",

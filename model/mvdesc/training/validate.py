@@ -45,7 +45,9 @@ def validate(model: MVDescModel, data: TrainingData, store: FragmentStore, pairs
         src, tgt = fj.points[kp_j].astype(np.float64), fi.points[kp_i].astype(np.float64)
         m = mutual_matches(d_j, d_i)  # source = j, target = i
         inl = M.match_inliers(src, tgt, m, rec.transform)
-        reg = register(src, tgt, d_j, d_i, RansacOptions(max_iterations=cfg.val_ransac_iterations, seed=0), rule=None)
+        # the protocol's registration (RANSAC on mutual matches), so validation stays comparable across runs
+        opts = RansacOptions(max_iterations=cfg.val_ransac_iterations, seed=0, estimator="ransac", candidates="mutual")
+        reg = register(src, tgt, d_j, d_i, opts, rule=None)
         ok, _, _ = M.registration_success(reg.transformation, rec.transform, None)
         ratios.append(M.inlier_ratio(inl))
         successes.append(bool(ok))

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 from dataclasses import asdict
+from typing import Literal
 
 from fastapi import APIRouter, Depends, File, Form, UploadFile
 
@@ -27,14 +28,17 @@ DOC = dict(
     description=(
         f"Multipart upload: `source` and `target` ({UPLOAD_FORMATS}; metres), optional `source_keypoints` / "
         "`target_keypoints` (JSON arrays of distinct point indices) or `num_keypoints` (sampled per cloud without "
-        "indices; default 1000, or all points if fewer), RANSAC options and `icp`. The transform maps source into "
+        "indices; default 1000, or all points if fewer), the `estimator` (`sc2`, default, or `ransac` with its "
+        "options) and its `candidates`, and `icp`. The transform maps source into "
         "target's frame: for a 3DMatch pair (i, j), send fragment j as source and i as target. Same request and "
         "seed, same answer. A registration that found nothing still answers 200, with `success: false` and a "
-        "`reason` (too_few_correspondences, ransac_no_consensus, insufficient_evidence: support within what random "
+        "`reason` (too_few_correspondences, degenerate_correspondences, ransac_no_consensus, insufficient_evidence: "
+        "support within what random "
         "matches give, too little overlap, or one cloud put where the other's sensor saw empty space); "
-        "`confidence` and `evidence` say how well it is supported. RANSAC's "
+        "`confidence` and `evidence` say how well it is supported. The estimator's "
         "transform is refined by ICP on the clouds' canonical samples unless `icp` is false, and ICP is kept only "
-        "when it does not lower the fit (`stages` reports RANSAC and ICP, `transform_source` which one was returned)."
+        "when it does not lower the fit (`stages` reports the estimator and ICP, `transform_source` which one was "
+        "returned, `timing_ms` each stage)."
     ),
     responses=error_responses(*UPLOAD_ERRORS),
 )
@@ -48,13 +52,18 @@ async def register_endpoint(
     source_keypoints: str | None = Form(None, description="JSON array of source point indices"),
     target_keypoints: str | None = Form(None, description="JSON array of target point indices"),
     num_keypoints: int | None = Form(None, ge=1, description="keypoints sampled per cloud without given indices"),
-    distance: float = Form(0.05, gt=0, le=10.0, description="RANSAC inlier distance, metres"),
+    estimator: Literal["sc2", "ransac"] = Form("sc2", description="pose estimator: sc2 (second-order spatial "
+                                              "compatibility) or ransac (Open3D's correspondence RANSAC)"),
+    candidates: Literal["both", "mutual"] = Form("both", description="correspondences the estimator sees: each "
+                                                 "keypoint's nearest neighbour in descriptor space from both clouds, "
+                                                 "or mutual nearest neighbours only"),
+    distance: float = Form(0.05, gt=0, le=10.0, description="inlier distance of every fit and verdict, metres"),
     max_iterations: int = Form(50_000, ge=1, le=10_000_000),
     confidence: float = Form(0.999, gt=0, le=1),
     seed: int = Form(0, ge=0, lt=2**31, description="RANSAC seed (also seeds keypoint sampling)"),
-    icp: bool = Form(True, description="refine RANSAC's transform with point-to-plane ICP on the clouds' canonical samples "
-                                       "(kept only when it does not lower the fit); false: RANSAC's transform, counted as found "
-                                       "only if ICP would move it by at most 15 degrees / 30 cm"),
+    icp: bool = Form(True, description="refine the estimator's transform with point-to-plane ICP on the clouds' canonical "
+                                       "samples (kept only when it does not lower the fit); false: the estimator's "
+                                       "transform, counted as found only if ICP would move it by at most 15 degrees / 30 cm"),
     free_space_check: bool = Form(True, description="count a pose as found only if it puts at most 8 % of either cloud "
                                                     "in space the other's sensor saw empty; false for clouds not in "
                                                     "their sensor's frame (e.g. already in a world frame)"),
@@ -65,7 +74,8 @@ async def register_endpoint(
     s = state.settings
     check_num_keypoints(num_keypoints, s)
     default_count = min(s.default_register_keypoints, s.max_keypoints)
-    opts = RansacOptions(distance=distance, max_iterations=max_iterations, confidence=confidence, seed=seed)
+    opts = RansacOptions(distance=distance, max_iterations=max_iterations, confidence=confidence, seed=seed,
+                         estimator=estimator, candidates=candidates)
     src_bytes = await read_upload(source)
     tgt_bytes = await read_upload(target)
 
@@ -85,7 +95,8 @@ async def register_endpoint(
         )
         warnings = ps.warnings + pt.warnings
         warnings += cloud_warnings(ps.cloud.points, "source") + cloud_warnings(pt.cloud.points, "target")
-        timing = timer.result(render=ms(stats.render_s), network=ms(stats.network_s))
+        timing = timer.result(render=ms(stats.render_s), network=ms(stats.network_s),
+                              **{stage: ms(v) for stage, v in result.timing_s.items()})
         return result, ps.keypoints, pt.keypoints, warnings, timing
 
     result, skp, tkp, warnings, timing = await run_job(state, work)
@@ -99,5 +110,6 @@ async def register_endpoint(
         transformation=result.transformation.tolist(), fitness=result.fitness, inlier_rmse=result.inlier_rmse,
         correspondences=pairs, inliers=result.inliers.tolist(), num_correspondences=result.num_correspondences,
         num_inliers=result.num_inliers, seed=result.seed, source_keypoints=skp.tolist(), target_keypoints=tkp.tolist(),
-        ransac=asdict(opts), icp=result.icp, model=model_ref(lm), warnings=warnings, timing_ms=timing,
+        ransac=asdict(opts), estimator=result.extra["estimator"], icp=result.icp, model=model_ref(lm), warnings=warnings,
+        timing_ms=timing,
     )
