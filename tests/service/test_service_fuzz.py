@@ -69,6 +69,9 @@ def api_schema(tiny_checkpoint):
     schemathesis.openapi.media_type(PLY, cloud_files())  # one of the media types the schema gives cloud uploads
     schema = schemathesis.openapi.from_asgi("/openapi.json", app)
     schema.hooks.hook("map_body")(indices_into_the_cloud)
+    # a keypoint count over the server's limit is refused with 413 (a size limit, as the docs say),
+    # which is a rejection too
+    schema.config.checks.negative_data_rejection.expected_statuses.append("413")
     return schema
 
 
@@ -81,7 +84,7 @@ def test_schema_holds_under_all_checks(api_schema, operation_id, mode):
     @settings(max_examples=25, deadline=None, derandomize=True, database=None,
               suppress_health_check=list(HealthCheck))
     def check(case):
-        response = case.call_and_validate(checks=CHECKS.get_all())
+        response = case.call_and_validate(checks=CHECKS.get_all(), timeout=120)  # loaded CI machines are slow
         seen.append(response.status_code)
         if response.status_code >= 400:
             body = response.json()
