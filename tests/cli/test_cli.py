@@ -122,6 +122,15 @@ def test_register_json_contract(tmp_path, scene_ply, tiny_checkpoint):
     assert res.exit_code == 0 and json.loads(res.stdout)["success"] is True, res.output
     res = runner.invoke(app, [*args, "--sensor-origin", "0,0"])
     assert res.exit_code == 2 and "--sensor-origin" in res.output
+    # the estimator and its candidates are one flag each, reported with the estimator's stage time
+    assert printed["estimator"]["name"] == "sc2" and printed["ransac"]["candidates"] == "both"
+    assert {"estimator", "icp", "evidence"} <= set(printed["timing_s"])
+    res = runner.invoke(app, [*args, "--estimator", "ransac", "--candidates", "mutual"])
+    chosen = json.loads(res.stdout)
+    assert res.exit_code == 0 and chosen["estimator"] == {**chosen["estimator"], "name": "ransac", "candidates": "mutual"}
+    assert chosen["ransac"]["estimator"] == "ransac" and chosen["success"] is True
+    res = runner.invoke(app, [*args, "--estimator", "teaser"])
+    assert res.exit_code == 2 and "--estimator" in res.output
 
 
 def test_register_failure_exits_3_with_one_line(tmp_path, scene_ply, tiny_checkpoint):
