@@ -12,21 +12,29 @@ import numpy as np
 from .result import StageFit
 
 
+def nearest_both_ways(desc_source: np.ndarray, desc_target: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Each source row's nearest target row (Ks,) and each target row's nearest source row (Kt,)
+    in descriptor space (Euclidean), or None when either side is empty."""
+    from scipy.spatial import cKDTree
+
+    ds = np.asarray(desc_source, dtype=np.float32)
+    dt = np.asarray(desc_target, dtype=np.float32)
+    if len(ds) == 0 or len(dt) == 0:
+        return None
+    return cKDTree(dt).query(ds, k=1)[1], cKDTree(ds).query(dt, k=1)[1]
+
+
 def mutual_matches(desc_source: np.ndarray, desc_target: np.ndarray) -> np.ndarray:
     """Mutual nearest neighbours in descriptor space (Euclidean).
 
     ``desc_source``: (Ks, D), ``desc_target``: (Kt, D) -> (C, 2) int64 rows ``(s, t)`` with
     t = NN(s) in target and s = NN(t) in source, sorted by ``s``.
     """
-    from scipy.spatial import cKDTree
-
-    ds = np.asarray(desc_source, dtype=np.float32)
-    dt = np.asarray(desc_target, dtype=np.float32)
-    if len(ds) == 0 or len(dt) == 0:
+    nn = nearest_both_ways(desc_source, desc_target)
+    if nn is None:
         return np.zeros((0, 2), dtype=np.int64)
-    _, s2t = cKDTree(dt).query(ds, k=1)
-    _, t2s = cKDTree(ds).query(dt, k=1)
-    s = np.arange(len(ds))
+    s2t, t2s = nn
+    s = np.arange(len(s2t))
     ok = t2s[s2t] == s
     return np.stack((s[ok], s2t[ok]), axis=1).astype(np.int64)
 
@@ -35,15 +43,11 @@ def nearest_matches(desc_source: np.ndarray, desc_target: np.ndarray) -> np.ndar
     """Each keypoint's nearest neighbour in the other cloud's descriptors, from both sides:
     (C, 2) int64 rows ``(s, t)``, ``Ks + Kt`` at most (a mutual pair once), sorted by ``(s, t)``.
     At low overlap most of a keypoint's right partners are not mutual nearest neighbours."""
-    from scipy.spatial import cKDTree
-
-    ds = np.asarray(desc_source, dtype=np.float32)
-    dt = np.asarray(desc_target, dtype=np.float32)
-    if len(ds) == 0 or len(dt) == 0:
+    nn = nearest_both_ways(desc_source, desc_target)
+    if nn is None:
         return np.zeros((0, 2), dtype=np.int64)
-    _, s2t = cKDTree(dt).query(ds, k=1)
-    _, t2s = cKDTree(ds).query(dt, k=1)
-    rows = np.concatenate([np.stack((np.arange(len(ds)), s2t), 1), np.stack((t2s, np.arange(len(dt))), 1)])
+    s2t, t2s = nn
+    rows = np.concatenate([np.stack((np.arange(len(s2t)), s2t), 1), np.stack((t2s, np.arange(len(t2s))), 1)])
     return np.unique(rows.astype(np.int64), axis=0)
 
 
