@@ -70,6 +70,13 @@ def test_sc2_finds_a_pose_that_five_percent_of_the_matches_support():
     assert rotation_error_deg(again, truth) < 1.0  # the answer does not hang on the order
 
 
+@pytest.mark.parametrize("n,right", [(1000, 20), (2000, 20)])  # 98 % and 99 % wrong
+def test_sc2_finds_a_consensus_among_98_to_99_percent_outliers(n, right):
+    src, tgt, corr, truth = planted(n=n, right=right, seed=5)
+    t, info = sc2_estimate(src, tgt, corr, Sc2Options())
+    assert rotation_error_deg(t, truth) < 1.0 and translation_error(t, truth) < 0.02 and info["support"] >= right
+
+
 def test_sc2_is_deterministic():
     src, tgt, corr, _ = planted(seed=4)
     a = sc2_estimate(src, tgt, corr, Sc2Options())
