@@ -22,10 +22,14 @@ from .result import NoEstimate
 
 
 def pairwise_lengths(points: np.ndarray) -> np.ndarray:
-    """(N, 3) -> (N, N) float32 Euclidean distances."""
+    """(N, 3) -> (N, N) float32 Euclidean distances (two N x N buffers at the peak)."""
     p = np.ascontiguousarray(points, dtype=np.float32)
     sq = np.einsum("ij,ij->i", p, p)
-    d2 = sq[:, None] + sq[None, :] - 2.0 * (p @ p.T)
+    d2 = np.add(sq[:, None], sq[None, :])
+    g = p @ p.T
+    g *= 2.0  # exact: a power of two
+    d2 -= g
+    del g
     np.maximum(d2, 0.0, out=d2)
     return np.sqrt(d2, out=d2)
 
@@ -33,13 +37,25 @@ def pairwise_lengths(points: np.ndarray) -> np.ndarray:
 def compatibility(src: np.ndarray, tgt: np.ndarray, compat: float) -> np.ndarray:
     """First-order 0/1 compatibility (N, N) float32: 1 where the two correspondences' lengths
     differ by less than ``compat`` metres; the diagonal 0."""
-    c = (np.abs(pairwise_lengths(src) - pairwise_lengths(tgt)) < compat).astype(np.float32)
+    d = pairwise_lengths(src)
+    d -= pairwise_lengths(tgt)
+    np.abs(d, out=d)
+    c = (d < compat).astype(np.float32)
     np.fill_diagonal(c, 0.0)
     return c
 
 
 def second_order(c: np.ndarray) -> np.ndarray:
-    """``C * (C @ C)`` of a (..., N, N) 0/1 matrix: float32 counts of shared compatible partners."""
+    """``C * (C @ C)`` of a (..., N, N) symmetric 0/1 matrix: float32 counts of shared compatible
+    partners (exact: counts stay far below float32's 2^24)."""
+    if c.ndim == 2 and len(c) > 256:
+        from scipy.linalg.blas import ssyrk
+
+        upper = ssyrk(1.0, c)  # C C^T = C C for symmetric C, the upper triangle: half the products
+        cc = np.triu(upper)
+        cc += np.triu(upper, 1).T
+        cc *= c
+        return cc
     return c * (c @ c)
 
 
@@ -76,10 +92,16 @@ def weighted_kabsch(src: np.ndarray, tgt: np.ndarray, w: np.ndarray) -> np.ndarr
 
 def select_seeds(score: np.ndarray, src: np.ndarray, count: int, radius: float) -> np.ndarray:
     """Up to ``count`` indices of correspondences whose ``score`` (N,) is the highest within
-    ``radius`` metres of their source point (non-maximum suppression), best first."""
+    ``radius`` metres of their source point (non-maximum suppression; ties go to the lower
+    index), best first."""
+    from scipy.spatial import cKDTree
+
     idx = np.arange(len(score))
-    better = (score[None, :] > score[:, None]) | ((score[None, :] == score[:, None]) & (idx[None, :] < idx[:, None]))
-    local_max = ~np.any((pairwise_lengths(src) < radius) & better, axis=1)
+    near = cKDTree(np.asarray(src, dtype=np.float64)).query_pairs(radius, output_type="ndarray")
+    i, j = np.concatenate([near[:, 0], near[:, 1]]), np.concatenate([near[:, 1], near[:, 0]])
+    beaten = (score[j] > score[i]) | ((score[j] == score[i]) & (j < i))  # j beats its neighbour i
+    local_max = np.ones(len(score), dtype=bool)
+    local_max[i[beaten]] = False
     order = np.lexsort((idx, -score))  # descending score, ties by index
     return order[local_max[order]][:count].astype(np.int64)
 
