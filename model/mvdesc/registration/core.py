@@ -62,15 +62,13 @@ def register(
         raise InputError("bad_parameter", "ICP refinement needs the full source and target clouds")
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
-    limit = opts.sc2.max_candidates if opts.estimator == "sc2" else None
-    corr, left_out = candidate_matches(source_descriptors, target_descriptors, opts.candidates, limit)
+    corr, left_out = candidate_matches(source_descriptors, target_descriptors, opts.candidates, opts.candidate_limit)
     extra = {"ransac": asdict(opts),
              "estimator": {"name": opts.estimator, "candidates": opts.candidates, "candidates_left_out": left_out}}
-    need = opts.ransac_n if opts.estimator == "ransac" else 3
-    if len(corr) < need:
+    if len(corr) < opts.min_candidates:
         return _failed(corr, opts, icp, extra, "too_few_correspondences",
                        f"{len(corr)} candidate correspondences ({opts.candidates} nearest neighbours); "
-                       f"{opts.estimator} needs at least {need}", timing=timing)
+                       f"{opts.estimator} needs at least {opts.min_candidates}", timing=timing)
     try:
         pose, info = ESTIMATORS[opts.estimator](src, tgt, corr, opts)
     except NoEstimate as exc:
@@ -88,7 +86,7 @@ def register(
     t0 = time.perf_counter()
     refine = icp
     if icp is None and have_clouds and (rule is None or rule.checks_refinement):
-        # RANSAC alone: the same refinement, run only to see whether RANSAC's pose sits where the
+        # the estimator alone: the same refinement, run only to see whether its pose sits where the
         # clouds' fit converges (a near-miss has the support of a right pose)
         refine = IcpOptions(distance=opts.distance, voxel=voxel if voxel > 0 else IcpOptions().voxel)
     if refine is not None:

@@ -134,7 +134,7 @@ def rule_failure(rule: SuccessRule, evidence: dict) -> str | None:
     sample = evidence["sample"]
     if rule.min_excess > 0 and n - sample < rule.min_excess * chance:
         return (f"{n} supporting matches of {evidence['correspondences']}: random matches would give about "
-                f"{chance:.1f} beyond RANSAC's sample of {sample}, and {rule.min_excess:g}x that is needed")
+                f"{chance:.1f} beyond the hypothesis's own sample of {sample}, and {rule.min_excess:g}x that is needed")
     if overlap is not None and overlap < rule.min_overlap:
         return (f"the clouds overlap by {100 * overlap:.1f} % under the transform; at least "
                 f"{100 * rule.min_overlap:.0f} % is needed")

@@ -109,6 +109,16 @@ class RansacOptions:
         """How many correspondences one hypothesis is fitted to (they support it whatever it is)."""
         return self.ransac_n if self.estimator == "ransac" else self.sc2.k2
 
+    @property
+    def min_candidates(self) -> int:
+        """The fewest candidates the estimator can fit a pose to."""
+        return self.ransac_n if self.estimator == "ransac" else 3
+
+    @property
+    def candidate_limit(self) -> int | None:
+        """The most candidates the estimator takes (None: all)."""
+        return self.sc2.max_candidates if self.estimator == "sc2" else None
+
 
 @dataclass(frozen=True)
 class IcpOptions:

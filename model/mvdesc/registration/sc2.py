@@ -136,7 +136,7 @@ def sc2_estimate(src_kp: np.ndarray, tgt_kp: np.ndarray, corr: np.ndarray, opts:
     k2 = min(opts.k2, k1)
     # stage 1: each seed with its k1 - 1 most SC2-compatible partners; stage 2: within that set,
     # the k2 most compatible with the seed by the set's own second-order counts
-    first = np.take_along_axis(np.broadcast_to(np.arange(n), (len(seeds), n)), _top(sc2[seeds], seeds, k1), axis=1)
+    first = _top(sc2[seeds], seeds, k1)
     local = second_order(c[first[:, :, None], first[:, None, :]])
     second = np.take_along_axis(first, _top(local[:, 0, :], np.zeros(len(seeds), dtype=np.int64), k2), axis=1)
     # local spectral matching weighs each set's members; the identity keeps an isolated member's weight finite
