@@ -116,7 +116,7 @@ def test_register_returns_point_index_pairs(client, points):
     assert again["estimator"]["name"] == "ransac" and again["ransac"]["candidates"] == "mutual"
     bad = client.post("/v1/register", files={"source": ("s.ply", binary_ply(points)), "target": ("t.ply", binary_ply(points))},
                       data={"num_keypoints": "40", "estimator": "teaser"})
-    assert bad.status_code == 422 and bad.json()["error"]["code"] == "invalid_request"
+    assert bad.status_code == 422 and bad.json()["error"]["code"] == "bad_parameter"
 
 
 def test_failed_registration_says_so(client, points):

@@ -4,14 +4,13 @@
 from __future__ import annotations
 
 from dataclasses import asdict
-from typing import Literal
 
 from fastapi import APIRouter, Depends, File, Form, UploadFile
 
 from mvdesc.checkpoint import LoadedModel
 from mvdesc.inference import DescribeOptions, DescribeStats
 from mvdesc.pipeline import register_clouds
-from mvdesc.registration import RansacOptions, SuccessRule
+from mvdesc.registration import CANDIDATE_KINDS, ESTIMATOR_NAMES, RansacOptions, SuccessRule
 
 from ..deps import ServiceState, get_model, get_state
 from ..forms import check_num_keypoints, describe_options
@@ -52,11 +51,13 @@ async def register_endpoint(
     source_keypoints: str | None = Form(None, description="JSON array of source point indices"),
     target_keypoints: str | None = Form(None, description="JSON array of target point indices"),
     num_keypoints: int | None = Form(None, ge=1, description="keypoints sampled per cloud without given indices"),
-    estimator: Literal["sc2", "ransac"] = Form("sc2", description="pose estimator: sc2 (second-order spatial "
-                                              "compatibility) or ransac (Open3D's correspondence RANSAC)"),
-    candidates: Literal["both", "mutual"] = Form("both", description="correspondences the estimator sees: each "
-                                                 "keypoint's nearest neighbour in descriptor space from both clouds, "
-                                                 "or mutual nearest neighbours only"),
+    # the names are checked by RansacOptions (bad_parameter), the schema only states them
+    estimator: str = Form(RansacOptions.estimator, description="pose estimator: sc2 (second-order spatial "
+                          "compatibility) or ransac (Open3D's correspondence RANSAC)",
+                          json_schema_extra={"enum": list(ESTIMATOR_NAMES)}),
+    candidates: str = Form(RansacOptions.candidates, description="correspondences the estimator sees: each "
+                           "keypoint's nearest neighbour in descriptor space from both clouds, or mutual nearest "
+                           "neighbours only", json_schema_extra={"enum": list(CANDIDATE_KINDS)}),
     distance: float = Form(0.05, gt=0, le=10.0, description="inlier distance of every fit and verdict, metres"),
     max_iterations: int = Form(50_000, ge=1, le=10_000_000),
     confidence: float = Form(0.999, gt=0, le=1),
