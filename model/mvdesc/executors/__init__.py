@@ -1,7 +1,8 @@
 """Executors: one module-level function over many items, on local processes or a Ray cluster.
 
 * :class:`~.base.Executor`, :class:`~.base.WorkerSpec`, :class:`~.base.WorkerContext`: the contract (:mod:`.base`).
-* :func:`make_executor`: an executor of a kind (``local`` or ``ray``) and size.
+* :func:`make_executor`: an executor of a kind (``local`` or ``ray``) and size; :func:`check_executor`
+  its checks alone.
 * :func:`worker_context`: the one builder of a worker's context, cached per process and spec, used
   by every executor kind: it loads the model once and pins the intra-op threads.
 * :func:`pin_threads`: the thread pinning alone (torch, numba, Open3D, and the OpenMP / BLAS
@@ -22,7 +23,7 @@ from typing import Any
 
 from .base import EXECUTOR_KINDS, Executor, WorkerContext, WorkerSpec
 
-__all__ = ["EXECUTOR_KINDS", "Executor", "WorkerContext", "WorkerSpec", "make_executor", "pin_threads", "run_task",
+__all__ = ["EXECUTOR_KINDS", "Executor", "WorkerContext", "WorkerSpec", "check_executor", "make_executor", "pin_threads", "run_task",
            "task_result", "worker_context"]
 
 # what OpenMP and the BLAS libraries read when they load
@@ -38,12 +39,12 @@ def _check_spec(spec: WorkerSpec) -> None:
         raise InputError("bad_parameter", f"threads must be a positive integer, got {spec.threads!r}")
 
 
-def make_executor(kind: str, workers: int, spec: WorkerSpec, ray_address: str | None = None) -> Executor:
-    """An executor of ``kind`` with ``workers`` workers, each holding :func:`worker_context` of
-    ``spec``. ``local``: this process for one worker, else a process pool (:mod:`.local`);
-    ``ray``: an actor pool on the cluster at ``ray_address`` (None: ``$RAY_ADDRESS``, else a
-    local cluster; needs the ``mvdesc[ray]`` extra). InputError ``bad_parameter`` for an
-    unknown kind or a worker count below 1, ``missing_extra`` when Ray is not installed."""
+def check_executor(kind: str, workers: int, spec: WorkerSpec) -> None:
+    """What :func:`make_executor` checks before it starts anything (so a caller can check first
+    and write nothing on bad input): InputError ``bad_parameter`` for an unknown kind, a worker
+    count below 1 or bad threads, ``missing_extra`` for ``ray`` where Ray is not installed."""
+    import importlib.util
+
     from ..errors import InputError
 
     if kind not in EXECUTOR_KINDS:
@@ -51,14 +52,20 @@ def make_executor(kind: str, workers: int, spec: WorkerSpec, ray_address: str | 
     if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
         raise InputError("bad_parameter", f"workers must be a positive integer, got {workers!r}")
     _check_spec(spec)
+    if kind == "ray" and importlib.util.find_spec("ray") is None:
+        raise InputError("missing_extra", "executor 'ray' needs Ray: pip install 'mvdesc[ray]'")
+
+
+def make_executor(kind: str, workers: int, spec: WorkerSpec, ray_address: str | None = None) -> Executor:
+    """An executor of ``kind`` with ``workers`` workers, each holding :func:`worker_context` of
+    ``spec``. ``local``: this process for one worker, else a process pool (:mod:`.local`);
+    ``ray``: an actor pool on the cluster at ``ray_address`` (None: ``$RAY_ADDRESS``, else a
+    local cluster; needs the ``mvdesc[ray]`` extra). Errors: :func:`check_executor`'s."""
+    check_executor(kind, workers, spec)
     if kind == "local":
         from .local import LocalExecutor
 
         return LocalExecutor(workers, spec)
-    import importlib.util
-
-    if importlib.util.find_spec("ray") is None:
-        raise InputError("missing_extra", "executor 'ray' needs Ray: pip install 'mvdesc[ray]'")
     from .ray_executor import RayExecutor
 
     return RayExecutor(workers, spec, ray_address or os.environ.get("RAY_ADDRESS") or None)
