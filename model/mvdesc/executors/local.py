@@ -12,8 +12,8 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any
 
-from . import pin_threads, run_task, task_result, worker_context
 from .base import Executor, WorkerContext, WorkerSpec
+from .worker import pin_threads, run_task, task_result, worker_context
 
 START_METHOD = "spawn"
 
