@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..io.atomic import atomic_write
 from ..registration.pose_errors import rotation_error_deg, translation_error
 from ..threedmatch import read_gt_log, write_gt_log
 
@@ -68,8 +69,9 @@ def read_trajectory(path: str | Path) -> dict[int, np.ndarray]:
 
 
 def write_trajectory(path: str | Path, poses: Mapping[int, np.ndarray]) -> None:
-    """Write ``{k: P_k}`` as a ``trajectory.log`` (``k k n`` headers, n = the number of poses)."""
-    write_gt_log(path, {(k, k): np.asarray(p, dtype=np.float64) for k, p in poses.items()}, len(poses))
+    """Write ``{k: P_k}`` as a ``trajectory.log`` (``k k n`` headers, n = the number of poses), atomically."""
+    blocks = {(k, k): np.asarray(p, dtype=np.float64) for k, p in poses.items()}
+    atomic_write(path, lambda tmp: write_gt_log(tmp, blocks, len(blocks)))
 
 
 def compute_relative_pose(poses: Mapping[int, np.ndarray], i: int, j: int) -> np.ndarray:
