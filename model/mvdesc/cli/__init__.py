@@ -13,6 +13,7 @@ import typer
 from .data import fuse, synth
 from .describe import describe
 from .evaluate import evaluate_cmd
+from .reconstruct import reconstruct
 from .register import register
 from .serve import serve
 from .train import train_cmd
@@ -25,6 +26,7 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, help="Learned mult
 # registered in the order `mvdesc --help` lists them
 app.command()(describe)
 app.command()(register)
+app.command()(reconstruct)
 app.command("import-weights")(import_weights)
 app.command()(info)
 app.command("eval")(evaluate_cmd)

@@ -113,7 +113,8 @@ def optimise(n: int, edges: list[Edge], max_correspondence_distance: float, edge
         reg.global_optimization(graph, reg.GlobalOptimizationLevenbergMarquardt(),
                                 reg.GlobalOptimizationConvergenceCriteria(), option)
         kept = _kept_edges(edges, used, graph, node_of)
-    poses = {k: np.asarray(graph.nodes[node_of[k]].pose, dtype=np.float64).copy() for k in placed}
+    ref_inv = np.linalg.inv(np.asarray(graph.nodes[0].pose, dtype=np.float64))  # fragment 0 exactly at the identity
+    poses = {k: np.eye(4) if k == 0 else ref_inv @ np.asarray(graph.nodes[node_of[k]].pose, dtype=np.float64) for k in placed}
     unplaced = {k: "not_connected" for k in range(n) if k not in node_of}
     reach = _reachable(n, [edges[e] for e in range(len(edges)) if kept[e]])
     for k in placed:
