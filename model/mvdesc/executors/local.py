@@ -10,6 +10,7 @@ from __future__ import annotations
 import multiprocessing
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from .base import Executor, WorkerContext, WorkerSpec
@@ -59,7 +60,13 @@ class LocalExecutor(Executor):
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in sorted(done, key=pending.__getitem__):
                     i = pending.pop(fut)
-                    yield i, task_result(fut.result())
+                    try:
+                        outcome = fut.result()
+                    except BrokenProcessPool as exc:
+                        raise RuntimeError(
+                            "a worker process ended abruptly (killed, out of memory, or a script that starts workers "
+                            "without the `if __name__ == '__main__':` guard the spawn start method needs)") from exc
+                    yield i, task_result(outcome)
         finally:
             for fut in pending:  # an error, or the caller stopped early: no new work starts
                 fut.cancel()

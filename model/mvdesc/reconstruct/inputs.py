@@ -95,12 +95,13 @@ def read_fragments(paths: list[Path]) -> tuple[list[Fragment], list[str]]:
 def check_units(frags: list[Fragment]) -> None:
     """InputError ``mixed_units`` when one fragment's spacing or extent is far from another's
     (the ratios above): one fragment in millimetres among fragments in metres."""
-    for what, ratio in (("spacing", MIXED_SPACING_RATIO), ("extent", MIXED_EXTENT_RATIO)):
+    for what, ratio, words in (("spacing", MIXED_SPACING_RATIO, "a median point spacing"),
+                               ("extent", MIXED_EXTENT_RATIO, "an extent")):
         vals = np.array([getattr(f, what) for f in frags], dtype=np.float64)
         if (vals <= 0).any():
             continue
         lo, hi = int(np.argmin(vals)), int(np.argmax(vals))
         if vals[hi] >= ratio * vals[lo]:
             raise InputError("mixed_units", (
-                f"fragments in different units: {frags[hi].path} has a median point {what} of {vals[hi]:.4g} and "
+                f"fragments in different units: {frags[hi].path} has {words} of {vals[hi]:.4g} and "
                 f"{frags[lo].path} {vals[lo]:.4g} ({vals[hi] / vals[lo]:.0f}x); give every fragment in metres"))
