@@ -20,7 +20,11 @@ START_METHOD = "spawn"
 
 
 def _init_worker(spec: WorkerSpec) -> None:
-    """A pool worker's start: threads pinned for its life, then the model loaded."""
+    """A pool worker's start: Ctrl-C left to the parent (which stops the pool), threads pinned
+    for its life, then the model loaded."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     pin_threads(spec.threads)
     worker_context(spec)
 
