@@ -82,7 +82,7 @@ def write_topdown(path: str | Path, points: np.ndarray, colors: np.ndarray, pose
     rng = np.random.default_rng(seed)
     idx = rng.choice(len(points), size=min(max_points, len(points)), replace=False) if len(points) else np.zeros(0, int)
     fig, ax = plt.subplots(figsize=(7, 7))
-    ax.scatter(points[idx, 0], points[idx, 2], s=0.3, c=colors[idx], linewidths=0)
+    ax.scatter(points[idx, 0], points[idx, 2], s=0.8, c=colors[idx], linewidths=0)
     for k, p in sorted(poses.items()):
         ax.plot(p[0, 3], p[2, 3], "k^", ms=4)
         ax.annotate(str(k), (p[0, 3], p[2, 3]), fontsize=7, xytext=(2, 2), textcoords="offset points")
