@@ -1,6 +1,7 @@
 """The ray executor on a real local Ray cluster of two worker processes: the same results as the
 local executor, one context (one model load) per worker, errors raised in the caller with their
-code, and only a cluster it started shut down."""
+code, and only a cluster it started shut down. A worker whose model does not load, and a whole
+reconstruction through Ray: tests/reconstruct/test_reconstruct_ray.py."""
 
 from __future__ import annotations
 
@@ -77,14 +78,6 @@ def test_ray_pool_matches_local_and_loads_once_per_worker():
         ex.close()
     assert not ray.is_initialized()  # the cluster it started is shut down
     ex.close()  # idempotent
-
-
-def test_a_worker_that_cannot_load_its_model_reports_the_code(tmp_path):
-    with RayExecutor(1, WorkerSpec(checkpoint=str(tmp_path / "missing.safetensors"))) as ex:
-        with pytest.raises(InputError) as err:
-            list(ex.imap(square, [1]))
-    assert err.value.code == "checkpoint_invalid" and "missing.safetensors" in err.value.message
-    assert not ray.is_initialized()
 
 
 def test_unreachable_address_is_refused_quickly():
