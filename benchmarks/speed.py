@@ -11,6 +11,8 @@ On the shared 258k-point fragment cloud_bin_0 with the published weights, in one
   (random subsets), Open3D FPFH on the same keypoints as a ratio;
 * optionally (``--cli``) the whole ``mvdesc describe`` process at 50 and 550 keypoints, default
   and ``--exact``: the marginal cost per keypoint;
+* ``--parts register``: ``mvdesc register`` of the shared pair against Open3D's tutorial pipeline,
+  both whole processes, paired and interleaved (:mod:`benchmarks.speed_register`);
 * peak resident memory after each part.
 
 Prints tables, writes JSON and a PNG plot. ``--quick``: small counts, one repeat, no torch.compile.
@@ -33,10 +35,11 @@ import numpy as np
 import torch
 
 from benchmarks.common import machine, print_table, write_json
+from benchmarks.speed_register import register_rows
 from mvdesc import engines
-from mvdesc.engines.openvino_engine import embedder
 from mvdesc.baselines import fpfh
 from mvdesc.checkpoint import load_model
+from mvdesc.engines.openvino_engine import embedder
 from mvdesc.inference import DescribeStats, describe
 from mvdesc.io import read_cloud, read_keypoints
 from mvdesc.ops.keypoints import unique_keypoints
@@ -309,43 +312,6 @@ def startup_rows(checkpoint: str, cloud: Path, keypoint: int, repeats: int) -> l
     return rows
 
 
-def register_rows(checkpoint: str, folder: Path, keypoints: int) -> list[dict]:
-    """``mvdesc register`` of the shared pair (keypoints sampled by it, default register: RANSAC +
-    ICP) beside Open3D's own global-registration pipeline on the same pair, in this run: wall
-    time as a ratio, and each pose's error from gt.log."""
-    import json
-    import os
-
-    from mvdesc.baselines import open3d_global_registration
-    from mvdesc.registration import rotation_error_deg, translation_error
-    from mvdesc.threedmatch import read_gt_log
-
-    truth = read_gt_log(folder / "gt.log")[(0, 1)]
-    src, tgt = folder / "cloud_bin_1.ply", folder / "cloud_bin_0.ply"
-    exe = str(Path(sys.executable).with_name("mvdesc"))
-    out = Path(tempfile.mkdtemp()) / "r.json"
-    ck = ["--checkpoint", checkpoint] if checkpoint else []
-    env = dict(os.environ)
-    rows = []
-    for label in ("mvdesc register", "Open3D pipeline"):
-        t = time.perf_counter()
-        if label == "mvdesc register":
-            proc = subprocess.run([exe, "register", str(src), str(tgt), "--num-keypoints", str(keypoints), *ck, "--json",
-                                   str(out)], capture_output=True, text=True, env=env)
-            res = json.loads(out.read_text())
-            est, ok = np.array(res["transformation"]), res["success"]
-            detail = {"exit": proc.returncode, "stage_s": res.get("timing_s"), "confidence": res.get("confidence")}
-        else:
-            res = open3d_global_registration(read_cloud(src).points, read_cloud(tgt).points)
-            est, ok, detail = res["transformation"], True, {"stage_s": {k: round(v, 2) for k, v in res["timing_s"].items()}}
-        secs = time.perf_counter() - t
-        rows.append({"part": "register", "what": label, "keypoints": keypoints if label == "mvdesc register" else "all voxels",
-                     "wall_s": round(secs, 2), "success": ok, "rotation_deg": round(rotation_error_deg(est, truth), 3),
-                     "translation_cm": round(100 * translation_error(est, truth), 2), **detail})
-    rows[0]["ratio_to_open3d"] = round(rows[0]["wall_s"] / rows[1]["wall_s"], 2)
-    return rows
-
-
 MEMORY = r"""
 import json, resource, sys, time
 import numpy as np
@@ -439,6 +405,7 @@ def main() -> None:
                     help="comma-separated parts to run: startup, register, memory, fixed, render, network, describe, "
                          "batch (and cli with --cli)")
     ap.add_argument("--register-keypoints", type=int, default=1000)
+    ap.add_argument("--register-pairs", type=int, default=3, help="counted (mvdesc, Open3D) pairs of whole processes, after one warm-up pair")
     ap.add_argument("--memory-points", type=int, default=5_000_000)
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--out", default="benchmarks/results/speed.json")
@@ -462,7 +429,7 @@ def main() -> None:
     if "startup" in parts:
         rows += startup_rows(args.checkpoint, path, int(kp_all[0]), repeats)
     if "register" in parts:
-        rows += register_rows(args.checkpoint, folder, args.register_keypoints)
+        rows += register_rows(args.checkpoint, folder, args.register_keypoints, args.register_pairs)
     if "memory" in parts:
         rows += memory_rows(args.checkpoint, args.memory_points)
     rows += fixed_cost(path, kp_all[:500], net.cfg.default_radius, repeats) if "fixed" in parts else []

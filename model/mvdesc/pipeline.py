@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .inference import DescribeOptions, DescribeStats, describe
+from .inference import DescribeOptions, DescribeStats, describe, describe_clouds
 from .io import as_cloud
 from .model_file import ModelFile
 from .ops.keypoints import check_keypoints, sample_keypoints, sample_warning
@@ -90,7 +90,8 @@ def register_clouds(
 
     Keypoints not given are sampled (``num_keypoints``, default ``default_keypoints`` = 1000 or
     all points if fewer), seeded by the RANSAC seed (source) and the seed + 1 (target). Both
-    clouds are described with ``options`` (:class:`~mvdesc.inference.DescribeOptions`).
+    clouds are described with ``options`` (:class:`~mvdesc.inference.DescribeOptions`), in one
+    pipeline (:func:`~mvdesc.inference.describe_clouds`).
     RANSAC's transform is refined by ICP on the clouds' canonical samples (``icp`` True: at
     the model's voxel, :func:`canonical_voxel`, and the RANSAC distance; an
     :class:`~mvdesc.registration.IcpOptions`; False: RANSAC only) and kept only when it does
@@ -106,8 +107,8 @@ def register_clouds(
     tgt = prepare(target, target_keypoints, num_keypoints, seed=opts.seed + 1, what="target",
                   default_keypoints=default_keypoints)
     run = dict(progress=progress, stats=stats, deadline=deadline)
-    d_src = describe(src.cloud, src.keypoints, model, options, **run)
-    d_tgt = describe(tgt.cloud, tgt.keypoints, model, options, **run)
+    # one pipeline: the target's renderer input is prepared while the network runs the source
+    d_src, d_tgt = describe_clouds([(src.cloud, src.keypoints), (tgt.cloud, tgt.keypoints)], model, options, **run)
     result = register(
         src.cloud.points[src.keypoints], tgt.cloud.points[tgt.keypoints], d_src, d_tgt, opts, icp or None,
         source_cloud=src.cloud.points, target_cloud=tgt.cloud.points, target_normals=tgt.cloud.normals, rule=rule,

@@ -8,7 +8,7 @@ import torch
 
 from mvdesc.checkpoint import load_checkpoint
 from mvdesc.errors import InputError
-from mvdesc.inference import DescribeStats, describe
+from mvdesc.inference import DescribeOptions, DescribeStats, describe, describe_clouds
 from mvdesc.ops.normals import estimate_normals
 from mvdesc.pointcloud import PointCloud
 
@@ -33,6 +33,23 @@ def test_batching_backend_and_order_do_not_change_results(model, cloud):
     np.testing.assert_allclose(describe(cloud, kp, model, backend="torch"), ref, atol=1e-6)
     np.testing.assert_allclose(describe(cloud, kp[::-1], model), ref[::-1], atol=1e-5)
     assert not np.allclose(ref[0], ref[1])
+
+
+def test_several_clouds_in_one_pipeline_give_each_its_own_bits(model, cloud):
+    """describe_clouds(): one loop over both clouds' batches, the second cloud prepared on the
+    rendering thread; each result is describe()'s for that cloud alone, and every cloud's
+    keypoints are checked before any work."""
+    other = PointCloud(cloud.points[::2].copy())  # no normals: estimated
+    kp_a, kp_b = np.array([0, 50, 400, 1200, 2500, 10]), np.array([7, 70, 700])
+    st = DescribeStats()
+    a, b = describe_clouds([(cloud, kp_a), (other, kp_b)], model, DescribeOptions(batch_size=4), stats=st)
+    np.testing.assert_array_equal(a, describe(cloud, kp_a, model, batch_size=4))
+    np.testing.assert_array_equal(b, describe(other, kp_b, model, batch_size=4))
+    assert st.keypoints == 9 and a.shape == (6, 32) and b.shape == (3, 32)
+    bad = DescribeStats()
+    with pytest.raises(InputError) as e:
+        describe_clouds([(cloud, kp_a), (other, [len(other)])], model, stats=bad)
+    assert e.value.code == "keypoint_out_of_range" and bad.render_s == 0 and bad.network_s == 0
 
 
 def test_inputs_paths_arrays_and_stats(model, cloud, tmp_path):

@@ -1,11 +1,13 @@
 """The describe loop: which path a request takes (the torch-free default, or the torch model),
-its input, and the batches rendered on a worker thread while the network runs the previous one."""
+its input, and the batches rendered on a worker thread while the network runs the previous one;
+several clouds go through one such loop (:func:`describe_clouds`)."""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -16,7 +18,7 @@ from ..io import as_cloud
 from ..model_file import ModelFile
 from ..ops.keypoints import check_keypoints
 from ..ops.radii import scale_warning
-from ..pointcloud import CloudLike
+from ..pointcloud import CloudLike, PointCloud
 from ..render.culling import kernels_loaded
 from ..render.zbuffer import resolve_backend
 from .options import DeadlineExceeded, DescribeOptions, DescribeStats
@@ -69,8 +71,8 @@ def describe(
 
     Default path: the model's canonical sampling (``voxel_size``), normals at the keypoints
     alone, culled rendering (bit-identical images to the whole-cloud renderer), the network
-    on the fastest engine that meets the fidelity bar (:mod:`mvdesc.engines`: OpenVINO fp32 on
-    CPU when installed, else torch fp32; bf16 is opt-in), rendering of the next batch
+    on the engine :mod:`mvdesc.engines` picks (OpenVINO on CPU when installed, else torch;
+    ``precision`` auto: :func:`~mvdesc.engines.resolve_engine`), rendering of the next batch
     overlapped with the network. Every kind of ``model`` gives the same bits. ``model`` is never
     modified (safe to share across threads). ``deadline`` (a ``time.monotonic()`` value) stops
     the work between batches with :class:`DeadlineExceeded`. Returns (K, D) float32 unit vectors.
@@ -81,9 +83,41 @@ def describe(
         if unknown:
             raise TypeError(f"describe() got unexpected keyword arguments {unknown}")
         opts = replace(opts, **overrides)
+    return describe_clouds([(cloud, keypoints)], model, opts, progress=progress, stats=stats, deadline=deadline)[0]
+
+
+@dataclass
+class _Job:
+    """One cloud of a :func:`describe_clouds` call: its keypoints, its output rows and, once its
+    first batch is drawn, its two stages."""
+
+    cloud: PointCloud
+    keypoints: np.ndarray
+    out: np.ndarray
+    stages: tuple | None = None
+
+
+def describe_clouds(
+    items: Sequence[tuple[CloudLike, object]],
+    model: MVDescModel | LoadedModel | ModelFile,
+    options: DescribeOptions | None = None,
+    *,
+    progress: bool | None = None,
+    stats: DescribeStats | None = None,
+    deadline: float | None = None,
+) -> list[np.ndarray]:
+    """:func:`describe` of several ``(cloud, keypoints)`` pairs in one pipeline: one descriptor
+    array (K_i, D) float32 per pair, each the same bits :func:`describe` gives it alone.
+
+    Every cloud and its keypoints are checked first; a cloud's renderer input (sampling, normals,
+    frames, culling index) is then built on the rendering thread when its first batch is due, so
+    preparing the next cloud overlaps the network on the last batches of the one before. Batches
+    never span two clouds. ``stats`` accumulates over all of them."""
+    opts = options if options is not None else DescribeOptions()
     st = stats if stats is not None else DescribeStats()
     compiled_path = _compiled_cpu_path(opts)
     light = _torch_free(model, opts) if isinstance(model, ModelFile) and compiled_path else None
+    dev = None
     if light is not None:
         cfg, (run_net, trig), net = model.cfg, light, None
     else:
@@ -103,58 +137,72 @@ def describe(
     st.extra.update(engine=run_net.name, precision=run_net.precision, exact=bool(opts.exact), voxel_size=voxel,
                     torch_free=light is not None)
     t0 = time.perf_counter()
-    pc = as_cloud(cloud)
-    kp = check_keypoints(keypoints, len(pc))
-    # a few keypoints in a process without the compiled kernels: numpy (the same bits)
-    in_numpy = compiled_path and len(kp) <= NUMPY_KEYPOINTS and not kernels_loaded()
-    vi = view_input(pc, kp, voxel_size=voxel, radius=cfg.default_radius if opts.radius is None else opts.radius,
-                    knn=opts.knn, sensor_origin=opts.sensor_origin, whole_cloud_normals=opts.exact,
-                    frame_radius=frame_radius(cfg, opts.frame, opts.frame_radius), compiled=not in_numpy)
-    renderer = "numpy" if in_numpy else "culled" if compiled_path else "torch"
-    st.extra.update(drawn_points=len(vi.points), renderer=renderer)
+    jobs = []
+    for cloud, keypoints in items:
+        pc = as_cloud(cloud)
+        kp = check_keypoints(keypoints, len(pc))
+        jobs.append(_Job(pc, kp, np.zeros((len(kp), cfg.net.desc_dim), dtype=np.float32)))
+    st.prepare_s += time.perf_counter() - t0
     df = cfg.dist_factor if opts.dist_factor is None else float(opts.dist_factor)
     batch_size = opts.batch_size
-    out = np.zeros((len(kp), cfg.net.desc_dim), dtype=np.float32)
-    st.keypoints = len(kp)
-    st.prepare_s += time.perf_counter() - t0
-    if compiled_path:
-        render, embed = compiled_stages(vi, cfg, net, trig, df, batch_size, run_net, st, in_numpy)
-    else:
-        render, embed = torch_stages(vi, net, dev, df, batch_size, opts.backend, run_net)
-    show = progress if progress is not None else len(kp) >= 500
+
+    def stages_of(job: _Job) -> tuple:
+        if job.stages is not None:
+            return job.stages
+        t = time.perf_counter()
+        # a few keypoints in a process without the compiled kernels: numpy (the same bits)
+        in_numpy = compiled_path and len(job.keypoints) <= NUMPY_KEYPOINTS and not kernels_loaded()
+        vi = view_input(job.cloud, job.keypoints, voxel_size=voxel,
+                        radius=cfg.default_radius if opts.radius is None else opts.radius, knn=opts.knn,
+                        sensor_origin=opts.sensor_origin, whole_cloud_normals=opts.exact,
+                        frame_radius=frame_radius(cfg, opts.frame, opts.frame_radius), compiled=not in_numpy)
+        st.extra.update(drawn_points=len(vi.points), renderer="numpy" if in_numpy else "culled" if compiled_path else "torch")
+        st.prepare_s += time.perf_counter() - t
+        if compiled_path:
+            job.stages = compiled_stages(vi, cfg, net, trig, df, batch_size, run_net, st, in_numpy)
+        else:
+            job.stages = torch_stages(vi, net, dev, df, batch_size, opts.backend, run_net)
+        return job.stages
+
+    total = sum(len(job.keypoints) for job in jobs)
+    st.keypoints = total
+    show = progress if progress is not None else any(len(job.keypoints) >= 500 for job in jobs)
     bar = None
     if show:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=len(kp), unit="kp", desc=f"describe {len(kp)} keypoints")
+        bar = tqdm(total=total, unit="kp", desc=f"describe {total} keypoints")
 
-    def timed_render(a: int):
+    def timed_render(step: tuple[int, int]):
+        render = stages_of(jobs[step[0]])[0]
         t = time.perf_counter()
-        images = render(a)
+        images = render(step[1])
         st.render_s += time.perf_counter() - t
         return images
 
-    def check_deadline(a: int) -> None:
+    def check_deadline(done: int) -> None:
         if deadline is not None and time.monotonic() > deadline:
-            raise DeadlineExceeded(f"describe stopped after {a} of {len(kp)} keypoints: time limit reached")
+            raise DeadlineExceeded(f"describe stopped after {done} of {total} keypoints: time limit reached")
 
-    starts = list(range(0, len(kp), batch_size))
-    # Overlap: render batch i+1 on a worker thread (the numba kernel releases the GIL) while
-    # the network runs batch i. The exact path runs the stages one after the other.
+    steps = [(j, a) for j, job in enumerate(jobs) for a in range(0, len(job.keypoints), batch_size)]
+    # Overlap: render step i+1 on a worker thread (the numba kernel releases the GIL) while
+    # the network runs step i. The exact path runs the stages one after the other.
     pool = (ThreadPoolExecutor(max_workers=1, thread_name_prefix="mvdesc-render")
-            if not opts.exact and len(starts) > 1 else None)
+            if not opts.exact and len(steps) > 1 else None)
+    done = 0
     try:
         pending = None
-        for i, a in enumerate(starts):
-            check_deadline(a)
-            images = pending.result() if pending is not None else timed_render(a)
+        for i, (j, a) in enumerate(steps):
+            check_deadline(done)
+            images = pending.result() if pending is not None else timed_render((j, a))
             pending = None
-            if pool is not None and i + 1 < len(starts):
-                pending = pool.submit(timed_render, starts[i + 1])
+            if pool is not None and i + 1 < len(steps):
+                pending = pool.submit(timed_render, steps[i + 1])
             t2 = time.perf_counter()
-            desc = embed(images)
-            out[a:a + len(desc)] = desc
+            desc = jobs[j].stages[1](images)
+            jobs[j].out[a:a + len(desc)] = desc
             st.network_s += time.perf_counter() - t2
+            done += len(desc)
             if bar is not None:
                 bar.update(len(desc))
     finally:
@@ -162,7 +210,7 @@ def describe(
             pool.shutdown(wait=True, cancel_futures=True)
         if bar is not None:
             bar.close()
-    return out
+    return [job.out for job in jobs]
 
 
 def warm_up(model: MVDescModel | LoadedModel | ModelFile, options: DescribeOptions | None = None) -> float:
