@@ -101,7 +101,7 @@ def run(args) -> dict:
     profile = PROFILES["custom"]  # mvdesc eval's on simulated rooms
     describer = MVDescDescriber(load_model(args.checkpoint), DescribeOptions(radius=profile.radius, dist_factor=profile.dist_factor))
     voxel = describer.voxel_size or 0.025
-    out = Path(args.out)
+    cache = Path(args.cache or args.out)
     runs: dict[str, dict] = {}
     selected = []
     t_describe = t_register = 0.0
@@ -115,9 +115,9 @@ def run(args) -> dict:
         ensure_keypoints(scene.folder, needed, zlib.crc32(scene.name.encode()))
         for kind in args.variants.split(","):
             variant = Variant("rotated") if kind == "rotated" else Variant()
-            cfg = EvalConfig(keypoints=kp_max, variant=variant, cache_dir=str(out))
+            cfg = EvalConfig(keypoints=kp_max, variant=variant, cache_dir=str(cache))
             t0 = time.perf_counter()
-            frags = {k: fragment_descriptors(describer, scene, k, cfg, out) for k in needed}
+            frags = {k: fragment_descriptors(describer, scene, k, cfg, cache) for k in needed}
             t_describe += time.perf_counter() - t0
             clouds = {k: variant.apply(scene.name, k, read_cloud(scene.fragments[k]), np.zeros(0, dtype=np.int64))[0].points
                       for k in needed}
@@ -164,7 +164,8 @@ def markdown(rows: list[dict], cols: list[str]) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", required=True, help="the rooms' folder (mvdesc synth's OUT)")
-    ap.add_argument("--out", required=True, help="results and the descriptor cache")
+    ap.add_argument("--out", required=True, help="results (and the descriptor cache, unless --cache)")
+    ap.add_argument("--cache", default=None, help="the descriptor cache's root (CACHE/cache/...; share it between runs)")
     ap.add_argument("--seed", type=int, default=5151, help="the rooms' seed (never one trained or validated on)")
     ap.add_argument("--scenes", type=int, default=6)
     ap.add_argument("--fragments-per-scene", type=int, default=16)
