@@ -47,6 +47,7 @@ from mvdesc.evaluation import PROFILES, EvalConfig, MVDescDescriber, Variant
 from mvdesc.evaluation.cache import fragment_descriptors
 from mvdesc.inference import DescribeOptions
 from mvdesc.io import read_cloud
+from mvdesc.io.atomic import write_text
 from mvdesc.registration import IcpOptions, SuccessRule, register, rotation_error_deg, rule_failure, translation_error
 from mvdesc.threedmatch import find_scenes, read_gt_overlap
 
@@ -194,7 +195,8 @@ def main() -> None:
     if comparisons:
         print_table(comparisons, ccols)
     out = Path(args.out)
-    (out / "results.md").write_text(f"CPU: {info.get('cpu')}, {info.get('date')}\n\n" + markdown(summary, scols) + "\n"
+    out.mkdir(parents=True, exist_ok=True)
+    write_text(out / "results.md", f"CPU: {info.get('cpu')}, {info.get('date')}\n\n" + markdown(summary, scols) + "\n"
                                     + (markdown(comparisons, ccols) if comparisons else ""))
     write_json(out / "results.json", {"config": vars(args), **res, "summary": summary, "comparisons": comparisons,
                                       "seconds": time.perf_counter() - t0})
