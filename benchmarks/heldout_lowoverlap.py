@@ -24,12 +24,15 @@ descriptors and keypoints, plain and with every fragment turned at random ("rota
 OUT/results.json holds every pair row in ``paired_compare``'s layout (runs ``VARIANT/SETTING``,
 method ``mvdesc``), so ``python -m benchmarks.tools.paired_compare OUT/results.json OUT/results.json
 --runs plain/ransac/mutual:plain/sc2/both --keys success_all`` gives the same comparison;
-OUT/results.md the tables. Prints the tables, naming the CPU.
+OUT/results.md the tables. Prints the tables, naming the CPU. Each (variant, scene, setting)'s rows
+are kept under OUT/rows as they are done, so the same command resumes an interrupted run (and a
+setting added later registers only itself); their wall times are then those of the runs that made them.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import subprocess
 import sys
 import time
@@ -102,6 +105,7 @@ def run(args) -> dict:
     profile = PROFILES["custom"]  # mvdesc eval's on simulated rooms
     describer = MVDescDescriber(load_model(args.checkpoint), DescribeOptions(radius=profile.radius, dist_factor=profile.dist_factor))
     voxel = describer.voxel_size or 0.025
+    out = Path(args.out)
     cache = Path(args.cache or args.out)
     runs: dict[str, dict] = {}
     selected = []
@@ -116,17 +120,27 @@ def run(args) -> dict:
         ensure_keypoints(scene.folder, needed, zlib.crc32(scene.name.encode()))
         for kind in args.variants.split(","):
             variant = Variant("rotated") if kind == "rotated" else Variant()
-            cfg = EvalConfig(keypoints=kp_max, variant=variant, cache_dir=str(cache))
-            t0 = time.perf_counter()
-            frags = {k: fragment_descriptors(describer, scene, k, cfg, cache) for k in needed}
-            t_describe += time.perf_counter() - t0
-            clouds = {k: variant.apply(scene.name, k, read_cloud(scene.fragments[k]), np.zeros(0, dtype=np.int64))[0].points
-                      for k in needed}
-            t0 = time.perf_counter()
+            # each (variant, scene, setting)'s rows are kept as they are done: a rerun resumes
+            saved = {s.name: out / "rows" / kind / scene.name / (s.name.replace("/", "_") + ".json") for s in settings}
+            todo = [s for s in settings if not saved[s.name].is_file()]
+            if todo:
+                cfg = EvalConfig(keypoints=kp_max, variant=variant, cache_dir=str(cache))
+                t0 = time.perf_counter()
+                frags = {k: fragment_descriptors(describer, scene, k, cfg, cache) for k in needed}
+                t_describe += time.perf_counter() - t0
+                clouds = {k: variant.apply(scene.name, k, read_cloud(scene.fragments[k]), np.zeros(0, dtype=np.int64))[0].points
+                          for k in needed}
             for s in settings:
                 rows = runs.setdefault(f"{kind}/{s.name}", {"methods": {METHOD: {"pairs": []}}})["methods"][METHOD]["pairs"]
-                rows += [pair_row(scene, i, j, o, frags[i], frags[j], clouds, s, voxel) for i, j, o in pairs]
-            t_register += time.perf_counter() - t0
+                if s in todo:
+                    t0 = time.perf_counter()
+                    new = [pair_row(scene, i, j, o, frags[i], frags[j], clouds, s, voxel) for i, j, o in pairs]
+                    t_register += time.perf_counter() - t0
+                    saved[s.name].parent.mkdir(parents=True, exist_ok=True)
+                    write_text(saved[s.name], json.dumps(new))
+                else:
+                    new = json.loads(saved[s.name].read_text())
+                rows += new
             print(f"{scene.name} {kind}: {len(pairs)} pairs x {len(settings)} settings "
                   f"(describe {t_describe:.0f} s, register {t_register:.0f} s so far)", file=sys.stderr, flush=True)
     return {"settings": names, "keypoints": {s.name: s.keypoints for s in settings}, "pairs": selected, "runs": runs,
