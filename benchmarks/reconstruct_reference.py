@@ -15,8 +15,9 @@ recorded poses gives the reference. Writes ``OUT/trajectory.log`` (fragment k ->
 
     python -m benchmarks.reconstruct_reference /work/redkitchen-fused/7-scenes-redkitchen --out /work/runs3/a3/reference
 
-The pose-graph helpers here (:func:`optimise_pose_graph`) are shared with
-:mod:`benchmarks.reconstruct_open3d`.
+The optimisation is the reconstruction's own (:func:`mvdesc.reconstruct.posegraph.optimise`: initial
+poses from a spanning tree of the edges, odometry first, which lies within centimetres of the
+recorded poses). The fragment helpers here are shared with :mod:`benchmarks.reconstruct_open3d`.
 """
 
 from __future__ import annotations
@@ -31,14 +32,17 @@ import numpy as np
 
 from benchmarks.common import machine
 from mvdesc._open3d import open3d, point_cloud
-from mvdesc.evaluation.trajectory import compute_poses_from_world, compute_relative_pose, compute_trajectory_errors, write_trajectory
+from mvdesc.evaluation.trajectory import compute_poses_from_world, compute_relative_pose, compute_trajectory_errors
+from mvdesc.executors import pin_threads
 from mvdesc.io import read_cloud
 from mvdesc.io.atomic import write_text
+from mvdesc.reconstruct import ReconstructOptions
+from mvdesc.reconstruct.outputs import write_trajectory
+from mvdesc.reconstruct.posegraph import Edge, optimise
 from mvdesc.registration.pose_errors import rotation_error_deg, translation_error
 from mvdesc.threedmatch import fragments_in, read_info
 
-EDGE_PRUNE_THRESHOLD = 0.25
-PREFERENCE_LOOP_CLOSURE = 5.0  # Open3D's reconstruction system's value for fragment-level graphs
+GRAPH = ReconstructOptions()  # the reconstruction's line-process settings: the same optimisation
 
 
 def fragment_files(folder: Path, fragments: list[int] | None = None) -> dict[int, Path]:
@@ -97,37 +101,6 @@ def information_matrix(source, target, transform: np.ndarray, distance: float) -
     return np.asarray(reg.get_information_matrix_from_point_clouds(source, target, distance, transform)).copy()
 
 
-def optimise_pose_graph(initial: dict[int, np.ndarray], edges: list[dict], *, max_correspondence_distance: float,
-                        preference_loop_closure: float = PREFERENCE_LOOP_CLOSURE,
-                        edge_prune_threshold: float = EDGE_PRUNE_THRESHOLD, reference: int | None = None,
-                        ) -> tuple[dict[int, np.ndarray], list[bool]]:
-    """Open3D's ``global_optimization`` (Levenberg-Marquardt, line-process pruning) of a pose graph.
-
-    ``initial``: ``{k: P_k}`` node poses (4, 4, fragment k -> the reference node's frame);
-    ``edges``: dicts with ``i``, ``j``, ``pose`` ``T_ij`` (4, 4, ``p_i = T_ij p_j``), ``information``
-    (6, 6) and ``uncertain`` (loop closure) or not (odometry). The reference node is the smallest
-    fragment unless given. Returns the optimised ``{k: P_k}`` and, per edge, whether the optimised
-    graph kept it."""
-    o3d = open3d()
-    reg = o3d.pipelines.registration
-    nodes = sorted(initial)
-    index = {k: n for n, k in enumerate(nodes)}
-    graph = reg.PoseGraph()
-    for k in nodes:
-        graph.nodes.append(reg.PoseGraphNode(np.asarray(initial[k], dtype=np.float64)))
-    for e in edges:  # Open3D's edge (s, t, T) has p_t = T p_s: s = j, t = i
-        graph.edges.append(reg.PoseGraphEdge(index[e["j"]], index[e["i"]], np.asarray(e["pose"], dtype=np.float64),
-                                             np.asarray(e["information"], dtype=np.float64), uncertain=bool(e["uncertain"])))
-    option = reg.GlobalOptimizationOption(max_correspondence_distance=max_correspondence_distance,
-                                          edge_prune_threshold=edge_prune_threshold,
-                                          preference_loop_closure=preference_loop_closure,
-                                          reference_node=index[nodes[0] if reference is None else reference])
-    reg.global_optimization(graph, reg.GlobalOptimizationLevenbergMarquardt(), reg.GlobalOptimizationConvergenceCriteria(), option)
-    poses = {k: np.asarray(graph.nodes[index[k]].pose, dtype=np.float64).copy() for k in nodes}
-    remaining = {(nodes[ed.target_node_id], nodes[ed.source_node_id]) for ed in graph.edges}
-    return poses, [(e["i"], e["j"]) in remaining for e in edges]
-
-
 def pose_move(a: np.ndarray, b: np.ndarray) -> dict:
     """How far transform ``b`` is from ``a``: translation (cm) and rotation (degrees)."""
     return {"move_cm": round(100 * translation_error(b, a), 3), "move_deg": round(rotation_error_deg(b, a), 3)}
@@ -150,15 +123,21 @@ def build_reference(clouds: dict, recorded: dict[int, np.ndarray], args) -> dict
             row.update(pose_move(start, refined))
             row["within_1cm_before"] = round(share_within(clouds[j], clouds[i], start, 0.01), 4)
             row["within_1cm_after"] = round(share_within(clouds[j], clouds[i], refined, 0.01), 4)
-            edges.append({"i": i, "j": j, "pose": refined, "uncertain": j != i + 1,
-                          "information": information_matrix(clouds[j], clouds[i], refined, args.icp[-1])})
-    poses, kept = optimise_pose_graph(recorded, edges, max_correspondence_distance=args.icp[-1],
-                                      preference_loop_closure=args.preference_loop_closure)
-    kept_pairs = {(e["i"], e["j"]): k for e, k in zip(edges, kept)}
+            info = information_matrix(clouds[j], clouds[i], refined, args.icp[-1])
+            edges.append(Edge(ks.index(i), ks.index(j), refined, info, odometry=j == i + 1, confidence=overlap))
+    restore = pin_threads(1)  # Open3D's optimisation sums in thread order
+    try:
+        graph = optimise(len(ks), edges, args.icp[-1], GRAPH.edge_prune_threshold, args.preference_loop_closure)
+    finally:
+        restore()
+    if graph.unplaced:
+        sys.exit(f"error: the reference leaves fragments unplaced: {graph.unplaced}")
+    poses = {ks[n]: p for n, p in graph.poses.items()}
+    kept_pairs = {(ks[e.i], ks[e.j]): bool(k) for e, k in zip(edges, graph.kept)}
     for row in pairs:
         if (row["i"], row["j"]) in kept_pairs:
             row["kept"] = kept_pairs[(row["i"], row["j"])]
-    return {"poses": poses, "pairs": pairs, "edges": len(edges), "kept": int(sum(kept))}
+    return {"poses": poses, "pairs": pairs, "edges": len(edges), "kept": int(sum(kept_pairs.values()))}
 
 
 def main() -> None:
@@ -170,7 +149,7 @@ def main() -> None:
     ap.add_argument("--icp", default="0.03,0.015", help="ICP correspondence distances in turn (m)")
     ap.add_argument("--min-overlap", type=float, default=0.3)
     ap.add_argument("--overlap-distance", type=float, default=0.05)
-    ap.add_argument("--preference-loop-closure", type=float, default=PREFERENCE_LOOP_CLOSURE)
+    ap.add_argument("--preference-loop-closure", type=float, default=GRAPH.preference_loop_closure)
     args = ap.parse_args()
     args.icp = [float(v) for v in args.icp.split(",")]
     only = None
@@ -185,7 +164,7 @@ def main() -> None:
     err = compute_trajectory_errors(recorded, ref["poses"])
     consecutive = [r for r in ref["pairs"] if r["j"] == r["i"] + 1 and "move_cm" in r]
     args.out.mkdir(parents=True, exist_ok=True)
-    write_trajectory(args.out / "trajectory.log", ref["poses"])
+    write_trajectory(args.out / "trajectory.log", ref["poses"], len(ref["poses"]))
     settings = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
     payload = {"machine": machine(), "settings": settings, "seconds": round(time.perf_counter() - t0, 1),
                "fragments": sorted(files), "edges": ref["edges"], "kept": ref["kept"],

@@ -12,8 +12,6 @@ from mvdesc.evaluation.trajectory import (
     compute_poses_from_world,
     compute_relative_pose,
     compute_trajectory_errors,
-    read_trajectory,
-    write_trajectory,
 )
 
 
@@ -64,13 +62,3 @@ def test_edge_verdicts_flag_rotation_and_translation_outliers_and_count_kept():
                       "wrong_kept_edges": [[1, 2]]}
     # a looser bar passes the 31 cm edge
     assert sum(v.wrong for v in compute_edge_verdicts(edges, ref, max_translation_m=0.4)) == 2
-
-
-def test_trajectory_log_round_trip(tmp_path):
-    poses = {k: pose((k, 2 * k, 0), (k, 0, -k)) for k in range(3)}
-    write_trajectory(tmp_path / "trajectory.log", poses)
-    back = read_trajectory(tmp_path / "trajectory.log")
-    assert sorted(back) == [0, 1, 2]
-    for k in poses:
-        np.testing.assert_allclose(back[k], poses[k], atol=1e-9)
-    assert (tmp_path / "trajectory.log").read_text().splitlines()[0].split() == ["0", "0", "3"]

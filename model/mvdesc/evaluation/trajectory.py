@@ -1,7 +1,7 @@
 """How far a reconstruction's trajectory and its pose-graph edges are from a reference.
 
 A trajectory is ``{k: P_k}``, each ``P_k`` a (4, 4) rigid pose mapping fragment k into fragment 0's
-frame (the ``trajectory.log`` layout: blocks ``k k n`` then ``P_k``). Both trajectories are anchored at
+frame (a ``trajectory.log``: :func:`mvdesc.reconstruct.read_trajectory`). Both trajectories are anchored at
 fragment 0, so they are compared as they are, without an alignment. An edge ``i -> j`` carries
 ``T_ij`` with ``p_i = T_ij p_j`` (the ``gt.log`` convention); the reference's relative pose is
 ``P_i^-1 P_j``. Pure functions; metres and degrees.
@@ -12,13 +12,10 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from ..io.atomic import atomic_write
 from ..registration.pose_errors import rotation_error_deg, translation_error
-from ..threedmatch import read_gt_log, write_gt_log
 
 # an edge whose relative pose is further than this from the reference's is wrong
 WRONG_EDGE_ROTATION_DEG = 15.0
@@ -61,17 +58,6 @@ class EdgeVerdict:
     rotation_error_deg: float
     translation_error_m: float
     wrong: bool
-
-
-def read_trajectory(path: str | Path) -> dict[int, np.ndarray]:
-    """``{k: P_k}`` from a ``trajectory.log`` (blocks ``k k n`` and a 4x4 pose)."""
-    return {i: pose for (i, _j), pose in read_gt_log(path).items()}
-
-
-def write_trajectory(path: str | Path, poses: Mapping[int, np.ndarray]) -> None:
-    """Write ``{k: P_k}`` as a ``trajectory.log`` (``k k n`` headers, n = the number of poses), atomically."""
-    blocks = {(k, k): np.asarray(p, dtype=np.float64) for k, p in poses.items()}
-    atomic_write(path, lambda tmp: write_gt_log(tmp, blocks, len(blocks)))
 
 
 def compute_relative_pose(poses: Mapping[int, np.ndarray], i: int, j: int) -> np.ndarray:
