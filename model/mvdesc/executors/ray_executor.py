@@ -20,8 +20,8 @@ from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 from ..errors import InputError
-from . import task_result
 from .base import Executor, R, T, WorkerContext, WorkerSpec
+from .worker import task_result
 
 # tasks queued on each actor beyond the one it runs, so it never waits for the driver
 _QUEUED_PER_ACTOR = 1
@@ -59,7 +59,7 @@ class _Worker:
     caller sees the original error (an InputError keeps its code) rather than a dead actor."""
 
     def __init__(self, spec: WorkerSpec) -> None:
-        from . import pin_threads, run_task
+        from .worker import pin_threads, run_task
 
         self.spec = spec
         self.failed: tuple | None = None
@@ -70,7 +70,7 @@ class _Worker:
 
     def run(self, fn: Callable[[WorkerContext, Any], Any], index: int, item: Any) -> tuple[int, tuple]:
         """``(index, outcome)``: the outcome of ``fn(ctx, item)`` as :func:`~mvdesc.executors.run_task` gives it."""
-        from . import run_task
+        from .worker import run_task
 
         return index, self.failed or run_task(self.spec, fn, item)
 
