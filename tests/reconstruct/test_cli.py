@@ -60,11 +60,11 @@ def test_sigterm_then_resume_equals_uninterrupted(baseline, scene, tmp_path):
            str(KEYPOINTS), "--workers", "1", "--cache-dir", str(cache), "--no-progress"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
-    while not list((out / "pairs").glob("*/*.json")) and proc.poll() is None and time.monotonic() < deadline:
+    while not list((out / "pairs").glob("*/[0-9]*.json")) and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.02)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
-    done = list((out / "pairs").glob("*/*.json"))
+    done = list((out / "pairs").glob("*/[0-9]*.json"))
     assert proc.returncode == 130, err
     assert "interrupted" in err and 1 <= len(done) < 6 and not (out / "trajectory.log").exists(), (len(done), err)
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=dict(os.environ))
