@@ -127,3 +127,60 @@ def test_image_build_keeps_the_healthcheck_and_leaves_nothing_behind():
     assert '"build", "--format", "docker"' in image_test and '"prune", "-f", "--filter", BUILD_STAGE' in image_test
     ignored = (ROOT / ".gitignore").read_text().split()
     assert {"/base.tar", "/containers.conf"} <= set(ignored)
+
+
+def _quantity(q: str) -> float:
+    """A Kubernetes quantity ("2", "500m", "6Gi", "500000000") as a number (CPUs or bytes)."""
+    units = {"m": 1e-3, "Ki": 2**10, "Mi": 2**20, "Gi": 2**30, "Ti": 2**40, "k": 1e3, "M": 1e6, "G": 1e9}
+    m = re.fullmatch(r"([0-9.]+)([A-Za-z]*)", str(q))
+    assert m and (m.group(2) in units or not m.group(2)), q
+    return float(m.group(1)) * units.get(m.group(2), 1)
+
+
+def test_kuberay_cluster():
+    """deploy/kuberay: the RayCluster runs the image its Dockerfile builds (the CPU image plus the
+    Ray version the cluster declares, one the mvdesc[ray] extra allows), as the image's user; the
+    head takes no tasks; each worker pod offers Ray as many CPUs as its limit; every pod mounts the
+    one data volume at the same path and an in-memory /dev/shm larger than its object store."""
+    kuberay = ROOT / "deploy" / "kuberay"
+    docs = {d["kind"]: d for d in load_all(kuberay / "raycluster.yaml")}
+    assert set(docs) == {"PersistentVolumeClaim", "RayCluster"}
+    rc, pvc = docs["RayCluster"], docs["PersistentVolumeClaim"]
+    assert rc["apiVersion"] == "ray.io/v1" and "ReadWriteMany" in pvc["spec"]["accessModes"]
+
+    dockerfile = (kuberay / "Dockerfile").read_text()
+    pinned = re.search(r'"ray\[default\]==([0-9.]+)"', dockerfile).group(1)
+    assert rc["spec"]["rayVersion"] == pinned
+    extra = re.search(r'^ray = \["ray>=([0-9.]+)"\]$', (ROOT / "pyproject.toml").read_text(), re.M).group(1)
+    as_tuple = lambda v: tuple(int(x) for x in v.split("."))  # noqa: E731
+    assert as_tuple(pinned) >= as_tuple(extra)
+    cpu_tag = re.search(r"build (?:--format docker )?-t (\S+) \.", (ROOT / "Dockerfile").read_text()).group(1)
+    assert re.search(rf"^ARG MVDESC_IMAGE={re.escape(cpu_tag)}$", dockerfile, re.M) and "FROM ${MVDESC_IMAGE}" in dockerfile
+    ray_tag = re.search(r"-f deploy/kuberay/Dockerfile -t (\S+) \.$", dockerfile, re.M).group(1)
+    assert re.search(r"^USER 10001$", dockerfile, re.M) and re.search(r"^HEALTHCHECK NONE$", dockerfile, re.M)
+    builds = re.findall(r"podman[^\n]* build [^\n]*", dockerfile)
+    assert builds and all("--format docker" in b for b in builds)
+
+    head = rc["spec"]["headGroupSpec"]
+    assert head["rayStartParams"]["num-cpus"] == "0"
+    groups = [("head", head, None)] + [(g["groupName"], g, g["rayStartParams"]["num-cpus"]) for g in rc["spec"]["workerGroupSpecs"]]
+    assert len(groups) >= 2
+    for name, group, ray_cpus in groups:
+        pod = group["template"]["spec"]
+        assert pod["securityContext"]["runAsNonRoot"] is True and pod["securityContext"]["runAsUser"] == 10001, name
+        (container,) = pod["containers"]
+        assert container["image"] == ray_tag, name
+        res = container["resources"]
+        for key in ("cpu", "memory"):
+            assert _quantity(res["requests"][key]) <= _quantity(res["limits"][key]), (name, key)
+        if ray_cpus is not None:
+            assert _quantity(ray_cpus) == _quantity(res["limits"]["cpu"]) >= 1, name
+            assert 0 <= group["minReplicas"] <= group["replicas"] <= group["maxReplicas"], name
+        volumes = {v["name"]: v for v in pod["volumes"]}
+        mounts = {m["mountPath"]: m["name"] for m in container["volumeMounts"]}
+        assert volumes[mounts["/data"]]["persistentVolumeClaim"]["claimName"] == pvc["metadata"]["name"], name
+        shm = volumes[mounts["/dev/shm"]]["emptyDir"]
+        assert shm["medium"] == "Memory"
+        assert _quantity(group["rayStartParams"]["object-store-memory"]) < _quantity(shm["sizeLimit"]), name
+    guide = (ROOT / "docs" / "cluster.md").read_text()
+    assert "deploy/kuberay/raycluster.yaml" in guide and "--executor ray" in guide and ray_tag in guide
