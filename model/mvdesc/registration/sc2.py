@@ -8,41 +8,99 @@ wrong matches rarely share many partners. Seeds (the spectrally strongest corres
 per neighbourhood) each grow a consensus set in two stages; each set gives one weighted
 least-squares pose, and the pose most correspondences agree with wins and is refitted on them.
 
-Float32 numpy throughout (BLAS for the N x N products) and deterministic: no random draws, ties
-broken by index. Points (N, 3) metres, ``src[i] <-> tgt[i]``; poses (4, 4) source -> target.
+The N x N stages (C, SC2, its leading eigenvector) run as compiled kernels
+(:mod:`~mvdesc.registration.sc2_kernels`: C as bit-packed rows, SC2 by popcount where C is 1,
+the power iteration streaming SC2 as uint16) where numba imports; the numpy definitions here
+give the same bits (``compiled=False``). Lengths are float32 as an FMA BLAS computes them; SC2's
+counts are exact integers;
+the power iteration sums in float64 in a fixed order. Deterministic: no random draws, ties
+broken by index, and no bit depends on the thread count. Points (N, 3) metres,
+``src[i] <-> tgt[i]``; poses (4, 4) source -> target.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .. import _numba
 from ..errors import InputError
 from .options import Sc2Options
 from .result import NoEstimate
 
+SPECTRAL_ITERATIONS = 20  # power iterations for the candidates' spectral scores
 
-def pairwise_lengths(points: np.ndarray) -> np.ndarray:
-    """(N, 3) -> (N, N) float32 Euclidean distances (two N x N buffers at the peak)."""
-    p = np.ascontiguousarray(points, dtype=np.float32)
-    sq = np.einsum("ij,ij->i", p, p)
-    d2 = np.add(sq[:, None], sq[None, :])
-    g = p @ p.T
-    g *= 2.0  # exact: a power of two
-    d2 -= g
-    del g
-    np.maximum(d2, 0.0, out=d2)
-    return np.sqrt(d2, out=d2)
+
+def pairwise_lengths(points: np.ndarray, rows: slice = slice(None)) -> np.ndarray:
+    """Rows ``rows`` of the (N, N) float32 Euclidean distances of (N, 3) points by the Gram
+    expansion ``sqrt(max(|p_i|^2 + |p_j|^2 - 2 p_i.p_j, 0))`` in float32: ``|p|^2`` as
+    ``(x*x + y*y) + z*z``, ``p_i.p_j`` as ``fma(z, z', fma(y, y', x*x'))`` (what an FMA BLAS
+    kernel computes for ``P @ P.T``; the compiled kernel's arithmetic)."""
+    p = np.asarray(points, dtype=np.float32)
+    sq = (p[:, 0] * p[:, 0] + p[:, 1] * p[:, 1]) + p[:, 2] * p[:, 2]
+    a, b = p[rows, None, :], p[None, :, :]
+    g = _fma32(a[..., 2], b[..., 2], _fma32(a[..., 1], b[..., 1], a[..., 0] * b[..., 0]))
+    d2 = (sq[rows, None] + sq[None, :]) - (g + g)
+    return np.sqrt(np.maximum(d2, np.float32(0.0)))
+
+
+def _fma32(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """float32 ``a * b + c`` rounded once, as a fused multiply-add: the product is exact in
+    float64, the sum's rounding error is recovered exactly (TwoSum), and where the float64 sum
+    lands on a float32 rounding midpoint the error decides the side."""
+    x = a.astype(np.float64) * b
+    c = np.broadcast_to(c, x.shape).astype(np.float64)
+    s = x + c
+    v = s - x
+    e = (x - (s - v)) + (c - v)  # s + e == x + c exactly
+    r = s.astype(np.float32)
+    r64 = r.astype(np.float64)
+    other = np.nextafter(r, np.where(s > r64, np.float32(np.inf), np.float32(-np.inf))).astype(np.float64)
+    tie = (s != r64) & (s + s == r64 + other) & (e != 0)
+    if tie.any():
+        r[tie] = np.nextafter(s[tie], np.copysign(np.inf, e[tie])).astype(np.float32)
+    return r
 
 
 def compatibility(src: np.ndarray, tgt: np.ndarray, compat: float) -> np.ndarray:
     """First-order 0/1 compatibility (N, N) float32: 1 where the two correspondences' lengths
-    differ by less than ``compat`` metres; the diagonal 0."""
-    d = pairwise_lengths(src)
-    d -= pairwise_lengths(tgt)
-    np.abs(d, out=d)
-    c = (d < compat).astype(np.float32)
+    (:func:`pairwise_lengths`) differ by less than ``compat`` metres (as float32), the diagonal 0."""
+    n = len(src)
+    c = np.empty((n, n), dtype=np.float32)
+    step = max(1, 2**20 // max(n, 1))  # rows at a time: bounded temporaries
+    for lo in range(0, n, step):
+        d = pairwise_lengths(src, slice(lo, lo + step))
+        d -= pairwise_lengths(tgt, slice(lo, lo + step))
+        c[lo:lo + step] = np.abs(d) < np.float32(compat)
     np.fill_diagonal(c, 0.0)
     return c
+
+
+def compatibility_bits(src: np.ndarray, tgt: np.ndarray, compat: float, compiled: bool | None = None) -> np.ndarray:
+    """:func:`compatibility` as bit-packed rows: (N, ceil(N / 64)) uint64, bit ``j % 64`` of
+    word ``j // 64`` of row i set where i and j are compatible. ``compiled``: the kernel
+    (None: where numba imports) or the numpy definition; the same bits."""
+    s, t = (np.ascontiguousarray(a, dtype=np.float32) for a in (src, tgt))
+    if _compiled(compiled):
+        from .sc2_kernels import compatibility_bits as kernel
+
+        return kernel(s, t, np.float32(compat))
+    n = len(s)
+    packed = np.packbits(compatibility(s, t, compat) > 0, axis=1, bitorder="little")
+    words = np.zeros((n, 8 * ((n + 63) // 64)), dtype=np.uint8)
+    words[:, :packed.shape[1]] = packed
+    return words.view("<u8").astype(np.uint64)
+
+
+def unpack_bits(bits: np.ndarray, n: int) -> np.ndarray:
+    """Bit-packed rows (N, W) -> the (N, N) float32 0/1 matrix."""
+    as_bytes = np.ascontiguousarray(bits.astype("<u8")).view(np.uint8)
+    return np.unpackbits(as_bytes, axis=1, count=n, bitorder="little").astype(np.float32)
+
+
+def compatible(bits: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """C[a, b] (broadcast index arrays) as float32 0/1, read from the bit-packed rows."""
+    b = np.asarray(b, dtype=np.int64)
+    return ((bits[a, b >> 6] >> (b & 63).astype(np.uint64)) & np.uint64(1)).astype(np.float32)
 
 
 def second_order(c: np.ndarray) -> np.ndarray:
@@ -57,6 +115,58 @@ def second_order(c: np.ndarray) -> np.ndarray:
         cc *= c
         return cc
     return c * (c @ c)
+
+
+def second_order_counts(bits: np.ndarray, n: int, compiled: bool | None = None) -> np.ndarray:
+    """:func:`second_order` of the bit-packed C (N, W): (N, N) uint16 counts (uint32 from
+    65536 rows), exact integers. ``compiled`` as :func:`compatibility_bits`."""
+    dtype = np.uint16 if n < 2**16 else np.uint32
+    if _compiled(compiled):
+        from .sc2_kernels import second_order_counts as kernel
+
+        out = np.zeros((n, n), dtype=dtype)
+        kernel(bits, n, out)
+        return out
+    return second_order(unpack_bits(bits, n)).astype(dtype)
+
+
+def spectral_scores(counts: np.ndarray, iterations: int = SPECTRAL_ITERATIONS, compiled: bool | None = None) -> np.ndarray:
+    """The leading eigenvector of symmetric non-negative (N, N) ``counts`` by power iteration
+    from ones: (N,) float32, non-negative, unit length (zeros where ``counts`` is zero). Each
+    step ``w_i = sum_j counts[j, i] * v_j`` summed in increasing j in float64, then normalised
+    and rounded to float32. The compiled path stops where the iterates repeat (a fixed point or
+    a two-cycle: the float32 rounding can flip a few entries back and forth for ever) and picks
+    the iterate the remaining steps would end on: the same bits as all ``iterations`` steps."""
+    n = len(counts)
+    v = np.ones(n, dtype=np.float32)
+    if not _compiled(compiled):
+        for _ in range(iterations):
+            w = np.zeros(n)
+            for j in range(n):
+                w += counts[j] * np.float64(v[j])
+            v = _unit32(w)
+        return v
+    from .sc2_kernels import numba, symmetric_matvec
+
+    parts = numba.get_num_threads()
+    before = None
+    for k in range(1, iterations + 1):
+        nxt = _unit32(symmetric_matvec(counts, n, v.astype(np.float64), parts))
+        if np.array_equal(nxt, v):
+            return nxt
+        if before is not None and np.array_equal(nxt, before):  # period 2 from step k - 2
+            return nxt if (iterations - k) % 2 == 0 else v
+        before, v = v, nxt
+    return v
+
+
+def _unit32(w: np.ndarray) -> np.ndarray:
+    """float64 (N,) -> w / |w| as float32 (|w| by numpy's pairwise sum: no BLAS threads)."""
+    return (w / max(float(np.sqrt(np.sum(w * w))), 1e-30)).astype(np.float32)
+
+
+def _compiled(compiled: bool | None) -> bool:
+    return _numba.available() if compiled is None else bool(compiled)
 
 
 def leading_vector(m: np.ndarray, iterations: int = 20) -> np.ndarray:
@@ -113,10 +223,12 @@ def _top(rows: np.ndarray, first: np.ndarray, k: int) -> np.ndarray:
     return np.argsort(-r, axis=1, kind="stable")[:, :k]
 
 
-def sc2_estimate(src_kp: np.ndarray, tgt_kp: np.ndarray, corr: np.ndarray, opts: Sc2Options) -> tuple[np.ndarray, dict]:
+def sc2_estimate(src_kp: np.ndarray, tgt_kp: np.ndarray, corr: np.ndarray, opts: Sc2Options,
+                 compiled: bool | None = None) -> tuple[np.ndarray, dict]:
     """The pose of the correspondence rows ``corr`` (C, 2) (source row, target row) between
     keypoints (Ks, 3) and (Kt, 3): (4, 4) float64 and ``{"hypotheses", "seeds", "support"}``
-    (``support``: rows within ``opts.distance`` of the pose).
+    (``support``: rows within ``opts.distance`` of the pose). ``compiled``: the N x N stages as
+    compiled kernels (None: where numba imports) or in numpy; the same bits.
 
     :class:`~mvdesc.registration.result.NoEstimate` ``too_few_correspondences`` for fewer than 3
     rows and ``degenerate_correspondences`` when the best pose's supporters lie on one line (a
@@ -129,18 +241,18 @@ def sc2_estimate(src_kp: np.ndarray, tgt_kp: np.ndarray, corr: np.ndarray, opts:
         raise InputError("bad_parameter", f"SC2 takes at most max_candidates={opts.max_candidates} correspondences, got {n}")
     src = np.ascontiguousarray(np.asarray(src_kp)[corr[:, 0]], dtype=np.float32)
     tgt = np.ascontiguousarray(np.asarray(tgt_kp)[corr[:, 1]], dtype=np.float32)
-    c = compatibility(src, tgt, opts.compat)
-    sc2 = second_order(c)
-    seeds = select_seeds(leading_vector(sc2), src, max(1, int(round(opts.seed_ratio * n))), opts.nms_radius)
+    bits = compatibility_bits(src, tgt, opts.compat, compiled)
+    counts = second_order_counts(bits, n, compiled)
+    seeds = select_seeds(spectral_scores(counts, compiled=compiled), src, max(1, int(round(opts.seed_ratio * n))), opts.nms_radius)
     k1 = min(opts.k1, n)
     k2 = min(opts.k2, k1)
     # stage 1: each seed with its k1 - 1 most SC2-compatible partners; stage 2: within that set,
     # the k2 most compatible with the seed by the set's own second-order counts
-    first = _top(sc2[seeds], seeds, k1)
-    local = second_order(c[first[:, :, None], first[:, None, :]])
+    first = _top(counts[seeds].astype(np.float32), seeds, k1)
+    local = second_order(compatible(bits, first[:, :, None], first[:, None, :]))
     second = np.take_along_axis(first, _top(local[:, 0, :], np.zeros(len(seeds), dtype=np.int64), k2), axis=1)
     # local spectral matching weighs each set's members; the identity keeps an isolated member's weight finite
-    weights = leading_vector(second_order(c[second[:, :, None], second[:, None, :]]) + np.eye(k2, dtype=np.float32))
+    weights = leading_vector(second_order(compatible(bits, second[:, :, None], second[:, None, :])) + np.eye(k2, dtype=np.float32))
     hyps = weighted_kabsch(src[second].astype(np.float64), tgt[second].astype(np.float64), weights)
     moved = np.einsum("hij,nj->hni", hyps[:, :3, :3].astype(np.float32), src) + hyps[:, None, :3, 3].astype(np.float32)
     within = np.linalg.norm(moved - tgt[None], axis=-1) < opts.distance
