@@ -73,6 +73,12 @@ def test_ray_pool_matches_local_and_loads_once_per_worker():
         with pytest.raises(InputError) as err:  # more CPUs than the cluster has: refused, not left pending
             RayExecutor(3, SPEC)
         assert err.value.code == "ray_too_few_cpus"
+        with pytest.raises(InputError) as err:  # another cluster than the one this process is connected to
+            RayExecutor(1, SPEC, address="127.0.0.1:1")
+        assert err.value.code == "ray_address_conflict"
+        port = ray.get_runtime_context().gcs_address.rsplit(":", 1)[1]
+        for here in (ray.get_runtime_context().gcs_address, f"127.0.0.1:{port}", "auto"):
+            RayExecutor(1, SPEC, address=here).close()  # the cluster it is connected to: accepted
         assert ray.is_initialized()  # a session it did not start is left running
     finally:
         ex.close()

@@ -1,6 +1,6 @@
-"""`mvdesc.reconstruct.reconstruct` through the ray executor on a real local Ray cluster of two
-worker processes: the same bits as the in-process run; a session the job did not start is left
-running; a worker that cannot load its model reports the checkpoint's code."""
+"""`mvdesc.reconstruct.reconstruct` and the batch describe through the ray executor on a real local
+Ray cluster of two worker processes: the same bits as the in-process run; a session the job did not
+start is left running; a worker that cannot load its model reports the checkpoint's code."""
 
 from __future__ import annotations
 
@@ -36,11 +36,20 @@ def ray_session():
         ray.shutdown()
 
 
-def test_ray_reconstruction_equals_the_local_run_bit_for_bit(baseline, scene, tmp_path, ray_session):
+def test_ray_runs_equal_the_local_runs_bit_for_bit(baseline, scene, tmp_path, ray_session):
     with RayExecutor(1, WorkerSpec(checkpoint=str(tmp_path / "missing.safetensors"))) as ex:
         with pytest.raises(InputError) as err:
             list(ex.imap(_echo, [1]))
     assert err.value.code == "checkpoint_invalid" and "missing.safetensors" in err.value.message
+
+    from mvdesc.batch import describe_batch, output_paths
+
+    runs = {kind: describe_batch([scene], tmp_path / kind, num_keypoints=50, executor=kind, workers=w)
+            for kind, w in (("local", 1), ("ray", 2))}
+    assert runs["ray"].described == runs["local"].described == [f"cloud_bin_{k}" for k in range(4)]
+    for name in runs["local"].described:
+        for a, b in zip(output_paths(tmp_path / "local", name), output_paths(tmp_path / "ray", name)):
+            assert a.read_bytes() == b.read_bytes(), b.name
 
     _, out1, _ = baseline
     out2 = tmp_path / "ray"

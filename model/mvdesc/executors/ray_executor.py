@@ -14,6 +14,7 @@ Only a cluster this executor started is shut down by :meth:`RayExecutor.close`.
 
 from __future__ import annotations
 
+import ipaddress
 import os
 import socket
 from collections.abc import Callable, Iterator, Sequence
@@ -53,6 +54,23 @@ def _check_reachable(address: str) -> None:
         raise InputError("ray_connect_failed", f"no Ray cluster answers at {address}: {exc}") from None
 
 
+def _same_cluster(ray, address: str, current: str) -> bool:
+    """Whether ``address`` names the cluster at ``current`` (the GCS ``ip:port`` this process is
+    connected to): the same port, and a host that resolves to its IP (this node's for a loopback
+    name). ``auto`` and ``ray://`` addresses are taken to match: they cannot be told apart here."""
+    if address == "auto" or "://" in address:
+        return True
+    try:
+        host, port = address.rsplit(":", 1)
+        c_host, c_port = current.rsplit(":", 1)
+        ip = socket.gethostbyname(host.strip("[]"))
+        if ipaddress.ip_address(ip).is_loopback:
+            ip = ray.util.get_node_ip_address()
+        return port == c_port and ip == socket.gethostbyname(c_host)
+    except (ValueError, OSError):
+        return False
+
+
 class _Worker:
     """One actor: threads pinned for its life and its context built once, as a local pool
     worker's. A failure to build the context is the outcome of every task it is given, so the
@@ -85,7 +103,8 @@ class RayExecutor(Executor):
     (else ``$RAY_ADDRESS``, else a local cluster started here).
 
     Raises ``InputError`` ``missing_extra`` (Ray not installed), ``ray_connect_failed`` (no
-    cluster at the address), ``ray_too_few_cpus`` (the cluster has fewer CPUs than the pool
+    cluster at the address), ``ray_address_conflict`` (this process is connected to another
+    cluster already), ``ray_too_few_cpus`` (the cluster has fewer CPUs than the pool
     reserves: its actors would never start) and, from the first :meth:`imap`, whatever a worker
     met building its context (e.g. ``no_checkpoint``).
     """
@@ -102,7 +121,11 @@ class RayExecutor(Executor):
         self._actors: list = []
         need = workers * max(1, spec.threads)
         address = address or os.environ.get("RAY_ADDRESS") or None
-        if not ray.is_initialized():
+        if ray.is_initialized():
+            current = ray.get_runtime_context().gcs_address
+            if address and not _same_cluster(ray, address, current):
+                raise InputError("ray_address_conflict", f"this process is already connected to the Ray cluster at {current}, not {address}")
+        else:
             try:
                 if address:
                     _check_reachable(address)
