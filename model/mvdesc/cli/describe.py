@@ -58,7 +58,7 @@ def describe(
         "Batch: describe every cloud given into this folder (NAME.mvdesc.npy, NAME.mvdesc.keypoints.npy, NAME.mvdesc.json "
         "per cloud); a rerun with the same settings skips the finished clouds.")),
     executor: Optional[ExecutorKind] = typer.Option(None, "--executor", help=(
-        "Batch: local (processes on this machine, default) or ray (an actor pool on a Ray cluster: pip install 'mvdesc[ray]'). "
+        "Batch: local (processes on this machine, default) or ray (an actor pool on a Ray cluster: the optional ray extra of mvdesc). "
         "The outputs are the same.")),
     workers: Optional[int] = typer.Option(None, "--workers", min=1, help="Batch: workers (default 1)."),
     threads: Optional[int] = typer.Option(None, "--threads", min=1, help=(
