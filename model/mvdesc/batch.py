@@ -133,9 +133,10 @@ def describe_item(ctx: WorkerContext, item: CloudItem) -> dict:
             "warnings": prep.warnings + ([f"{item.path}: {scale}"] if scale else []), "cloud_sha256": sha}
 
 
-def claim_out_dir(out_dir: Path, settings: dict) -> str:
-    """Write ``settings`` into ``out_dir`` (created), or check the ones there; their digest.
-    InputError ``out_settings_differ`` (naming the differing settings), ``out_not_a_folder``."""
+def claim_out_dir(out_dir: Path, settings: dict, write: bool = True) -> str:
+    """Check the settings in ``out_dir`` are ``settings``, else (none there, ``write``) write them
+    (the folder created); their digest. InputError ``out_settings_differ`` (naming the differing
+    settings), ``out_not_a_folder``."""
     from .io.atomic import write_text
     from .reconstruct.store import digest, jsonable
 
@@ -154,6 +155,8 @@ def claim_out_dir(out_dir: Path, settings: dict) -> str:
             raise InputError("out_settings_differ", (
                 f"{out_dir} holds descriptors made with other settings (differing: {', '.join(changed) or 'format'}); "
                 f"rerun with the same settings to resume, or give another --out-dir"))
+        return d
+    if not write:
         return d
     out_dir.mkdir(parents=True, exist_ok=True)
     write_text(path, json.dumps({"digest": d, "settings": jsonable(settings)}, indent=1, sort_keys=True))
@@ -206,7 +209,7 @@ def describe_batch(
     settings = {"format": FORMAT, "model_sha256": model.sha256, "describe": opts,
                 "keypoints": "given" if keypoints_dir is not None else {"num_keypoints": num_keypoints, "seed": seed},
                 "versions": versions()}
-    d = claim_out_dir(out_dir, settings)
+    d = claim_out_dir(out_dir, settings, write=False)  # other settings refused before any worker starts
     result = BatchResult()
     items, names = [], []
     for p in clouds:
@@ -216,11 +219,14 @@ def describe_batch(
         names.append(p.stem)
         items.append(CloudItem(str(p), opts, given.get(p.stem), num_keypoints, seed))
     say(f"describing {len(items)} of {len(clouds)} clouds ({len(result.skipped)} finished) on {workers} {executor} worker(s)")
+    if not items:
+        return result
     from tqdm import tqdm
 
     bar = tqdm(total=len(clouds), initial=len(result.skipped), unit="cloud", leave=False,
                disable=not sys.stderr.isatty() if progress is None else not progress)
     with make_executor(executor, workers, spec, ray_address) as ex:
+        claim_out_dir(out_dir, settings)  # the workers are there: the folder becomes this batch's
         for i, out in ex.imap(describe_item, items):
             name = names[i]
             bar.update(1)

@@ -102,6 +102,11 @@ def test_batch_bad_input(tmp_path, corpus, tiny_checkpoint):
     _one_error(_run(folder, "--out", tmp_path / "x.npy", "--out-dir", tmp_path / "o1", *ck), "bad_parameter")
     _one_error(_run(folder, *ck), "bad_parameter")  # a folder needs --out-dir
     _one_error(_run(extra, "--workers", 2, *ck), "bad_parameter")  # a batch flag without a batch
+    import importlib.util
+
+    no_cluster = "ray_connect_failed" if importlib.util.find_spec("ray") else "missing_extra"
+    _one_error(_run(extra, "--out-dir", tmp_path / "o1", "--executor", "ray", "--ray-address", "127.0.0.1:1", *ck), no_cluster)
+    assert not (tmp_path / "o1").exists()
     # one malformed cloud among good ones: the others are written, exit 2 with the bad file's code
     (folder / "broken.ply").write_text("ply\nformat ascii 1.0\nelement vertex 5\nproperty float x\nproperty float y\n"
                                        "property float z\nend_header\n1 2 3\n")

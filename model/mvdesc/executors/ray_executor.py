@@ -126,9 +126,10 @@ class RayExecutor(Executor):
             if address and not _same_cluster(ray, address, current):
                 raise InputError("ray_address_conflict", f"this process is already connected to the Ray cluster at {current}, not {address}")
         else:
+            if address:
+                _check_reachable(address)
             try:
                 if address:
-                    _check_reachable(address)
                     ray.init(address=address, log_to_driver=True)
                 else:
                     ray.init(address="local", num_cpus=need, include_dashboard=False, object_store_memory=_LOCAL_OBJECT_STORE)
