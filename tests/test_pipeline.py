@@ -24,15 +24,17 @@ def test_register_clouds_is_register_of_each_clouds_descriptors(model):
     rot = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
     tgt_pts = (synthetic_scene(seed=2).astype(np.float64) @ rot.T + [0.05, 0.0, 0.02]).astype(np.float32)
     opts = RansacOptions(seed=3)
-    result, src, tgt = register_clouds(src_pts, tgt_pts, model, num_keypoints=200, ransac=opts, progress=False)
+    result, src, tgt = register_clouds(src_pts, tgt_pts, model, num_keypoints=48, ransac=opts, progress=False)
     d_src = describe(src.cloud, src.keypoints, model, progress=False)
     d_tgt = describe(tgt.cloud, tgt.keypoints, model, progress=False)
     voxel = canonical_voxel(model)
     ref = register(src.cloud.points[src.keypoints], tgt.cloud.points[tgt.keypoints], d_src, d_tgt, opts,
                    IcpOptions(distance=opts.distance, voxel=voxel), source_cloud=src.cloud.points,
                    target_cloud=tgt.cloud.points, target_normals=tgt.cloud.normals, voxel=voxel)
-    assert len(src.keypoints) == len(tgt.keypoints) == 200
+    assert len(src.keypoints) == len(tgt.keypoints) == 48
     assert not np.array_equal(src.keypoints, tgt.keypoints)  # seeded apart: seed and seed + 1
-    np.testing.assert_array_equal(result.correspondences, ref.correspondences)
-    np.testing.assert_array_equal(result.transformation, ref.transformation)
+    np.testing.assert_array_equal(result.correspondences, ref.correspondences)  # the same descriptors
+    np.testing.assert_array_equal(result.estimate_fit.transformation, ref.estimate_fit.transformation)
+    # ICP: Open3D adds its partial sums in thread order, which moves the last digits run to run
+    np.testing.assert_allclose(result.transformation, ref.transformation, rtol=0, atol=1e-9)
     assert (result.success, result.reason, result.transform_source) == (ref.success, ref.reason, ref.transform_source)

@@ -95,11 +95,27 @@ def test_engine_resolution_and_fallback(monkeypatch):
         assert err.value.code == "bad_parameter"
 
 
+@pytest.mark.parametrize("native", [False, True])
+def test_auto_precision_is_bf16_on_openvino_where_the_cpu_has_it_natively(monkeypatch, native):
+    """``precision="auto"``: bf16 on OpenVINO where the CPU reports bf16 arithmetic (AMX or AVX-512
+    bf16), fp32 where it would be emulated, on torch and on CUDA; an explicit precision is kept."""
+    cpu, cuda = torch.device("cpu"), torch.device("cuda")
+    feats = {**engines.cpu_features(), "native_bf16": native}
+    monkeypatch.setattr(engines.selection, "cpu_features", lambda: feats)
+    monkeypatch.setattr(engines.selection, "openvino_available", lambda: True)
+    assert engines.resolve_engine("auto", "auto", cpu) == ("openvino", "bf16" if native else "fp32")
+    assert engines.resolve_engine("openvino", "auto", cpu) == ("openvino", "bf16" if native else "fp32")
+    assert engines.resolve_engine("openvino", "fp32", cpu) == ("openvino", "fp32")
+    assert engines.resolve_engine("torch", "auto", cpu) == ("torch", "fp32")
+    assert engines.resolve_engine("auto", "auto", cuda) == ("torch", "fp32")
+
+
 @needs_openvino
-def test_auto_engine_is_openvino_fp32_on_cpu(model, cloud):
+def test_auto_engine_is_openvino_on_cpu(model, cloud):
     st = DescribeStats()
     describe(cloud, KP[:2], model, stats=st)
-    assert st.extra["engine"] == "openvino" and st.extra["precision"] == "fp32"
+    native = engines.cpu_features()["native_bf16"]
+    assert st.extra["engine"] == "openvino" and st.extra["precision"] == ("bf16" if native else "fp32")
     st = DescribeStats()
     describe(cloud, KP[:2], model, stats=st, exact=True)
     assert st.extra == {"engine": "torch", "precision": "fp32", "exact": True, "voxel_size": 0.0, "drawn_points": len(cloud),
@@ -194,3 +210,26 @@ def test_openvino_bf16_warns_where_the_cpu_emulates_it(fresh_model, monkeypatch,
     with warnings.catch_warnings():  # fp32 never warns
         warnings.simplefilter("error", RuntimeWarning)
         engines.network_engine(net, "openvino", "fp32")
+
+
+@needs_openvino
+def test_bf16_keeps_the_bundled_default_descriptors_and_every_model_kind_its_bits(cloud):
+    """The bf16 path that ``auto`` picks on CPUs with native bf16, held to fp32 on the bundled
+    default: cosine at least 0.995 for every keypoint and 0.9995 at the median; the same bits run
+    to run and from a checkpoint read without torch (a ModelFile) as from the torch model."""
+    import warnings
+
+    from mvdesc.checkpoint import load_model
+    from mvdesc.model_file import read_model_file, resolve_checkpoint
+
+    kp = np.random.default_rng(1).choice(len(cloud), 16, replace=False)
+    loaded = load_model(None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # emulated bf16 on CPUs without it: slower, same test
+        fp32 = describe(cloud, kp, loaded, precision="fp32")
+        bf16 = describe(cloud, kp, loaded, precision="bf16")
+        again = describe(cloud, kp, read_model_file(resolve_checkpoint(None)), precision="bf16")
+    cos = (fp32 * bf16).sum(1)
+    assert cos.min() >= 0.995 and np.median(cos) >= 0.9995, (cos.min(), np.median(cos))
+    np.testing.assert_array_equal(again, bf16)
+    assert not np.array_equal(fp32, bf16)

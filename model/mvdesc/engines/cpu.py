@@ -1,8 +1,11 @@
 """What this machine offers the network engines: whether the ``openvino`` package imports, and
-whether the CPU has bf16 arithmetic in hardware (AMX or AVX-512 bf16). Without it OpenVINO
+whether the CPU has bf16 arithmetic in hardware (AMX or AVX-512 bf16): precision ``auto`` is bf16
+on OpenVINO there (:func:`~mvdesc.engines.selection.auto_precision`). Without it OpenVINO
 emulates bf16, slower than fp32, so the OpenVINO engine warns when bf16 is asked for there."""
 
 from __future__ import annotations
+
+import functools
 
 
 def openvino_available() -> bool:
@@ -13,17 +16,22 @@ def openvino_available() -> bool:
     return True
 
 
-def cpu_features() -> dict[str, bool]:
-    """Which of the CPU features that decide the network's speed this machine has:
-    ``amx_bf16``, ``amx_int8``, ``avx512_bf16``, ``avx512f``, ``avx512_vnni`` (from
-    ``/proc/cpuinfo``; all False where it cannot be read) and ``native_bf16`` (either bf16 one)."""
+@functools.lru_cache(maxsize=1)
+def _cpu_features() -> tuple[tuple[str, bool], ...]:
     names = ("amx_bf16", "amx_int8", "avx512_bf16", "avx512f", "avx512_vnni")
     try:
         with open("/proc/cpuinfo", encoding="ascii", errors="replace") as fh:
             flags = next((line.split(":", 1)[1].split() for line in fh if line.startswith("flags")), [])
     except OSError:
         flags = []
-    out = {n: n in flags for n in names}
+    return tuple((n, n in flags) for n in names)
+
+
+def cpu_features() -> dict[str, bool]:
+    """Which of the CPU features that decide the network's speed this machine has:
+    ``amx_bf16``, ``amx_int8``, ``avx512_bf16``, ``avx512f``, ``avx512_vnni`` (from
+    ``/proc/cpuinfo``; all False where it cannot be read) and ``native_bf16`` (either bf16 one)."""
+    out = dict(_cpu_features())  # read once per process: auto precision asks on every engine choice
     out["native_bf16"] = out["amx_bf16"] or out["avx512_bf16"]
     return out
 

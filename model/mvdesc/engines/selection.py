@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 from ..errors import InputError
 from ..model_file import ModelFile, part_sha256
 from .cache import cached_export, export_key_of
-from .cpu import openvino_available
+from .cpu import cpu_features, openvino_available
 from .memory import cached
 from .openvino_engine import OpenVINOEngine, openvino_model
 from .torch_engine import TorchEngine, inference_model
@@ -22,9 +22,17 @@ ENGINES = ("auto", "torch", "openvino")
 PRECISIONS = ("auto", "fp32", "bf16")
 
 
+def auto_precision(engine: str) -> str:
+    """What ``precision="auto"`` means for a resolved ``engine``: bf16 on the OpenVINO engine where
+    the CPU has bf16 arithmetic in hardware (:func:`~mvdesc.engines.cpu.cpu_features`:
+    AMX or AVX-512 bf16), fp32 elsewhere (emulated bf16 is slower than fp32; torch's bf16 autocast
+    on the CPU gains little, and CUDA keeps the reference precision)."""
+    return "bf16" if engine == "openvino" and cpu_features()["native_bf16"] else "fp32"
+
+
 def resolve_engine(engine: str, precision: str, device) -> tuple[str, str]:
     """``(engine, precision)`` after resolving ``auto`` for ``device`` (a ``torch.device`` or
-    ``"cpu"``/``"cuda"``); validates both."""
+    ``"cpu"``/``"cuda"``; precision: :func:`auto_precision`); validates both."""
     kind = getattr(device, "type", str(device).split(":")[0])
     if engine not in ENGINES:
         raise InputError("bad_parameter", f"engine must be one of {ENGINES}, got {engine!r}")
@@ -38,7 +46,7 @@ def resolve_engine(engine: str, precision: str, device) -> tuple[str, str]:
         if not openvino_available():
             raise InputError("engine_unavailable", "engine 'openvino' was requested but the openvino package is not installed")
     if precision == "auto":
-        precision = "fp32"  # bf16 is opt-in: see mvdesc.engines
+        precision = auto_precision(engine)
     return engine, precision
 
 
