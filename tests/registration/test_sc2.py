@@ -10,17 +10,20 @@ import pytest
 from registration_cases import apply, rigid
 
 from mvdesc import _numba
-from mvdesc.registration import Sc2Options
+from mvdesc.registration import Sc2Options, rotation_error_deg
 from mvdesc.registration.sc2 import (
     _fma32,
     compatibility,
     compatibility_bits,
+    hypothesis_support,
     pairwise_lengths,
     sc2_estimate,
     second_order,
     second_order_counts,
     spectral_scores,
+    top_rows,
     unpack_bits,
+    weighted_kabsch,
 )
 
 pytestmark = pytest.mark.skipif(not _numba.available(), reason=f"numba unavailable: {_numba.error()}")
@@ -77,6 +80,21 @@ def test_kernels_give_the_definitions_bits(n):
         assert np.array_equal(spectral_scores(counts, iterations, compiled=True), spectral_scores(counts, iterations, compiled=False))
 
 
+def test_selection_and_support_kernels_give_the_definitions_bits():
+    g = np.random.default_rng(2)
+    rows = g.integers(0, 6, (40, 300)).astype(np.float32)  # many ties: the lower column must win them
+    first = g.integers(0, 300, 40)
+    for k in (1, 3, 30, 300):
+        assert np.array_equal(top_rows(rows, first, k, compiled=True), top_rows(rows, first, k, compiled=False))
+    src, tgt = (a.astype(np.float32) for a in scene(500, 40, seed=3))
+    hyps = np.stack([weighted_kabsch(src[i:i + 20].astype(np.float64), tgt[i:i + 20].astype(np.float64), np.ones(20))
+                     for i in range(0, 100, 5)] + [rigid(3)])
+    got = hypothesis_support(hyps, src, tgt, 0.1, compiled=True)
+    assert got.dtype == bool and got.any() and np.array_equal(got, hypothesis_support(hyps, src, tgt, 0.1, compiled=False))
+    moved = np.einsum("hij,nj->hni", hyps[:, :3, :3].astype(np.float32), src) + hyps[:, None, :3, 3].astype(np.float32)
+    assert np.array_equal(got, np.linalg.norm(moved - tgt[None], axis=-1) < 0.1)  # what numpy's einsum and norm give here
+
+
 def test_lengths_follow_the_gram_expansion():
     """pairwise_lengths is the Gram expansion with float32 products; where this machine's BLAS
     fuses the multiply-adds of ``P @ P.T`` (x86-64 and ARM kernels do) it is that product's bits."""
@@ -92,16 +110,10 @@ def test_lengths_follow_the_gram_expansion():
     assert np.array_equal(d, np.sqrt(np.maximum(sq[:, None] + sq[None, :] - 2 * g, 0)))
 
 
-def test_compiled_estimate_is_the_numpy_one_on_any_thread_count():
-    numba = _numba.get()
+def test_compiled_estimate_is_the_numpy_one():
     src, tgt = scene(700, 25, seed=7)
     corr = np.stack([np.arange(700), np.arange(700)], 1)
     ref = sc2_estimate(src, tgt, corr, Sc2Options(), compiled=False)
-    before = numba.get_num_threads()
-    try:
-        for threads in sorted({1, before}):
-            numba.set_num_threads(threads)
-            got = sc2_estimate(src, tgt, corr, Sc2Options(), compiled=True)
-            assert got[0].tobytes() == ref[0].tobytes() and got[1] == ref[1]
-    finally:
-        numba.set_num_threads(before)
+    got = sc2_estimate(src, tgt, corr, Sc2Options(), compiled=True)
+    assert got[0].tobytes() == ref[0].tobytes() and got[1] == ref[1]
+    assert rotation_error_deg(got[0], rigid(7)) < 1.0  # and it is the planted pose

@@ -14,7 +14,7 @@ the power iteration streaming SC2 as uint16) where numba imports; the numpy defi
 give the same bits (``compiled=False``). Lengths are float32 as an FMA BLAS computes them; SC2's
 counts are exact integers;
 the power iteration sums in float64 in a fixed order. Deterministic: no random draws, ties
-broken by index, and no bit depends on the thread count. Points (N, 3) metres,
+broken by index. Points (N, 3) metres,
 ``src[i] <-> tgt[i]``; poses (4, 4) source -> target.
 """
 
@@ -146,12 +146,11 @@ def spectral_scores(counts: np.ndarray, iterations: int = SPECTRAL_ITERATIONS, c
                 w += counts[j] * np.float64(v[j])
             v = _unit32(w)
         return v
-    from .sc2_kernels import numba, symmetric_matvec
+    from .sc2_kernels import symmetric_matvec
 
-    parts = numba.get_num_threads()
     before = None
     for k in range(1, iterations + 1):
-        nxt = _unit32(symmetric_matvec(counts, n, v.astype(np.float64), parts))
+        nxt = _unit32(symmetric_matvec(counts, n, v.astype(np.float64)))
         if np.array_equal(nxt, v):
             return nxt
         if before is not None and np.array_equal(nxt, before):  # period 2 from step k - 2
@@ -216,11 +215,32 @@ def select_seeds(score: np.ndarray, src: np.ndarray, count: int, radius: float) 
     return order[local_max[order]][:count].astype(np.int64)
 
 
-def _top(rows: np.ndarray, first: np.ndarray, k: int) -> np.ndarray:
-    """Per row of (S, N) ``rows``, the column ``first[s]`` then the k - 1 largest others (stable)."""
+def top_rows(rows: np.ndarray, first: np.ndarray, k: int, compiled: bool | None = None) -> np.ndarray:
+    """Per row of (S, N) float32 ``rows``, the column ``first[s]`` then the k - 1 largest others,
+    ties to the lower column: (S, k) int64. ``compiled`` as :func:`compatibility_bits`."""
+    if _compiled(compiled):
+        from .sc2_kernels import top_rows as kernel
+
+        return kernel(np.ascontiguousarray(rows, dtype=np.float32), np.asarray(first, dtype=np.int64), int(k))
     r = rows.copy()
     r[np.arange(len(r)), first] = np.inf
     return np.argsort(-r, axis=1, kind="stable")[:, :k]
+
+
+def hypothesis_support(hyps: np.ndarray, src: np.ndarray, tgt: np.ndarray, distance: float,
+                       compiled: bool | None = None) -> np.ndarray:
+    """(H, N) bool: whether pose h (H, 4, 4) takes ``src[n]`` within ``distance`` metres of
+    ``tgt[n]`` (both (N, 3) float32), in float32: ``((r0 x + r1 y) + r2 z) + t`` per coordinate,
+    ``sqrt((dx*dx + dy*dy) + dz*dz)``. ``compiled`` as :func:`compatibility_bits`."""
+    rot = np.ascontiguousarray(hyps[:, :3, :3], dtype=np.float32)
+    trans = np.ascontiguousarray(hyps[:, :3, 3], dtype=np.float32)
+    if _compiled(compiled):
+        from .sc2_kernels import hypothesis_support as kernel
+
+        return kernel(rot, trans, src, tgt, np.float32(distance))
+    d = [((rot[:, i, 0, None] * src[:, 0] + rot[:, i, 1, None] * src[:, 1]) + rot[:, i, 2, None] * src[:, 2]) + trans[:, i, None]
+         - tgt[:, i] for i in range(3)]
+    return np.sqrt((d[0] * d[0] + d[1] * d[1]) + d[2] * d[2]) < np.float32(distance)
 
 
 def sc2_estimate(src_kp: np.ndarray, tgt_kp: np.ndarray, corr: np.ndarray, opts: Sc2Options,
@@ -248,14 +268,13 @@ def sc2_estimate(src_kp: np.ndarray, tgt_kp: np.ndarray, corr: np.ndarray, opts:
     k2 = min(opts.k2, k1)
     # stage 1: each seed with its k1 - 1 most SC2-compatible partners; stage 2: within that set,
     # the k2 most compatible with the seed by the set's own second-order counts
-    first = _top(counts[seeds].astype(np.float32), seeds, k1)
+    first = top_rows(counts[seeds].astype(np.float32), seeds, k1, compiled)
     local = second_order(compatible(bits, first[:, :, None], first[:, None, :]))
-    second = np.take_along_axis(first, _top(local[:, 0, :], np.zeros(len(seeds), dtype=np.int64), k2), axis=1)
+    second = np.take_along_axis(first, top_rows(local[:, 0, :], np.zeros(len(seeds), dtype=np.int64), k2, compiled), axis=1)
     # local spectral matching weighs each set's members; the identity keeps an isolated member's weight finite
     weights = leading_vector(second_order(compatible(bits, second[:, :, None], second[:, None, :])) + np.eye(k2, dtype=np.float32))
     hyps = weighted_kabsch(src[second].astype(np.float64), tgt[second].astype(np.float64), weights)
-    moved = np.einsum("hij,nj->hni", hyps[:, :3, :3].astype(np.float32), src) + hyps[:, None, :3, 3].astype(np.float32)
-    within = np.linalg.norm(moved - tgt[None], axis=-1) < opts.distance
+    within = hypothesis_support(hyps, src, tgt, opts.distance, compiled)
     support = within.sum(1)
     best = int(np.lexsort((np.arange(len(support)), -support))[0])
     pose, inliers = hyps[best], within[best]
