@@ -77,8 +77,8 @@ def reconstruct(
     """Place every fragment of FRAGMENTS_DIR in fragment 0's frame: describe each once, register the pairs,
     optimise a pose graph; write OUT/trajectory.log, edges.json, reconstruction.json, merged.ply, topdown.png.
 
-    Every input is checked before anything is written (exit 2). Interrupted (Ctrl-C, SIGTERM): exit 130,
-    and the same command resumes."""
+    Every input is checked before anything is written (exit 2). Ctrl-C or SIGTERM stops it after the task in
+    hand (a second signal at once): exit 130, and the same command resumes."""
     import signal
 
     from ..errors import InputError
@@ -86,10 +86,14 @@ def reconstruct(
     from ..reconstruct import reconstruct as run
     from ..registration import RansacOptions, SuccessRule
 
-    def _stop(signum, frame_):  # SIGTERM as Ctrl-C: the workers are stopped, finished pairs stay on disk
-        raise KeyboardInterrupt
+    requested: list[int] = []
 
-    previous = signal.signal(signal.SIGTERM, _stop)
+    def _stop(signum, frame_):  # the first signal stops the job after the task in hand, a second at once
+        requested.append(signum)
+        if len(requested) > 1:
+            raise KeyboardInterrupt
+
+    previous = {sig: signal.signal(sig, _stop) for sig in (signal.SIGTERM, signal.SIGINT)}
     describe = _options(sensor_origin=_origin(sensor_origin), precision=precision.value, engine=engine.value,
                         frame=frame and frame.value)
     try:
@@ -100,13 +104,15 @@ def reconstruct(
             edge_prune_threshold=prune, voxel=voxel)
         result = run(fragments_dir, out, opts, checkpoint=None if checkpoint is None else str(checkpoint),
                      executor=executor.value, workers=workers or os.cpu_count() or 1, ray_address=ray_address,
-                     cache_dir=cache_dir, progress=progress, log=lambda m: typer.echo(m, err=True))
+                     cache_dir=cache_dir, progress=progress, log=lambda m: typer.echo(m, err=True),
+                     stop=lambda: bool(requested))
     except InputError as exc:
         _fail_input(exc)
     except KeyboardInterrupt:
         _fail(f"interrupted: the finished pairs are kept in {out}; run the same command again to resume", EXIT_INTERRUPTED)
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     s = result.summary
     typer.echo(json.dumps({"out": str(out), "placed": s["placed"], "unplaced": s["unplaced"], "counts": s["counts"],
                            "timing_s": {k: round(v, 2) for k, v in s["timing_s"].items()}}, indent=1))

@@ -8,7 +8,7 @@ the inputs and their checks (:mod:`.inputs`), the on-disk cache and pair records
 graph (:mod:`.posegraph`) and the files written (:mod:`.outputs`).
 """
 
-from .job import GRAPH_DISTANCE_FACTOR, ReconstructOptions, ReconstructResult, fragment_seed, reconstruct
+from .job import GRAPH_DISTANCE_FACTOR, Interrupted, ReconstructOptions, ReconstructResult, fragment_seed, reconstruct
 from .outputs import read_trajectory
 
-__all__ = ["GRAPH_DISTANCE_FACTOR", "ReconstructOptions", "ReconstructResult", "fragment_seed", "read_trajectory", "reconstruct"]
+__all__ = ["GRAPH_DISTANCE_FACTOR", "Interrupted", "ReconstructOptions", "ReconstructResult", "fragment_seed", "read_trajectory", "reconstruct"]

@@ -28,6 +28,10 @@ from .tasks import DescribeItem, PairItem, describe_task, register_task
 GRAPH_DISTANCE_FACTOR = 1.4  # Open3D's reconstruction recipe: max_correspondence_distance = 1.4 voxels
 
 
+class Interrupted(KeyboardInterrupt):
+    """The job stopped at a caller's request (``stop``) between two tasks; what finished is on disk."""
+
+
 @dataclass(frozen=True)
 class ReconstructOptions:
     """What a reconstruction computes (all but ``voxel`` are part of its settings' digest).
@@ -122,6 +126,7 @@ def reconstruct(
     extra_edges: Sequence[tuple] | None = None,
     progress: bool | None = None,
     log: Callable[[str], None] | None = None,
+    stop: Callable[[], bool] | None = None,
 ) -> ReconstructResult:
     """Place every fragment of ``fragments`` (a folder: ``cloud_bin_<k>`` files by ``k``, else
     every cloud file by name; or a list of files) in fragment 0's frame, writing into ``out``:
@@ -137,10 +142,15 @@ def reconstruct(
     not depend on them. ``extra_edges``: (i, j, pose moving j into i, 6x6 information or None
     to compute it) added as loop closures (planted edges, for tests and benchmarks).
     ``progress``: a bar over the pairs on stderr (None: when stderr is a terminal); ``log``
-    receives one line per stage."""
+    receives one line per stage; ``stop`` is asked after every finished task and, when it says
+    True, the job raises :class:`Interrupted` (the workers stopped, every finished task kept)."""
     t_start = time.perf_counter()
     opts = options or ReconstructOptions()
     say = log or (lambda _msg: None)
+
+    def check_stop() -> None:
+        if stop is not None and stop():
+            raise Interrupted("stopped on request; the same call resumes")
     dopts = opts.describe or DescribeOptions()
     if workers is None:
         import os
@@ -184,7 +194,8 @@ def reconstruct(
                 for f, kp, p, k in zip(frags, keypoints, cache_paths, keys) if store.load_descriptors(p, k) is None]
         say(f"describing {len(todo)} of {n} fragments ({n - len(todo)} cached) on {ex.workers} {executor} worker(s)")
         for _ in ex.imap(describe_task, todo):
-            pass
+            check_stop()
+        check_stop()
         counts.update(described=len(todo), descriptors_cached=n - len(todo))
         timing["describe_s"] = time.perf_counter() - t0
         # -- candidate pairs, then each registered once
@@ -208,6 +219,7 @@ def reconstruct(
                 records[(items[k].i, items[k].j)] = rec
                 if bar is not None:
                     bar.update(1)
+                check_stop()
         finally:
             if bar is not None:
                 bar.close()
