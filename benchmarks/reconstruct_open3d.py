@@ -10,9 +10,10 @@ check (``information[5, 5] / min(points) < 0.3`` at ``1.4 voxel``); neighbours `
 odometry edges, the other pairs uncertain loop closures; the graph optimised and pruned; each kept
 edge refined by multiscale point-to-plane ICP (``voxel``, ``voxel / 2``, ``voxel / 4``; 50, 30, 14
 iterations; ``1.4 voxel``) with its information matrix at the finest scale, and the graph optimised
-again. The optimisation is the reconstruction's own (:func:`mvdesc.reconstruct.posegraph.optimise`,
-its line-process settings; Open3D's recipe chains the sensor's odometry for the initial poses,
-which fragments alone do not have: the spanning tree stands in for it).
+again. The optimisation is the reconstruction's own (:func:`mvdesc.reconstruct.posegraph.optimise`)
+with Open3D's recipe's settings (pruning 0.25, loop-closure preference 5). Open3D's recipe chains
+the sensor's odometry for the initial poses, which fragments alone do not have: the spanning tree
+stands in for it.
 
 Writes ``OUT/trajectory.log``, ``OUT/edges.json`` (per pair: ``i``, ``j``, ``kind``, ``success``,
 ``reason``, ``pose`` (the final one: ICP's for edges kept by the first optimisation, else RANSAC's),
@@ -32,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.common import machine
-from benchmarks.reconstruct_reference import fragment_files, information_matrix, load_voxel_clouds
+from benchmarks.reconstruct_reference import PREFERENCE_LOOP_CLOSURE, fragment_files, information_matrix, load_voxel_clouds
 from mvdesc._open3d import RNG_LOCK, open3d
 from mvdesc.executors import pin_threads
 from mvdesc.io.atomic import write_text
@@ -169,7 +170,7 @@ def main() -> None:
     ap.add_argument("--iterations", type=int, default=100_000)
     ap.add_argument("--confidence", type=float, default=0.999)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--preference-loop-closure", type=float, default=GRAPH.preference_loop_closure)
+    ap.add_argument("--preference-loop-closure", type=float, default=PREFERENCE_LOOP_CLOSURE)
     args = ap.parse_args()
     t0 = time.perf_counter()
     files = fragment_files(args.fragments, parse_fragments(args.only) if args.only else None)

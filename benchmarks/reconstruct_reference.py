@@ -8,8 +8,8 @@ under the recorded pose is at least ``--min-overlap`` (the share of fragment i's
 clouds) is registered by point-to-plane ICP from the recorded relative pose (``--icp`` distances in
 turn, on ``--voxel`` clouds), gets Open3D's information matrix at the last distance, and becomes a
 pose-graph edge (odometry between neighbours ``j = i + 1``, an uncertain loop closure otherwise).
-Open3D's ``global_optimization`` (Levenberg-Marquardt, pruning 0.25, reference node 0) from the
-recorded poses gives the reference. Writes ``OUT/trajectory.log`` (fragment k -> fragment 0) and
+Open3D's ``global_optimization`` (Levenberg-Marquardt, pruning 0.25, reference node 0, Open3D's
+recipe's loop-closure preference for fragments, ``--preference-loop-closure``) gives the reference. Writes ``OUT/trajectory.log`` (fragment k -> fragment 0) and
 ``OUT/reference.json`` (settings, every pair's overlap and ICP move, the share of points within
 1 cm before and after ICP, kept edges, and how far the recorded poses lie from the reference).
 
@@ -42,7 +42,10 @@ from mvdesc.reconstruct.posegraph import Edge, optimise
 from mvdesc.registration.pose_errors import rotation_error_deg, translation_error
 from mvdesc.threedmatch import fragments_in, read_info
 
-GRAPH = ReconstructOptions()  # the reconstruction's line-process settings: the same optimisation
+GRAPH = ReconstructOptions()  # the reconstruction's pruning threshold
+# Open3D's reconstruction recipe's preference for fragment-level loop closures (the reference's all
+# start from the recorded poses, so none is an outlier to prune)
+PREFERENCE_LOOP_CLOSURE = 5.0
 
 
 def fragment_files(folder: Path, fragments: list[int] | None = None) -> dict[int, Path]:
@@ -149,7 +152,7 @@ def main() -> None:
     ap.add_argument("--icp", default="0.03,0.015", help="ICP correspondence distances in turn (m)")
     ap.add_argument("--min-overlap", type=float, default=0.3)
     ap.add_argument("--overlap-distance", type=float, default=0.05)
-    ap.add_argument("--preference-loop-closure", type=float, default=GRAPH.preference_loop_closure)
+    ap.add_argument("--preference-loop-closure", type=float, default=PREFERENCE_LOOP_CLOSURE)
     args = ap.parse_args()
     args.icp = [float(v) for v in args.icp.split(",")]
     only = None
