@@ -96,26 +96,30 @@ def test_engine_resolution_and_fallback(monkeypatch):
 
 
 @pytest.mark.parametrize("native", [False, True])
-def test_auto_precision_is_bf16_on_openvino_where_the_cpu_has_it_natively(monkeypatch, native):
-    """``precision="auto"``: bf16 on OpenVINO where the CPU reports bf16 arithmetic (AMX or AVX-512
-    bf16), fp32 where it would be emulated, on torch and on CUDA; an explicit precision is kept."""
+def test_auto_precision_is_bf16_on_openvino_for_measured_networks_where_the_cpu_has_it(monkeypatch, native):
+    """``precision="auto"``: bf16 on OpenVINO for a network whose bf16 path was measured
+    (``BF16_NETWORKS``: the bundled default) where the CPU reports bf16 arithmetic (AMX or AVX-512
+    bf16); fp32 where it would be emulated, for any other network, on torch and on CUDA; an
+    explicit precision is kept."""
     cpu, cuda = torch.device("cpu"), torch.device("cuda")
     feats = {**engines.cpu_features(), "native_bf16": native}
     monkeypatch.setattr(engines.selection, "cpu_features", lambda: feats)
     monkeypatch.setattr(engines.selection, "openvino_available", lambda: True)
-    assert engines.resolve_engine("auto", "auto", cpu) == ("openvino", "bf16" if native else "fp32")
-    assert engines.resolve_engine("openvino", "auto", cpu) == ("openvino", "bf16" if native else "fp32")
-    assert engines.resolve_engine("openvino", "fp32", cpu) == ("openvino", "fp32")
-    assert engines.resolve_engine("torch", "auto", cpu) == ("torch", "fp32")
-    assert engines.resolve_engine("auto", "auto", cuda) == ("torch", "fp32")
+    (default,) = engines.selection.BF16_NETWORKS
+    assert engines.resolve_engine("auto", "auto", cpu, default) == ("openvino", "bf16" if native else "fp32")
+    assert engines.resolve_engine("openvino", "auto", cpu, default) == ("openvino", "bf16" if native else "fp32")
+    for other in (None, "0" * 64):
+        assert engines.resolve_engine("auto", "auto", cpu, other) == ("openvino", "fp32")
+    assert engines.resolve_engine("openvino", "fp32", cpu, default) == ("openvino", "fp32")
+    assert engines.resolve_engine("torch", "auto", cpu, default) == ("torch", "fp32")
+    assert engines.resolve_engine("auto", "auto", cuda, default) == ("torch", "fp32")
 
 
 @needs_openvino
 def test_auto_engine_is_openvino_on_cpu(model, cloud):
     st = DescribeStats()
     describe(cloud, KP[:2], model, stats=st)
-    native = engines.cpu_features()["native_bf16"]
-    assert st.extra["engine"] == "openvino" and st.extra["precision"] == ("bf16" if native else "fp32")
+    assert st.extra["engine"] == "openvino" and st.extra["precision"] == "fp32"  # a network bf16 was not measured on
     st = DescribeStats()
     describe(cloud, KP[:2], model, stats=st, exact=True)
     assert st.extra == {"engine": "torch", "precision": "fp32", "exact": True, "voxel_size": 0.0, "drawn_points": len(cloud),
@@ -224,11 +228,17 @@ def test_bf16_keeps_the_bundled_default_descriptors_and_every_model_kind_its_bit
 
     kp = np.random.default_rng(1).choice(len(cloud), 16, replace=False)
     loaded = load_model(None)
+    mf = read_model_file(resolve_checkpoint(None))
+    native = engines.cpu_features()["native_bf16"]
+    for m in (loaded, mf):  # auto: bf16 for the bundled default where the CPU has it
+        st = DescribeStats()
+        describe(cloud, kp[:2], m, stats=st)
+        assert st.extra["precision"] == ("bf16" if native else "fp32"), st.extra
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # emulated bf16 on CPUs without it: slower, same test
         fp32 = describe(cloud, kp, loaded, precision="fp32")
         bf16 = describe(cloud, kp, loaded, precision="bf16")
-        again = describe(cloud, kp, read_model_file(resolve_checkpoint(None)), precision="bf16")
+        again = describe(cloud, kp, mf, precision="bf16")
     cos = (fp32 * bf16).sum(1)
     assert cos.min() >= 0.995 and np.median(cos) >= 0.9995, (cos.min(), np.median(cos))
     np.testing.assert_array_equal(again, bf16)

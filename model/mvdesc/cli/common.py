@@ -58,7 +58,7 @@ class Candidates(str, Enum):
 FRAME_HELP = ("Keypoint frame (default: the one the model was trained in): up (the checkpoint's up vector, the cloud's "
               "-y axis: for upright scans) or local (each keypoint's own tangent axis within 0.3 m: the same descriptor "
               "however the cloud is turned, for scans that are not upright).")
-PRECISION_HELP = "Network precision (auto: bf16 on the OpenVINO engine where the CPU has bf16 arithmetic in hardware, else fp32; fp32: the reference)."
+PRECISION_HELP = "Network precision (auto: bf16 for the bundled default on OpenVINO where the CPU has bf16 in hardware, else fp32; fp32: the reference)."
 ENGINE_HELP = "Network engine (auto: OpenVINO on CPU when installed, else torch; torch on CUDA)."
 ESTIMATOR_HELP = ("Pose estimator: sc2 (second-order spatial compatibility: seeds grown into consensus sets, "
                   "default) or ransac (Open3D's correspondence RANSAC: --max-iterations, --confidence).")

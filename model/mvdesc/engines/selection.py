@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 from ..errors import InputError
 from ..model_file import ModelFile, part_sha256
-from .cache import cached_export, export_key_of
+from .cache import cached_export, export_key_of, network_sha256
 from .cpu import cpu_features, openvino_available
 from .memory import cached
 from .openvino_engine import OpenVINOEngine, openvino_model
@@ -22,17 +22,27 @@ ENGINES = ("auto", "torch", "openvino")
 PRECISIONS = ("auto", "fp32", "bf16")
 
 
-def auto_precision(engine: str) -> str:
-    """What ``precision="auto"`` means for a resolved ``engine``: bf16 on the OpenVINO engine where
-    the CPU has bf16 arithmetic in hardware (:func:`~mvdesc.engines.cpu.cpu_features`:
-    AMX or AVX-512 bf16), fp32 elsewhere (emulated bf16 is slower than fp32; torch's bf16 autocast
-    on the CPU gains little, and CUDA keeps the reference precision)."""
-    return "bf16" if engine == "openvino" and cpu_features()["native_bf16"] else "fp32"
+# Networks (the digest of a checkpoint's tensors but the renderer's, engines.cache.network_sha256)
+# whose bf16 path was measured to keep Kitchen's inlier ratio and recall within the paired noise
+# (docs/results.md, "Engines and precision"): the bundled default. The published weights' bf16
+# misses the fidelity bar (tests/inference/test_published.py, slow), the others are not measured.
+BF16_NETWORKS = frozenset({"2ffe8482ac1672cda1fb8f147906529eb20dbd890a1263194f3212cdb72c49a7"})
 
 
-def resolve_engine(engine: str, precision: str, device) -> tuple[str, str]:
+def auto_precision(engine: str, network: str | None = None) -> str:
+    """What ``precision="auto"`` means for a resolved ``engine`` and a network of digest
+    ``network``: bf16 on the OpenVINO engine for a network of :data:`BF16_NETWORKS` where the CPU
+    has bf16 arithmetic in hardware (:func:`~mvdesc.engines.cpu.cpu_features`: AMX or AVX-512
+    bf16), fp32 elsewhere (emulated bf16 is slower than fp32; torch's bf16 autocast on the CPU
+    gains little, and CUDA keeps the reference precision)."""
+    native = engine == "openvino" and network in BF16_NETWORKS and cpu_features()["native_bf16"]
+    return "bf16" if native else "fp32"
+
+
+def resolve_engine(engine: str, precision: str, device, network: str | None = None) -> tuple[str, str]:
     """``(engine, precision)`` after resolving ``auto`` for ``device`` (a ``torch.device`` or
-    ``"cpu"``/``"cuda"``; precision: :func:`auto_precision`); validates both."""
+    ``"cpu"``/``"cuda"``) and the network of digest ``network`` (precision: :func:`auto_precision`);
+    validates both."""
     kind = getattr(device, "type", str(device).split(":")[0])
     if engine not in ENGINES:
         raise InputError("bad_parameter", f"engine must be one of {ENGINES}, got {engine!r}")
@@ -46,7 +56,7 @@ def resolve_engine(engine: str, precision: str, device) -> tuple[str, str]:
         if not openvino_available():
             raise InputError("engine_unavailable", "engine 'openvino' was requested but the openvino package is not installed")
     if precision == "auto":
-        precision = auto_precision(engine)
+        precision = auto_precision(engine, network)
     return engine, precision
 
 
@@ -58,7 +68,9 @@ def network_engine(net: nn.Module, engine: str = "auto", precision: str = "auto"
     import torch
 
     dev = torch.device(device)
-    name, prec = resolve_engine(engine, precision, dev)
+    auto_cpu = precision == "auto" and dev.type == "cpu"
+    digest = cached(net, ("network-sha256",), lambda: network_sha256(net)) if auto_cpu else None
+    name, prec = resolve_engine(engine, precision, dev, digest)
     model = inference_model(net, dev)
     if name == "torch":
         return TorchEngine(model, prec, dev)
@@ -76,14 +88,14 @@ def model_file_engine(mf: ModelFile, engine: str = "auto", precision: str = "aut
     """The OpenVINO engine of a checkpoint read without torch, from the disk cache (CPU), or None
     when torch is needed: the engine resolves to torch, OpenVINO is not installed, or this
     network has not been exported yet (the first run of a checkpoint exports it)."""
-    name, prec = resolve_engine(engine, precision, "cpu")
+    digest = cached(mf, ("network-sha256",), lambda: part_sha256(mf.tensors, renderer=False))
+    name, prec = resolve_engine(engine, precision, "cpu", digest)
     if name != "openvino":
         return None
     cfg = mf.cfg.render
 
     def build():
-        model = cached_export(export_key_of(part_sha256(mf.tensors, renderer=False), mf.cfg, cfg.image_size,
-                                            cfg.num_views))
+        model = cached_export(export_key_of(digest, mf.cfg, cfg.image_size, cfg.num_views))
         return None if model is None else OpenVINOEngine(model, prec)
 
     return cached(mf, ("openvino", prec), build)
