@@ -48,7 +48,7 @@ def run(cmd: list[str], log: Path) -> None:
 
 
 def mvdesc_cmd() -> list[str]:
-    return [sys.executable, "-m", "mvdesc"]
+    return [sys.executable, "-m", "mvdesc.cli"]
 
 
 def ensure_ours(fragments: Path, out: Path, workers: int, extra: list[str] = ()) -> None:

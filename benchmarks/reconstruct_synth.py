@@ -107,7 +107,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/reconstruct_synth.json"))
     args = ap.parse_args()
     if not args.synth.is_dir() or not fragments_in(args.synth):
-        subprocess.check_call(["nice", "-n", "10", sys.executable, "-m", "mvdesc", "synth", str(args.synth.parent), "--scenes", "1",
+        subprocess.check_call(["nice", "-n", "10", sys.executable, "-m", "mvdesc.cli", "synth", str(args.synth.parent), "--scenes", "1",
                                "--seed", str(args.seed), "--fragments-per-scene", str(args.fragments)])
     from mvdesc.reconstruct import ReconstructOptions, reconstruct
 
