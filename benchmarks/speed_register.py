@@ -84,9 +84,8 @@ def register_rows(checkpoint: str, folder: Path, keypoints: int, pairs: int = 3,
                      "success": all(r["success"] for r in rs), "exit": sorted({r["exit"] for r in rs}),
                      "stage_s": " ".join(f"{k} {v:.2f}" for k, v in (rs[-1]["stage_s"] or {}).items())})
     ratios = [a["wall_s"] / b["wall_s"] for a, b in zip(runs["mvdesc register"], runs["Open3D tutorial"])]
-    rows.append({"part": "register", "what": "ratio mvdesc / Open3D (median of paired)", "keypoints": keypoints,
-                 "median_s": round(statistics.median(ratios), 3), "runs_wall_s": " ".join(f"{r:.3f}" for r in ratios),
-                 "min_s": round(min(ratios), 3)})
+    rows.append({"part": "register", "what": "wall ratio mvdesc / Open3D, pair by pair", "keypoints": keypoints,
+                 "runs_wall_s": " ".join(f"{r:.3f}" for r in ratios), "ratio_median": round(statistics.median(ratios), 3)})
     return rows
 
 
