@@ -8,14 +8,13 @@ wrong matches rarely share many partners. Seeds (the spectrally strongest corres
 per neighbourhood) each grow a consensus set in two stages; each set gives one weighted
 least-squares pose, and the pose most correspondences agree with wins and is refitted on them.
 
-The N x N stages (C, SC2, its leading eigenvector) run as compiled kernels
-(:mod:`~mvdesc.registration.sc2_kernels`: C as bit-packed rows, SC2 by popcount where C is 1,
-the power iteration streaming SC2 as uint16) where numba imports; the numpy definitions here
-give the same bits (``compiled=False``). Lengths are float32 as an FMA BLAS computes them; SC2's
-counts are exact integers;
-the power iteration sums in float64 in a fixed order. Deterministic: no random draws, ties
-broken by index. Points (N, 3) metres,
-``src[i] <-> tgt[i]``; poses (4, 4) source -> target.
+The N x N stages (C, SC2, its leading eigenvector) and the per-seed selections run as compiled
+kernels (:mod:`~mvdesc.registration.sc2_kernels`: C as bit-packed rows, SC2 by popcount where C
+is 1, the power iteration streaming SC2 as uint16) where numba imports; the numpy definitions
+here give the same bits (``compiled=False``). Lengths are float32 as an FMA BLAS computes them,
+SC2's counts exact integers, and the power iteration sums in float64 in a fixed order.
+Deterministic: no random draws, ties broken by index. Points (N, 3) metres, ``src[i] <->
+tgt[i]``; poses (4, 4) source -> target.
 """
 
 from __future__ import annotations
