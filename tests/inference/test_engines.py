@@ -97,15 +97,16 @@ def test_engine_resolution_and_fallback(monkeypatch):
 
 @pytest.mark.parametrize("native", [False, True])
 def test_auto_precision_is_bf16_on_openvino_for_measured_networks_where_the_cpu_has_it(monkeypatch, native):
-    """``precision="auto"``: bf16 on OpenVINO for a network whose bf16 path was measured
-    (``BF16_NETWORKS``: the bundled default) where the CPU reports bf16 arithmetic (AMX or AVX-512
+    """``precision="auto"``: bf16 on OpenVINO for a network listed in ``BF16_NETWORKS`` (none
+    today; a listed digest stands in) where the CPU reports bf16 arithmetic (AMX or AVX-512
     bf16); fp32 where it would be emulated, for any other network, on torch and on CUDA; an
     explicit precision is kept."""
     cpu, cuda = torch.device("cpu"), torch.device("cuda")
     feats = {**engines.cpu_features(), "native_bf16": native}
     monkeypatch.setattr(engines.selection, "cpu_features", lambda: feats)
     monkeypatch.setattr(engines.selection, "openvino_available", lambda: True)
-    (default,) = engines.selection.BF16_NETWORKS
+    default = "1" * 64
+    monkeypatch.setattr(engines.selection, "BF16_NETWORKS", frozenset({default}))
     assert engines.resolve_engine("auto", "auto", cpu, default) == ("openvino", "bf16" if native else "fp32")
     assert engines.resolve_engine("openvino", "auto", cpu, default) == ("openvino", "bf16" if native else "fp32")
     for other in (None, "0" * 64):
@@ -218,9 +219,9 @@ def test_openvino_bf16_warns_where_the_cpu_emulates_it(fresh_model, monkeypatch,
 
 @needs_openvino
 def test_bf16_keeps_the_bundled_default_descriptors_and_every_model_kind_its_bits(cloud):
-    """The bf16 path that ``auto`` picks on CPUs with native bf16, held to fp32 on the bundled
-    default: cosine at least 0.995 for every keypoint and 0.9995 at the median; the same bits run
-    to run and from a checkpoint read without torch (a ModelFile) as from the torch model."""
+    """``auto`` keeps the bundled default in fp32 (it is not in ``BF16_NETWORKS``); its opt-in bf16
+    path, held to fp32: cosine at least 0.995 for every keypoint and 0.9995 at the median; the same
+    bits run to run and from a checkpoint read without torch (a ModelFile) as from the torch model."""
     import warnings
 
     from mvdesc.checkpoint import load_model
@@ -229,11 +230,10 @@ def test_bf16_keeps_the_bundled_default_descriptors_and_every_model_kind_its_bit
     kp = np.random.default_rng(1).choice(len(cloud), 16, replace=False)
     loaded = load_model(None)
     mf = read_model_file(resolve_checkpoint(None))
-    native = engines.cpu_features()["native_bf16"]
-    for m in (loaded, mf):  # auto: bf16 for the bundled default where the CPU has it
+    for m in (loaded, mf):
         st = DescribeStats()
         describe(cloud, kp[:2], m, stats=st)
-        assert st.extra["precision"] == ("bf16" if native else "fp32"), st.extra
+        assert st.extra["precision"] == "fp32", st.extra
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # emulated bf16 on CPUs without it: slower, same test
         fp32 = describe(cloud, kp, loaded, precision="fp32")

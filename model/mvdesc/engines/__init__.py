@@ -8,13 +8,12 @@ An engine maps depth images (B, V, S, S) float32 metres to (B, D) float32 unit d
   bf16 (:mod:`~mvdesc.engines.openvino_engine`), faster than torch on the CPU.
 
 ``engine="auto"`` picks OpenVINO on CPU when the ``openvino`` package imports, torch otherwise
-and on CUDA (:func:`resolve_engine`); ``precision="auto"`` is bf16 on OpenVINO for the networks
-whose bf16 path was measured to keep Kitchen's inlier ratio and recall within the paired noise
-(``selection.BF16_NETWORKS``: the bundled default; docs/results.md, "Engines and precision") where
-the CPU has bf16 arithmetic in hardware (AMX or AVX-512 bf16, :func:`cpu_features`), and fp32
-everywhere else (:func:`~mvdesc.engines.selection.auto_precision`): emulated bf16 is slower than
-fp32, and the published weights' bf16 misses the fidelity bar (``tests/inference/test_published.py``,
-slow). ``precision="fp32"`` is the reference. There is no int8: post-training quantisation falls far
+and on CUDA (:func:`resolve_engine`); ``precision="auto"`` is bf16 on OpenVINO only for a network
+listed in ``selection.BF16_NETWORKS`` (none today: the bundled default's bf16 path lost low-overlap
+registrations on Kitchen, docs/results.md, "Engines and precision") where the CPU has bf16 arithmetic in
+hardware (AMX or AVX-512 bf16, :func:`cpu_features`), and fp32 everywhere else
+(:func:`~mvdesc.engines.selection.auto_precision`): emulated bf16 is slower than fp32, and the published
+weights' bf16 misses the fidelity bar (``tests/inference/test_published.py``, slow). ``precision="fp32"`` is the reference. There is no int8: post-training quantisation falls far
 below the fidelity bar.
 
 Engines live in memory, one per (model, engine, precision, device), keyed on the model object

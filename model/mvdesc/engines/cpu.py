@@ -1,6 +1,6 @@
 """What this machine offers the network engines: whether the ``openvino`` package imports, and
-whether the CPU has bf16 arithmetic in hardware (AMX or AVX-512 bf16): precision ``auto`` is bf16
-on OpenVINO there for the networks it was measured on (:func:`~mvdesc.engines.selection.auto_precision`). Without it OpenVINO
+whether the CPU has bf16 arithmetic in hardware (AMX or AVX-512 bf16): precision ``auto`` may be bf16
+on OpenVINO there for a network listed for it (:func:`~mvdesc.engines.selection.auto_precision`). Without it OpenVINO
 emulates bf16, slower than fp32, so the OpenVINO engine warns when bf16 is asked for there."""
 
 from __future__ import annotations

@@ -23,10 +23,11 @@ PRECISIONS = ("auto", "fp32", "bf16")
 
 
 # Networks (the digest of a checkpoint's tensors but the renderer's, engines.cache.network_sha256)
-# whose bf16 path was measured to keep Kitchen's inlier ratio and recall within the paired noise
-# (docs/results.md, "Engines and precision"): the bundled default. The published weights' bf16
-# misses the fidelity bar (tests/inference/test_published.py, slow), the others are not measured.
-BF16_NETWORKS = frozenset({"2ffe8482ac1672cda1fb8f147906529eb20dbd890a1263194f3212cdb72c49a7"})
+# whose bf16 path keeps registration within the paired noise on held-out data, so that "auto" may
+# run them in bf16. Empty: the bundled default's bf16 path kept Kitchen's inlier ratio but lost
+# low-overlap registrations (docs/results.md, "Engines and precision"), and the published weights'
+# bf16 misses the fidelity bar (tests/inference/test_published.py, slow). bf16 stays --precision bf16.
+BF16_NETWORKS: frozenset[str] = frozenset()
 
 
 def auto_precision(engine: str, network: str | None = None) -> str:
