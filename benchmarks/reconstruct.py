@@ -14,7 +14,7 @@ Throughput (``--throughput``): fresh runs (own output and cache) on ``--throughp
 and 2 local workers and with Ray (2 workers) when ray is installed: fragments described per second
 and pairs registered per second (from each run's ``reconstruction.json`` stage timings), and the
 time those rates give for the 3DMatch test set (8 scenes, 433 fragments, about 11 800 pairs within
-scenes) on N workers, assuming each added worker adds what the second added here.
+scenes) on N workers, one core each, at the parallel efficiency the second worker showed here.
 
     python -m benchmarks.reconstruct --fragments /work/redkitchen-fused/7-scenes-redkitchen \\
         --reference /work/runs3/a3/reference --work /work/runs3/a3 --throughput --out benchmarks/results/reconstruct.json
@@ -110,16 +110,25 @@ def throughput(fragments: Path, work: Path, ray: bool) -> dict:
             rows.append({"executor": executor, "workers": workers, **rates(out), "wall_s": round(time.perf_counter() - t0, 1)})
         print(f"{executor} x{workers}: {rows[-1]}", file=sys.stderr, flush=True)
     one, two = rows[0], rows[1]
-    gain_f = two["fragments_per_s"] / one["fragments_per_s"]  # what a second worker added, as a multiple of one
+    gain_f = two["fragments_per_s"] / one["fragments_per_s"]
     gain_p = two["pairs_per_s"] / one["pairs_per_s"]
-    estimate = []
-    for n in (1, 2, 8, 32, 128):
-        fps = one["fragments_per_s"] * (1 + (n - 1) * (gain_f - 1))
-        pps = one["pairs_per_s"] * (1 + (n - 1) * (gain_p - 1))
-        hours = (THREEDMATCH_FRAGMENTS / fps + THREEDMATCH_PAIRS / pps) / 3600
-        estimate.append({"workers": n, "describe_h": round(THREEDMATCH_FRAGMENTS / fps / 3600, 2),
-                         "register_h": round(THREEDMATCH_PAIRS / pps / 3600, 2), "total_h": round(hours, 2)})
-    return {"runs": rows, "speedup_2_workers": {"describe": round(gain_f, 3), "pairs": round(gain_p, 3)}, "estimate": estimate}
+    return {"runs": rows, "speedup_2_workers": {"describe": round(gain_f, 3), "pairs": round(gain_p, 3)}, "estimate": estimate(one, two)}
+
+
+def estimate(one: dict, two: dict, workers: tuple[int, ...] = (1, 2, 8, 32, 128)) -> list[dict]:
+    """Hours for the 3DMatch test set on N workers, one core each: N times the one-worker rates
+    scaled by the parallel efficiency measured with two (``rate_2 / (2 rate_1)``, at most 1)."""
+    eff_f = min(1.0, two["fragments_per_s"] / (2 * one["fragments_per_s"]))
+    eff_p = min(1.0, two["pairs_per_s"] / (2 * one["pairs_per_s"]))
+    out = []
+    for n in workers:
+        fps = one["fragments_per_s"] * (1 if n == 1 else n * eff_f)
+        pps = one["pairs_per_s"] * (1 if n == 1 else n * eff_p)
+        out.append({"workers": n, "describe_h": round(THREEDMATCH_FRAGMENTS / fps / 3600, 2),
+                    "register_h": round(THREEDMATCH_PAIRS / pps / 3600, 2),
+                    "total_h": round((THREEDMATCH_FRAGMENTS / fps + THREEDMATCH_PAIRS / pps) / 3600, 2),
+                    "efficiency_describe": round(eff_f, 3), "efficiency_pairs": round(eff_p, 3)})
+    return out
 
 
 def main() -> None:
