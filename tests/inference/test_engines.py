@@ -243,3 +243,19 @@ def test_bf16_keeps_the_bundled_default_descriptors_and_every_model_kind_its_bit
     assert cos.min() >= 0.995 and np.median(cos) >= 0.9995, (cos.min(), np.median(cos))
     np.testing.assert_array_equal(again, bf16)
     assert not np.array_equal(fp32, bf16)
+
+
+@needs_openvino
+def test_openvino_engine_takes_the_worker_threads_and_keeps_its_bits(model, monkeypatch):
+    """An engine built under ``OMP_NUM_THREADS`` (what a pool worker sets) uses that many inference
+    threads, is a separate engine from the unpinned one, and gives the same bits."""
+    net = model.model
+    g = torch.Generator().manual_seed(3)
+    images = torch.rand(4, net.cfg.render.num_views, net.cfg.render.image_size, net.cfg.render.image_size, generator=g)
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    free = engines.network_engine(net, "openvino", "fp32")
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    one = engines.network_engine(net, "openvino", "fp32")
+    assert one is not free and one.threads == 1 and free.threads is None
+    assert one.compiled.get_property("INFERENCE_NUM_THREADS") == 1
+    np.testing.assert_array_equal(one(images).numpy(), free(images).numpy())

@@ -93,13 +93,21 @@ def openvino_model(net: nn.Module, image_size: int, views: int, folder: Path | N
         return core.read_model(os.path.join(private, "network.xml"))
 
 
+def engine_threads() -> int | None:
+    """The inference threads an OpenVINO engine built now may use: ``OMP_NUM_THREADS`` when it is
+    a positive integer (as torch and the BLAS libraries read it; the executors' workers set it),
+    else None (OpenVINO's own choice, every core). The descriptors do not depend on it."""
+    v = os.environ.get("OMP_NUM_THREADS", "").strip()
+    return int(v) if v.isdigit() and int(v) > 0 else None
+
+
 class OpenVINOEngine:
     """The network exported to OpenVINO (CPU). Each call uses its own infer request, so one
     engine serves concurrent threads."""
 
     name = "openvino"
 
-    def __init__(self, model, precision: str):
+    def __init__(self, model, precision: str, threads: int | None = None):
         import openvino as ov
 
         self.precision = precision
@@ -114,7 +122,11 @@ class OpenVINOEngine:
             # without bf16 units OpenVINO emulates bf16, slower than fp32
             warnings.warn("this CPU has no bf16 arithmetic in hardware (AMX or AVX-512 bf16): OpenVINO emulates "
                           "bf16 and is slower than fp32 here; use precision fp32", RuntimeWarning, stacklevel=3)
-        self.compiled = core.compile_model(model, "CPU", {"INFERENCE_PRECISION_HINT": hint, "PERFORMANCE_HINT": "LATENCY"})
+        config = {"INFERENCE_PRECISION_HINT": hint, "PERFORMANCE_HINT": "LATENCY"}
+        if threads is not None:  # a worker of a pool: its share of the cores, not all of them
+            config["INFERENCE_NUM_THREADS"] = threads
+        self.threads = threads
+        self.compiled = core.compile_model(model, "CPU", config)
 
     def __call__(self, images: torch.Tensor) -> torch.Tensor:
         import torch

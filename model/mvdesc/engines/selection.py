@@ -10,7 +10,7 @@ from ..model_file import ModelFile, part_sha256
 from .cache import cached_export, export_key_of, network_sha256
 from .cpu import cpu_features, openvino_available
 from .memory import cached
-from .openvino_engine import OpenVINOEngine, openvino_model
+from .openvino_engine import OpenVINOEngine, engine_threads, openvino_model
 from .torch_engine import TorchEngine, inference_model
 from .trig import write_viewpoint_trig
 
@@ -80,9 +80,10 @@ def network_engine(net: nn.Module, engine: str = "auto", precision: str = "auto"
     def build():
         converted = cached(net, ("openvino-model",), lambda: openvino_model(model, cfg.image_size, cfg.num_views))
         write_viewpoint_trig(model)
-        return OpenVINOEngine(converted, prec)
+        return OpenVINOEngine(converted, prec, threads)
 
-    return cached(net, ("openvino", prec), build)
+    threads = engine_threads()
+    return cached(net, ("openvino", prec, threads), build)
 
 
 def model_file_engine(mf: ModelFile, engine: str = "auto", precision: str = "auto") -> OpenVINOEngine | None:
@@ -97,6 +98,7 @@ def model_file_engine(mf: ModelFile, engine: str = "auto", precision: str = "aut
 
     def build():
         model = cached_export(export_key_of(digest, mf.cfg, cfg.image_size, cfg.num_views))
-        return None if model is None else OpenVINOEngine(model, prec)
+        return None if model is None else OpenVINOEngine(model, prec, threads)
 
-    return cached(mf, ("openvino", prec), build)
+    threads = engine_threads()
+    return cached(mf, ("openvino", prec, threads), build)
