@@ -13,8 +13,9 @@ listed in ``selection.BF16_NETWORKS`` (none today: the bundled default's bf16 pa
 registrations on Kitchen, docs/results.md, "Engines and precision") where the CPU has bf16 arithmetic in
 hardware (AMX or AVX-512 bf16, :func:`cpu_features`), and fp32 everywhere else
 (:func:`~mvdesc.engines.selection.auto_precision`): emulated bf16 is slower than fp32, and the published
-weights' bf16 misses the fidelity bar (``tests/inference/test_published.py``, slow). ``precision="fp32"`` is the reference. There is no int8: post-training quantisation falls far
-below the fidelity bar.
+weights' bf16 misses the fidelity bar (``tests/inference/test_published.py``, slow).
+``precision="fp32"`` is the reference. There is no int8: post-training quantisation falls far below
+the fidelity bar.
 
 Engines live in memory, one per (model, engine, precision, device), keyed on the model object
 and refreshed when its tensors change (:mod:`~mvdesc.engines.memory`). Models are never
