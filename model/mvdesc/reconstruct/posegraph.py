@@ -11,6 +11,7 @@ has ``p_t = T p_s``: the edge is added with ``s = j``, ``t = i``.
 from __future__ import annotations
 
 import heapq
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,13 +49,28 @@ class GraphResult:
     kept: list[bool | None]
     in_tree: list[bool]
     initial: dict[int, np.ndarray] = field(default_factory=dict)
+    alternatives: list[dict] = field(default_factory=list)
 
 
-def spanning_tree(n: int, edges: list[Edge]) -> tuple[dict[int, np.ndarray], list[bool]]:
+# A pruned edge whose implied pose of a fragment is further than this from the optimised one
+# (degrees, metres) names an alternative start; the search tries at most MAX_ALTERNATIVES.
+CONFLICT_DEG = 15.0
+CONFLICT_M = 0.30
+MAX_ALTERNATIVES = 16
+
+Evidence = Callable[[int, dict[int, np.ndarray]], float]
+"""The cost of fragment ``k`` at ``poses[k]`` against the other placed fragments (lower is
+better; e.g. how much of the scene it puts where another sensor saw empty space)."""
+
+
+def spanning_tree(n: int, edges: list[Edge], via: dict[int, int] | None = None) -> tuple[dict[int, np.ndarray], list[bool]]:
     """Initial poses of the fragments reachable from fragment 0 (fragment 0 at the identity)
     through the non-planted edges, grown from fragment 0 taking odometry edges first, then the
     most confident (then most inliers, then lowest indices) edge reaching a new fragment.
-    Returns the poses and, per edge, whether it is in the tree."""
+    ``via`` {fragment: edge position}: that fragment is reached through that edge only (left
+    out when the edge's other end is reached through it alone). Returns the poses and, per
+    edge, whether it is in the tree."""
+    via = via or {}
     adj: dict[int, list[int]] = {k: [] for k in range(n)}
     for e, edge in enumerate(edges):
         if not edge.planted:
@@ -73,7 +89,7 @@ def spanning_tree(n: int, edges: list[Edge]) -> tuple[dict[int, np.ndarray], lis
         _, e, frm = heapq.heappop(heap)
         ed = edges[e]
         to = ed.j if frm == ed.i else ed.i
-        if to in poses:
+        if to in poses or via.get(to, e) != e:
             continue
         poses[to] = poses[frm] @ ed.pose if to == ed.j else poses[frm] @ np.linalg.inv(ed.pose)
         in_tree[e] = True
@@ -85,15 +101,51 @@ def spanning_tree(n: int, edges: list[Edge]) -> tuple[dict[int, np.ndarray], lis
 
 
 def optimise(n: int, edges: list[Edge], max_correspondence_distance: float, edge_prune_threshold: float = 0.25,
-             preference_loop_closure: float = 1.0) -> GraphResult:
+             preference_loop_closure: float = 1.0, evidence: Evidence | None = None,
+             max_alternatives: int = MAX_ALTERNATIVES) -> GraphResult:
     """Place the fragments: initial poses from :func:`spanning_tree`, then Open3D's
     ``global_optimization`` (Levenberg–Marquardt, the line process over the loop closures with
     ``edge_prune_threshold``, ``reference_node`` 0) over every edge between placed fragments.
-    A fragment whose every path to fragment 0 went through pruned edges is unplaced. The caller
-    limits Open3D's threads for reproducible sums."""
+    A fragment whose every path to fragment 0 went through pruned edges is unplaced.
+
+    With ``evidence``, the start is checked: the greedy tree can reach a fragment first through
+    a wrong edge (a symmetry of the scene) that the optimisation then keeps while it prunes the
+    right one, and wrong edges can agree with each other, so the graph alone cannot tell. Each
+    pruned edge implying a pose of one of its fragments more than ``CONFLICT_DEG`` /
+    ``CONFLICT_M`` from the optimised one (one per group of such edges agreeing with each
+    other, best ranked first, at most ``max_alternatives`` in all) is tried as that fragment's
+    way into the tree; the solution replaces the current one when it places as many fragments
+    and the summed ``evidence`` of the fragments whose poses differ between the two is lower.
+    Each try is recorded in ``alternatives``. The caller limits Open3D's threads for
+    reproducible sums."""
+    best = _solve(n, edges, {}, max_correspondence_distance, edge_prune_threshold, preference_loop_closure)
+    if evidence is None or max_alternatives <= 0:
+        return best
+    best_via: dict[int, int] = {}
+    tries: list[dict] = []
+    for k, e in _alternative_starts(edges, best)[:max_alternatives]:
+        implied = _implied(edges[e], k, best.poses)
+        if implied is None or _differs(implied, best.poses[k]):
+            via = {**best_via, k: e}
+            cand = _solve(n, edges, via, max_correspondence_distance, edge_prune_threshold, preference_loop_closure)
+            moved = sorted(m for m in best.poses if m in cand.poses and _differs(best.poses[m], cand.poses[m]))
+            cost_best = float(sum(evidence(m, best.poses) for m in moved))
+            cost_cand = float(sum(evidence(m, cand.poses) for m in moved))
+            better = len(cand.poses) >= len(best.poses) and bool(moved) and cost_cand < cost_best
+            tries.append({"fragment": k, "edge": [edges[e].i, edges[e].j], "moved": moved, "cost": round(cost_best, 6),
+                          "alternative_cost": round(cost_cand, 6), "placed": len(cand.poses), "chosen": better})
+            if better:
+                best, best_via = cand, via
+    best.alternatives = tries
+    return best
+
+
+def _solve(n: int, edges: list[Edge], via: dict[int, int], max_correspondence_distance: float, edge_prune_threshold: float,
+           preference_loop_closure: float) -> GraphResult:
+    """One optimisation from the spanning tree with ``via`` (see :func:`optimise`)."""
     o3d = open3d()
     reg = o3d.pipelines.registration
-    initial, in_tree = spanning_tree(n, edges)
+    initial, in_tree = spanning_tree(n, edges, via)
     placed = sorted(initial)
     node_of = {k: m for m, k in enumerate(placed)}
     graph = reg.PoseGraph()
@@ -140,6 +192,52 @@ def _kept_edges(edges: list[Edge], used: list[int], graph, node_of: dict[int, in
     return kept
 
 
+def _alternative_starts(edges: list[Edge], result: GraphResult) -> list[tuple[int, int]]:
+    """(fragment, edge position) pairs to try as starts: per placed fragment but fragment 0, its
+    pruned non-planted edges to placed fragments implying its pose more than CONFLICT_DEG /
+    CONFLICT_M from the optimised one, one per group of such edges implying the same pose (the
+    best ranked). Ordered by the fragment's support first (fewest kept edges, then fewest
+    inliers on them: the pose resting on the least evidence is doubted first), then by the
+    edge's rank (confidence, inliers, then indices)."""
+    support = {k: [0, 0] for k in result.poses}
+    for e, ed in enumerate(edges):
+        if result.kept[e]:
+            for k in (ed.i, ed.j):
+                if k in support:
+                    support[k][0] += 1
+                    support[k][1] += ed.inliers
+    out: list[tuple[tuple, int, int]] = []
+    for k in sorted(result.poses):
+        if k == 0:
+            continue
+        groups: list[np.ndarray] = []
+        cands = [e for e, ed in enumerate(edges) if result.kept[e] is False and not ed.planted and k in (ed.i, ed.j)
+                 and (ed.j if ed.i == k else ed.i) in result.poses]
+        cands.sort(key=lambda e: (-edges[e].confidence, -edges[e].inliers, edges[e].i, edges[e].j, e))
+        for e in cands:
+            implied = _implied(edges[e], k, result.poses)
+            if not _differs(implied, result.poses[k]) or any(not _differs(implied, g) for g in groups):
+                continue
+            groups.append(implied)
+            out.append(((*support[k], -edges[e].confidence, -edges[e].inliers, edges[e].i, edges[e].j, k), k, e))
+    return [(k, e) for _, k, e in sorted(out)]
+
+
+def _implied(ed: Edge, k: int, poses: dict[int, np.ndarray]) -> np.ndarray | None:
+    """Fragment ``k``'s pose implied by edge ``ed`` and its other end's pose (None: not placed)."""
+    other = ed.j if ed.i == k else ed.i
+    if other not in poses:
+        return None
+    return poses[other] @ np.linalg.inv(ed.pose) if k == ed.i else poses[other] @ ed.pose
+
+
+def _differs(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether poses ``a`` and ``b`` (4, 4) differ by more than CONFLICT_DEG or CONFLICT_M."""
+    d = np.linalg.inv(a) @ b
+    angle = np.degrees(np.arccos(np.clip((np.trace(d[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
+    return bool(angle > CONFLICT_DEG or np.linalg.norm(d[:3, 3]) > CONFLICT_M)
+
+
 def _reachable(n: int, edges: list[Edge]) -> set[int]:
     adj: dict[int, set[int]] = {k: set() for k in range(n)}
     for ed in edges:
@@ -163,3 +261,34 @@ def information(source_points: np.ndarray, target_points: np.ndarray, pose: np.n
     o3d = open3d()
     return np.asarray(o3d.pipelines.registration.get_information_matrix_from_point_clouds(
         point_cloud(source_points), point_cloud(target_points), distance, np.asarray(pose, dtype=np.float64)))
+
+
+def free_space_evidence(sample: Callable[[int], np.ndarray], sensor_origin=(0.0, 0.0, 0.0)) -> Evidence:
+    """An :data:`Evidence` from the fragments' own views: the sum, over every other placed
+    fragment m, of :func:`~mvdesc.registration.evidence.free_space_violation` between fragment
+    k and m under their poses (k's surfaces where m's sensor saw through, or the reverse). A
+    right placement leaves next to nothing; a symmetric wrong one puts walls in space some
+    fragment saw empty, even when its registrations agree with each other. ``sample(k)``: the
+    canonical sample (N, 3) metres of fragment k, each read once when first needed."""
+    from scipy.spatial import cKDTree
+
+    from ..registration.evidence import free_space_violation
+
+    clouds: dict[int, tuple[np.ndarray, object]] = {}
+
+    def cloud(k: int) -> tuple[np.ndarray, object]:
+        if k not in clouds:
+            pts = np.asarray(sample(k), dtype=np.float64)
+            clouds[k] = (pts, cKDTree(pts))
+        return clouds[k]
+
+    def cost(k: int, poses: dict[int, np.ndarray]) -> float:
+        src = cloud(k)[0]
+        total = 0.0
+        for m in sorted(poses):
+            if m != k:
+                tgt, tree = cloud(m)
+                total += free_space_violation(src, tgt, np.linalg.inv(poses[m]) @ poses[k], sensor_origin, target_tree=tree)
+        return total
+
+    return cost
