@@ -22,7 +22,7 @@ from ..registration import RansacOptions, SuccessRule
 from . import outputs, store
 from .inputs import Fragment, find_fragments, read_fragments
 from .pairs import Candidate, candidate_pairs, mutual_counter
-from .posegraph import Edge, information, optimise
+from .posegraph import Edge, free_space_evidence, information, optimise
 from .tasks import DescribeItem, PairItem, describe_task, register_task
 
 GRAPH_DISTANCE_FACTOR = 1.4  # Open3D's reconstruction recipe: max_correspondence_distance = 1.4 voxels
@@ -231,7 +231,8 @@ def reconstruct(
     edges, rows = _graph_edges(cands, records, extra, frags, voxel, graph_distance)
     restore = pin_threads(1)  # Open3D's optimisation sums in thread order
     try:
-        graph = optimise(n, edges, graph_distance, opts.edge_prune_threshold, opts.preference_loop_closure)
+        graph = optimise(n, edges, graph_distance, opts.edge_prune_threshold, opts.preference_loop_closure,
+                         evidence=free_space_evidence(lambda k: _sample(frags[k].path, voxel), dopts.sensor_origin))
     finally:
         restore()
     for row, e in rows:
@@ -266,6 +267,7 @@ def reconstruct(
         "placed": sorted(graph.poses), "unplaced": graph.unplaced, "counts": counts, "timing_s": timing,
         "settings": settings, "digest": digest, "model": getattr(model, "model_id", None), "executor": executor,
         "workers": workers, "voxel": opts.voxel, "canonical_voxel": voxel, "warnings": warnings,
+        "graph_alternatives": graph.alternatives,
     }
     outputs.write_json(files["summary"], summary)
     return ReconstructResult(graph.poses, graph.unplaced, table, frags, store.jsonable(summary), digest, files)
@@ -278,6 +280,14 @@ def _bar(progress: bool | None, total: int, initial: int):
     from tqdm.auto import tqdm
 
     return tqdm(total=total, initial=initial, unit="pair", desc="pairs", file=sys.stderr, dynamic_ncols=True)
+
+
+def _sample(path: str, voxel: float) -> np.ndarray:
+    """A fragment's canonical sample (N, 3) metres, as registration uses it."""
+    from ..io import read_cloud
+    from ..ops.sampling import voxel_centroids
+
+    return voxel_centroids(read_cloud(path).points, voxel)
 
 
 def _graph_edges(cands: list[Candidate], records: dict, extra: list, frags: list[Fragment], voxel: float,
@@ -305,12 +315,9 @@ def _graph_edges(cands: list[Candidate], records: dict, extra: list, frags: list
     samples: dict[int, np.ndarray] = {}
     for i, j, pose, info in extra:
         if info is None:
-            from ..io import read_cloud
-            from ..ops.sampling import voxel_centroids
-
             for k in (i, j):
                 if k not in samples:
-                    samples[k] = voxel_centroids(read_cloud(frags[k].path).points, voxel)
+                    samples[k] = _sample(frags[k].path, voxel)
             info = information(samples[j], samples[i], pose, graph_distance)
         rows.append(({"i": i, "j": j, "kind": "planted", "success": True, "reason": None, "message": "an extra edge",
                       "pose": pose.tolist()}, len(edges)))
