@@ -42,7 +42,9 @@ class GraphResult:
     the fragments left unplaced with why (``not_connected``: no chain of successful
     registrations reaches fragment 0; ``pruned``: the optimisation pruned the edges that did),
     for each edge (by position in the input) whether the optimisation ``kept`` it (None: not in
-    the graph), whether it was in the spanning tree, and the initial poses."""
+    the graph), whether it was in the spanning tree, the initial poses, and the alternative
+    starts tried (:func:`optimise`: fragment, edge, the fragments it moved, the evidence before
+    and with it, whether it was kept)."""
 
     poses: dict[int, np.ndarray]
     unplaced: dict[int, str]
