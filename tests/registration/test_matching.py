@@ -59,3 +59,28 @@ def test_candidate_cap_keeps_the_nearest_and_says_how_many_went():
     assert max(d[i] for i, r in enumerate(full) if tuple(r) in kept) <= min(d[i] for i, r in enumerate(full) if tuple(r) not in kept)
     assert np.array_equal(capped, np.unique(capped, axis=0))  # still sorted
     assert np.array_equal(candidate_matches(da, db, "mutual")[0], mutual_matches(da, db))
+
+
+@pytest.mark.parametrize("shape", [(300, 200), (257, 700)])
+def test_gram_nearest_neighbours_are_the_k_d_trees(shape):
+    """The Gram path of nearest_both_ways (forced with gram_from=1, several row blocks) gives the
+    k-d tree's neighbours both ways, also with exact duplicates and near-ties planted."""
+    from mvdesc.registration.matching import _nearest_gram, nearest_both_ways, nearest_both_ways_tree
+
+    rng = np.random.default_rng(shape[0])
+    a = rng.normal(size=(shape[0], 32)).astype(np.float32)
+    b = rng.normal(size=(shape[1], 32)).astype(np.float32)
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    b /= np.linalg.norm(b, axis=1, keepdims=True)
+    b[:20] = a[:20]  # exact matches
+    a[30:40] = a[29]  # repeated source rows: exact ties for the target row that matches them
+    b[25] = a[29]
+    b[50] = np.nextafter(b[51], np.float32(2))  # a near-tie
+    ref = nearest_both_ways_tree(a, b)
+    got = nearest_both_ways(a, b, gram_from=1)
+    np.testing.assert_array_equal(got[0], ref[0])
+    np.testing.assert_array_equal(got[1], ref[1])
+    s2t, s_tie, t2s, t_tie = _nearest_gram(a.astype(np.float64), b.astype(np.float64), block=64)
+    assert t_tie.any()  # the repeated rows cannot be told apart by the product: the tree decides
+    np.testing.assert_array_equal(s2t[~s_tie], ref[0][~s_tie])
+    np.testing.assert_array_equal(t2s[~t_tie], ref[1][~t_tie])

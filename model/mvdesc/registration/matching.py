@@ -11,17 +11,79 @@ import numpy as np
 
 from .result import StageFit
 
+# From this many descriptor pairs (Ks * Kt) on, the nearest neighbours come from one Gram product
+# (a k-d tree in 32 dimensions visits most of the points anyway); below, the tree is as fast.
+GRAM_FROM = 4_000_000
+# Squared-distance gap (per unit of the rows' squared norms) above which the Gram product's order
+# is the exact order: float64 rounding there is below 1e-13.
+_GRAM_GAP = 1e-9
 
-def nearest_both_ways(desc_source: np.ndarray, desc_target: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+
+def nearest_both_ways(desc_source: np.ndarray, desc_target: np.ndarray,
+                      gram_from: int = GRAM_FROM) -> tuple[np.ndarray, np.ndarray] | None:
     """Each source row's nearest target row (Ks,) and each target row's nearest source row (Kt,)
-    in descriptor space (Euclidean), or None when either side is empty."""
-    from scipy.spatial import cKDTree
-
+    in descriptor space (Euclidean), or None when either side is empty. The k-d tree's answer
+    (:func:`nearest_both_ways_tree`, the reference) in every case: from ``gram_from`` pairs on,
+    a float64 Gram product in row blocks decides every row whose best and second-best distances
+    are apart by more than its rounding, and the tree the few near-ties."""
     ds = np.asarray(desc_source, dtype=np.float32)
     dt = np.asarray(desc_target, dtype=np.float32)
     if len(ds) == 0 or len(dt) == 0:
         return None
-    return cKDTree(dt).query(ds, k=1)[1], cKDTree(ds).query(dt, k=1)[1]
+    if len(ds) * len(dt) < gram_from or len(ds) < 2 or len(dt) < 2:
+        return nearest_both_ways_tree(ds, dt)
+    from scipy.spatial import cKDTree
+
+    s2t, s_tie, t2s, t_tie = _nearest_gram(ds.astype(np.float64), dt.astype(np.float64))
+    if s_tie.any():
+        s2t[s_tie] = cKDTree(dt).query(ds[s_tie], k=1)[1]
+    if t_tie.any():
+        t2s[t_tie] = cKDTree(ds).query(dt[t_tie], k=1)[1]
+    return s2t, t2s
+
+
+def nearest_both_ways_tree(ds: np.ndarray, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The reference of :func:`nearest_both_ways`: two k-d tree queries, (Ks,) and (Kt,) int64."""
+    from scipy.spatial import cKDTree
+
+    return cKDTree(dt).query(ds, k=1)[1].astype(np.int64), cKDTree(ds).query(dt, k=1)[1].astype(np.int64)
+
+
+def _nearest_gram(a: np.ndarray, b: np.ndarray, block: int = 1024):
+    """Nearest rows both ways from squared distances ``|a|^2 + |b|^2 - 2 a b^T`` (float64 (Ks, D),
+    (Kt, D)), ``block`` source rows at a time (memory: block x Kt floats): (Ks,) int64 and a
+    (Ks,) mask of rows too close to call, then the same for the target rows."""
+    na = np.einsum("ij,ij->i", a, a)
+    nb = np.einsum("ij,ij->i", b, b)
+    gap = _GRAM_GAP * max(1.0, float(na.max() + nb.max()))
+    ks, kt = len(a), len(b)
+    s2t = np.empty(ks, np.int64)
+    s_tie = np.zeros(ks, bool)
+    c_best = np.full(kt, np.inf)
+    c_second = np.full(kt, np.inf)
+    c_arg = np.zeros(kt, np.int64)
+    cols = np.arange(kt)
+    for lo in range(0, ks, block):
+        d = a[lo:lo + block] @ b.T
+        d *= -2.0
+        d += na[lo:lo + block, None]
+        d += nb[None, :]
+        rows = np.arange(len(d))
+        arg = d.argmin(1)
+        best = d[rows, arg]
+        d[rows, arg] = np.inf
+        s2t[lo:lo + len(d)] = arg
+        s_tie[lo:lo + len(d)] = d.min(1) - best <= gap
+        d[rows, arg] = best
+        carg = d.argmin(0)
+        cbest = d[carg, cols]
+        d[carg, cols] = np.inf
+        csecond = d.min(0) if len(d) > 1 else np.full(kt, np.inf)
+        better = cbest < c_best
+        c_second = np.where(better, np.minimum(c_best, csecond), np.minimum(c_second, cbest))
+        c_arg = np.where(better, carg + lo, c_arg)
+        c_best = np.where(better, cbest, c_best)
+    return s2t, s_tie, c_arg, c_second - c_best <= gap
 
 
 def mutual_matches(desc_source: np.ndarray, desc_target: np.ndarray) -> np.ndarray:
