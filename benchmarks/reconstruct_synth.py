@@ -76,7 +76,9 @@ def planted_edges(truth: dict[int, np.ndarray], folder: Path, count: int, voxel:
     q_m = truth[m] @ wrong
     far = sorted((k for k in ks if k != m), key=lambda k: -np.linalg.norm(truth[k][:3, 3] - truth[m][:3, 3]))[:count]
     samples = {k: voxel_centroids(read_cloud(folder / f"cloud_bin_{k}.ply").points, voxel) for k in (m - 1, m)}
-    info = information(samples[m], samples[m - 1], compute_relative_pose(truth, m - 1, m), distance)
+    # Open3D's threaded sums move the last digits from one process to the next; rounded, the planted
+    # edges (part of the job's settings) are the same in every run, so the benchmark resumes
+    info = np.round(information(samples[m], samples[m - 1], compute_relative_pose(truth, m - 1, m), distance), 3)
     edges = [(i, m, np.linalg.inv(truth[i]) @ q_m, info) for i in far]
     return edges, {"fragment": m, "from": far, "offset": wrong.tolist()}
 
