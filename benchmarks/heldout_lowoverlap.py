@@ -18,8 +18,8 @@ descriptors and keypoints, plain and with every fragment turned at random ("rota
 4. Each setting against ``--reference`` pair by pair (``benchmarks.tools.paired_compare.compare``:
    a bootstrap 95 % interval of the recall difference, the sign test), per variant and over both.
 
-    python -m benchmarks.heldout_lowoverlap --data /work/runs3/c/test5151 --seed 5151 --scenes 6 --fragments-per-scene 16 \\
-        --out /work/runs3/c/test-out --settings ransac/mutual,sc2/both --reference ransac/mutual
+    python -m benchmarks.heldout_lowoverlap --data /work/runs3/c/test5151 --out /work/runs3/c/test-out \\
+        --settings ransac/mutual,sc2/both --reference ransac/mutual   # the test split: seed 5151, 3 rooms x 32, half-scale frames
 
 OUT/results.json holds every pair row in ``paired_compare``'s layout (runs ``VARIANT/SETTING``,
 method ``mvdesc``), so ``python -m benchmarks.tools.paired_compare OUT/results.json OUT/results.json
@@ -182,9 +182,9 @@ def main() -> None:
     ap.add_argument("--out", required=True, help="results (and the descriptor cache, unless --cache)")
     ap.add_argument("--cache", default=None, help="the descriptor cache's root (CACHE/cache/...; share it between runs)")
     ap.add_argument("--seed", type=int, default=5151, help="the rooms' seed (never one trained or validated on)")
-    ap.add_argument("--scenes", type=int, default=6)
-    ap.add_argument("--fragments-per-scene", type=int, default=16)
-    ap.add_argument("--image-scale", type=float, default=1.0, help="synth's camera resolution factor (1: the 3DMatch recipe)")
+    ap.add_argument("--scenes", type=int, default=3)
+    ap.add_argument("--fragments-per-scene", type=int, default=32)
+    ap.add_argument("--image-scale", type=float, default=0.5, help="synth's camera resolution factor (1: the 3DMatch recipe)")
     ap.add_argument("--no-make", dest="make", action="store_false", help="use the complete scenes there, make none")
     ap.add_argument("--min-overlap", type=float, default=0.1)
     ap.add_argument("--max-overlap", type=float, default=0.3)
