@@ -102,6 +102,7 @@ def throughput(fragments: Path, work: Path, ray: bool) -> dict:
     """Fresh runs with 1 and 2 local workers (and Ray with 2): rates and the 3DMatch test-set estimate."""
     configs = [("local", 1), ("local", 2)] + ([("ray", 2)] if ray else [])
     rows = []
+    Path(work).mkdir(parents=True, exist_ok=True)
     for executor, workers in configs:
         with tempfile.TemporaryDirectory(dir=work, prefix=f"tp-{executor}{workers}-") as tmp:
             out = Path(tmp) / "out"
