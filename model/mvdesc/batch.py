@@ -137,30 +137,10 @@ def claim_out_dir(out_dir: Path, settings: dict, write: bool = True) -> str:
     """Check the settings in ``out_dir`` are ``settings``, else (none there, ``write``) write them
     (the folder created); their digest. InputError ``out_settings_differ`` (naming the differing
     settings), ``out_not_a_folder``."""
-    from .io.atomic import write_text
-    from .reconstruct.store import digest, jsonable
+    from .reconstruct.store import claim_folder
 
-    d = digest(settings)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise InputError("out_not_a_folder", f"{out_dir}: exists and is not a folder")
-    path = out_dir / SETTINGS_FILE
-    if path.exists():
-        try:
-            old = json.loads(path.read_text())
-        except (OSError, ValueError):
-            old = {}
-        if old.get("digest") != d:
-            before = old.get("settings", {})
-            changed = sorted(k for k in set(settings) | set(before) if jsonable(settings.get(k)) != before.get(k))
-            raise InputError("out_settings_differ", (
-                f"{out_dir} holds descriptors made with other settings (differing: {', '.join(changed) or 'format'}); "
-                f"rerun with the same settings to resume, or give another --out-dir"))
-        return d
-    if not write:
-        return d
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_text(path, json.dumps({"digest": d, "settings": jsonable(settings)}, indent=1, sort_keys=True))
-    return d
+    return claim_folder(out_dir, settings, SETTINGS_FILE, "descriptors",
+                        "rerun with the same settings to resume, or give another --out-dir", write)
 
 
 def _finished(out_dir: Path, name: str, path: Path, d: str, kp: np.ndarray | None) -> bool:

@@ -120,23 +120,35 @@ def claim_out(out: Path, settings: dict) -> str:
     folder holds a job already, check it is this one. InputError ``out_settings_differ`` when an
     earlier run with other settings wrote there, ``out_not_a_folder`` when ``out`` is a file.
     Returns the settings' digest."""
-    out = Path(out)
+    return claim_folder(Path(out), settings, SETTINGS_FILE, "a reconstruction",
+                        "resume it with the same settings, or give a new --out folder")
+
+
+def claim_folder(out: Path, settings: dict, settings_file: str, holds: str, hint: str, write: bool = True) -> str:
+    """The one rule of a resumable output folder: the settings' digest, after checking that the
+    ``settings_file`` in ``out`` (when there) records these settings, else InputError
+    ``out_settings_differ`` naming the differing ones (the message says the folder holds ``holds``
+    and ends with ``hint``), ``out_not_a_folder`` when ``out`` is a file. With ``write`` and no
+    settings there yet, the folder is created and the settings written (atomically)."""
     d = digest(settings)
     if out.exists() and not out.is_dir():
         raise InputError("out_not_a_folder", f"{out}: exists and is not a folder")
-    path = out / SETTINGS_FILE
+    path = out / settings_file
     if path.exists():
         try:
             old = json.loads(path.read_text())
         except (OSError, ValueError):
             old = {}
         if old.get("digest") != d:
-            changed = sorted(k for k in set(settings) | set(old.get("settings", {}))
-                             if jsonable(settings.get(k)) != old.get("settings", {}).get(k))
+            before = old.get("settings", {})
+            changed = sorted(k for k in set(settings) | set(before) if jsonable(settings.get(k)) != before.get(k))
             raise InputError("out_settings_differ", (
-                f"{out} holds a reconstruction made with other settings (differing: {', '.join(changed) or 'format'}); "
-                f"resume it with the same settings, or give a new --out folder"))
+                f"{out} holds {holds} made with other settings (differing: {', '.join(changed) or 'format'}); {hint}"))
         return d
+    if write:
+        out.mkdir(parents=True, exist_ok=True)
+        write_text(path, json.dumps({"digest": d, "settings": jsonable(settings)}, indent=1, sort_keys=True))
+    return d
     out.mkdir(parents=True, exist_ok=True)
     write_text(path, json.dumps({"digest": d, "settings": jsonable(settings)}, indent=1, sort_keys=True))
     return d
