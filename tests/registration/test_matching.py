@@ -84,3 +84,22 @@ def test_gram_nearest_neighbours_are_the_k_d_trees(shape):
     assert t_tie.any()  # the repeated rows cannot be told apart by the product: the tree decides
     np.testing.assert_array_equal(s2t[~s_tie], ref[0][~s_tie])
     np.testing.assert_array_equal(t2s[~t_tie], ref[1][~t_tie])
+
+
+def test_two_nearest_matches_hold_both_sides_nearest_and_runners_up():
+    """top2: every keypoint's nearest and second-nearest partner from both sides, each pair once;
+    a superset of "both"; one neighbour where the other side has one keypoint."""
+    from mvdesc.registration.matching import two_nearest_matches
+
+    rng = np.random.default_rng(4)
+    a = rng.normal(size=(40, 8)).astype(np.float32)
+    b = rng.normal(size=(30, 8)).astype(np.float32)
+    top2 = two_nearest_matches(a, b)
+    d = ((a[:, None] - b[None]) ** 2).sum(-1)
+    want = {(s, int(t)) for s in range(40) for t in np.argsort(d[s])[:2]}
+    want |= {(int(s), t) for t in range(30) for s in np.argsort(d[:, t])[:2]}
+    assert {tuple(r) for r in top2.tolist()} == want and len(top2) == len(want)
+    assert {tuple(r) for r in nearest_matches(a, b).tolist()} <= want
+    assert candidate_matches(a, b, "top2")[0].tolist() == top2.tolist()
+    assert two_nearest_matches(a, b[:1]).tolist() == [[s, 0] for s in range(40)]
+    assert two_nearest_matches(a[:0], b).shape == (0, 2)

@@ -53,6 +53,7 @@ class Estimator(str, Enum):
 class Candidates(str, Enum):
     both = "both"
     mutual = "mutual"
+    top2 = "top2"
 
 
 FRAME_HELP = ("Keypoint frame (default: the one the model was trained in): up (the checkpoint's up vector, the cloud's "

@@ -113,11 +113,31 @@ def nearest_matches(desc_source: np.ndarray, desc_target: np.ndarray) -> np.ndar
     return np.unique(rows.astype(np.int64), axis=0)
 
 
+def two_nearest_matches(desc_source: np.ndarray, desc_target: np.ndarray) -> np.ndarray:
+    """Each keypoint's two nearest neighbours in the other cloud's descriptors, from both sides
+    (k-d tree): (C, 2) int64 rows ``(s, t)``, ``2 (Ks + Kt)`` at most (each pair once), sorted by
+    ``(s, t)``; one neighbour where the other cloud has a single keypoint."""
+    from scipy.spatial import cKDTree
+
+    ds = np.asarray(desc_source, dtype=np.float32)
+    dt = np.asarray(desc_target, dtype=np.float32)
+    if len(ds) == 0 or len(dt) == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    ks, kt = min(2, len(dt)), min(2, len(ds))
+    s2t = cKDTree(dt).query(ds, k=ks)[1].reshape(len(ds), ks)
+    t2s = cKDTree(ds).query(dt, k=kt)[1].reshape(len(dt), kt)
+    rows = np.concatenate([np.stack((np.repeat(np.arange(len(ds)), ks), s2t.ravel()), 1),
+                           np.stack((t2s.ravel(), np.repeat(np.arange(len(dt)), kt)), 1)])
+    return np.unique(rows.astype(np.int64), axis=0)
+
+
 def candidate_matches(desc_source: np.ndarray, desc_target: np.ndarray, kind: str, limit: int | None = None) -> tuple[np.ndarray, int]:
     """The candidate correspondences of ``kind`` (``"mutual"``: :func:`mutual_matches`,
-    ``"both"``: :func:`nearest_matches`) and how many were left out: beyond ``limit`` rows only
-    the ``limit`` nearest in descriptor space are kept (ties by row order), still sorted by ``(s, t)``."""
-    corr = mutual_matches(desc_source, desc_target) if kind == "mutual" else nearest_matches(desc_source, desc_target)
+    ``"both"``: :func:`nearest_matches`, ``"top2"``: :func:`two_nearest_matches`) and how many were
+    left out: beyond ``limit`` rows only the ``limit`` nearest in descriptor space are kept (ties by
+    row order), still sorted by ``(s, t)``."""
+    find = {"mutual": mutual_matches, "both": nearest_matches, "top2": two_nearest_matches}[kind]
+    corr = find(desc_source, desc_target)
     if limit is None or len(corr) <= limit:
         return corr, 0
     d = np.linalg.norm(np.asarray(desc_source, dtype=np.float32)[corr[:, 0]]

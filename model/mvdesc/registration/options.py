@@ -12,7 +12,7 @@ import numpy as np
 from ..errors import InputError
 
 ESTIMATOR_NAMES = ("sc2", "ransac")
-CANDIDATE_KINDS = ("both", "mutual")
+CANDIDATE_KINDS = ("both", "mutual", "top2")
 
 
 @dataclass(frozen=True)
@@ -55,7 +55,8 @@ class RansacOptions:
     ``estimator``: ``"sc2"`` (second-order spatial compatibility, :mod:`~mvdesc.registration.sc2`,
     settings in ``sc2``) or ``"ransac"`` (Open3D's correspondence RANSAC, settings below);
     ``candidates``: the correspondences it sees, ``"both"`` (each keypoint's nearest neighbour
-    in descriptor space, from both sides) or ``"mutual"`` (mutual nearest neighbours only).
+    in descriptor space, from both sides), ``"mutual"`` (mutual nearest neighbours only) or
+    ``"top2"`` (each keypoint's two nearest, from both sides).
     ``distance``: the inlier threshold (m) every fit and verdict is measured at.
 
     RANSAC: ``ransac_n`` points per hypothesis, ``max_iterations``, ``confidence``,
