@@ -56,8 +56,9 @@ async def register_endpoint(
                           "compatibility) or ransac (Open3D's correspondence RANSAC)",
                           json_schema_extra={"enum": list(ESTIMATOR_NAMES)}),
     candidates: str = Form(RansacOptions.candidates, description="correspondences the estimator sees: each "
-                           "keypoint's nearest neighbour in descriptor space from both clouds (both), mutual nearest "
-                           "neighbours only (mutual), or each keypoint's two nearest from both clouds (top2)", json_schema_extra={"enum": list(CANDIDATE_KINDS)}),
+                           "keypoint's nearest neighbour in descriptor space from both clouds (both), mutual "
+                           "nearest neighbours only (mutual), or each keypoint's two nearest from both clouds "
+                           "(top2)", json_schema_extra={"enum": list(CANDIDATE_KINDS)}),
     distance: float = Form(0.05, gt=0, le=10.0, description="inlier distance of every fit and verdict, metres"),
     max_iterations: int = Form(50_000, ge=1, le=10_000_000),
     confidence: float = Form(0.999, gt=0, le=1),
