@@ -17,7 +17,6 @@ here, by the caller, so the workers need only read the clouds.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import sys
 from collections.abc import Callable, Sequence
@@ -92,14 +91,6 @@ def find_clouds(sources: Sequence[str | Path]) -> list[Path]:
     return clouds
 
 
-def file_sha256(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def keypoint_file(keypoints_dir: Path, name: str) -> Path:
     """``NAME.npy`` or ``NAME.txt`` in ``keypoints_dir``; InputError ``keypoints_not_found``."""
     for ext in (".npy", ".txt"):
@@ -117,6 +108,7 @@ def describe_item(ctx: WorkerContext, item: CloudItem) -> dict:
     from .io import read_cloud
     from .ops.radii import scale_warning
     from .pipeline import describe_cloud
+    from .reconstruct.store import file_sha256
 
     try:
         sha = file_sha256(item.path)
@@ -144,7 +136,7 @@ def claim_out_dir(out_dir: Path, settings: dict, write: bool = True) -> str:
 
 
 def _finished(out_dir: Path, name: str, path: Path, d: str, kp: np.ndarray | None) -> bool:
-    from .reconstruct.store import array_sha256
+    from .reconstruct.store import array_sha256, file_sha256
 
     desc_p, kp_p, rec_p = output_paths(out_dir, name)
     try:

@@ -3,7 +3,6 @@ checked before anything is written, with what the cache keys and the units check
 
 from __future__ import annotations
 
-import hashlib
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,6 +11,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..io import READABLE_SUFFIXES, read_cloud
+from .store import file_sha256
 
 CLOUD_BIN_RE = re.compile(r"^cloud_bin_(\d+)\.(ply|pcd)$")
 SPACING_SAMPLE = 2000
@@ -87,7 +87,7 @@ def read_fragments(paths: list[Path]) -> tuple[list[Fragment], list[str]]:
         if len(pts) < 3:
             raise InputError("fragment_too_small", f"{p}: {len(pts)} points; a fragment needs at least 3")
         extent = float(np.linalg.norm(pts.max(0).astype(np.float64) - pts.min(0)))
-        frags.append(Fragment(k, str(p), hashlib.sha256(p.read_bytes()).hexdigest(), len(pts), extent, _spacing(pts)))
+        frags.append(Fragment(k, str(p), file_sha256(p), len(pts), extent, _spacing(pts)))
     check_units(frags)
     return frags, warnings
 

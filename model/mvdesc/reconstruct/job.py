@@ -228,11 +228,18 @@ def reconstruct(
         timing["pairs_s"] = time.perf_counter() - t0
     # -- the pose graph
     t0 = time.perf_counter()
-    edges, rows = _graph_edges(cands, records, extra, frags, voxel, graph_distance)
+    samples: dict[int, np.ndarray] = {}  # canonical samples read in this process, each once
+
+    def sample(k: int) -> np.ndarray:
+        if k not in samples:
+            samples[k] = _sample(frags[k].path, voxel)
+        return samples[k]
+
+    edges, rows = _graph_edges(cands, records, extra, sample, graph_distance)
     restore = pin_threads(1)  # Open3D's optimisation sums in thread order
     try:
         graph = optimise(n, edges, graph_distance, opts.edge_prune_threshold, opts.preference_loop_closure,
-                         evidence=free_space_evidence(lambda k: _sample(frags[k].path, voxel), dopts.sensor_origin))
+                         evidence=free_space_evidence(sample, dopts.sensor_origin))
     finally:
         restore()
     for row, e in rows:
@@ -290,9 +297,10 @@ def _sample(path: str, voxel: float) -> np.ndarray:
     return voxel_centroids(read_cloud(path).points, voxel)
 
 
-def _graph_edges(cands: list[Candidate], records: dict, extra: list, frags: list[Fragment], voxel: float,
+def _graph_edges(cands: list[Candidate], records: dict, extra: list, sample: Callable[[int], np.ndarray],
                  graph_distance: float) -> tuple[list[Edge], list[tuple[dict, int | None]]]:
-    """The pose graph's edges (successful pairs, then the extra ones) and one table row per pair
+    """The pose graph's edges (successful pairs, then the extra ones; ``sample(k)``: fragment k's
+    canonical sample, for an extra edge given without information) and one table row per pair
     tried and per extra edge, each with its edge's position (None: no edge)."""
     edges: list[Edge] = []
     rows: list[tuple[dict, int | None]] = []
@@ -312,13 +320,9 @@ def _graph_edges(cands: list[Candidate], records: dict, extra: list, frags: list
                               np.asarray(rec["information"], dtype=np.float64), c.odometry,
                               float(rec.get("confidence") or 0.0), int(rec.get("num_inliers") or 0)))
         rows.append((row, e))
-    samples: dict[int, np.ndarray] = {}
     for i, j, pose, info in extra:
         if info is None:
-            for k in (i, j):
-                if k not in samples:
-                    samples[k] = _sample(frags[k].path, voxel)
-            info = information(samples[j], samples[i], pose, graph_distance)
+            info = information(sample(j), sample(i), pose, graph_distance)
         rows.append(({"i": i, "j": j, "kind": "planted", "success": True, "reason": None, "message": "an extra edge",
                       "pose": pose.tolist()}, len(edges)))
         edges.append(Edge(i, j, pose, info, odometry=False, planted=True))
