@@ -8,7 +8,7 @@ import pytest
 from mvdesc.errors import InputError
 from mvdesc.ops.keypoints import check_keypoints, sample_warning, unique_keypoints
 from mvdesc.ops.normals import estimate_normals
-from mvdesc.ops.radii import nearest_other_distance, nearest_other_distance_reference, point_radii, scale_warning
+from mvdesc.ops.radii import SCALE_LIMIT, _median_surely_within, nearest_other_distance, nearest_other_distance_reference, point_radii, scale_warning
 
 
 def test_estimated_normals_face_the_sensor(scene):
@@ -106,3 +106,17 @@ def test_sampling_more_keypoints_than_points_warns(scene):
     assert prep.warnings == [sample_warning(50, 200)] and "200 keypoints were requested" in prep.warnings[0]
     assert prepare(scene[:50]).warnings == []  # the default count is documented as "or all points"
     assert prepare(scene[:50], num_keypoints=50).warnings == []
+
+
+def test_units_check_shortcut_agrees_with_the_measured_median(scene):
+    """The units check's shortcut (a median spacing shown to be within the limit by the sample
+    alone) never decides where the measured median is above it, across scales around the limit."""
+    g = np.random.default_rng(4)
+    for factor in (1.0, 30.0, 100.0, 160.0, 170.0, 200.0, 1000.0):
+        cloud = scene * factor
+        idx = g.choice(len(cloud), size=min(500, len(cloud)), replace=False)
+        measured = float(np.median(nearest_other_distance(cloud, idx)))
+        if _median_surely_within(cloud, idx, SCALE_LIMIT):
+            assert measured <= SCALE_LIMIT, factor
+        assert (scale_warning(cloud) is None) == (float(np.median(nearest_other_distance(
+            cloud, np.random.default_rng(0).choice(len(cloud), size=min(2000, len(cloud)), replace=False)))) <= SCALE_LIMIT)

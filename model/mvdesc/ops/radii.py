@@ -10,25 +10,44 @@ from .. import _numba
 from ..errors import InputError
 
 RADIUS_NEIGHBOURHOOD = 0.075  # metres, for per-point radii (published preprocessing)
+SCALE_LIMIT = 1.0  # metres: a median point spacing above it gets the units warning
 
 
 def scale_warning(points: np.ndarray, sample: int = 2000, seed: int = 0, compiled: bool | None = None) -> str | None:
     """A warning when the point spacing suggests the cloud is not in metres (e.g. millimetres).
 
     The spacing is the median distance from ``sample`` random points of ``points`` (N, 3) (finite)
-    to their nearest other point (:func:`nearest_other_distance`, ``compiled`` as there)."""
+    to their nearest other point (:func:`nearest_other_distance`, ``compiled`` as there),
+    measured only when the sample itself does not already show it is at most
+    :data:`SCALE_LIMIT` (:func:`_median_surely_within`)."""
     n = points.shape[0]
     if n < 2:
         return None
     rng = np.random.default_rng(seed)
     idx = rng.choice(n, size=min(sample, n), replace=False)
+    if _median_surely_within(points, idx, SCALE_LIMIT):
+        return None
     spacing = float(np.median(nearest_other_distance(points, idx, compiled)))
-    if spacing > 1.0:
+    if spacing > SCALE_LIMIT:
         return (
             f"median point spacing is {spacing:.3g} units: mvdesc expects metres (indoor RGB-D "
             "fragments have ~0.005 m spacing); if the cloud is in millimetres, divide it by 1000"
         )
     return None
+
+
+def _median_surely_within(points: np.ndarray, queries: np.ndarray, limit: float) -> bool:
+    """Whether the median distance from the distinct ``points[queries]`` ((N, 3) metres) to
+    their nearest other point is certainly at most ``limit`` metres, decided from the queries
+    alone: in a grid of cubes of side ``limit / 2`` (diagonal below ``limit``), a query sharing
+    its cube with another query has its nearest within ``limit``; when more than half do, so
+    does the median. False means undecided (measure), never "above"."""
+    q = np.floor(np.asarray(points[queries], dtype=np.float64) * (2.0 / limit))
+    if len(q) < 2 or np.abs(q).max() >= 2.0**20:
+        return False
+    _, of_query, counts = np.unique(q, axis=0, return_inverse=True, return_counts=True)
+    shared = counts[of_query.ravel()] >= 2
+    return int(shared.sum()) >= len(q) // 2 + 1
 
 
 def nearest_other_distance(points: np.ndarray, queries: np.ndarray, compiled: bool | None = None) -> np.ndarray:
