@@ -51,7 +51,7 @@ from mvdesc.evaluation.cache import fragment_descriptors
 from mvdesc.inference import DescribeOptions
 from mvdesc.io import read_cloud
 from mvdesc.io.atomic import write_text
-from mvdesc.registration import IcpOptions, SuccessRule, register, rotation_error_deg, rule_failure, translation_error
+from mvdesc.registration import IcpOptions, SuccessRule, register, rotation_error_deg, rule_check, translation_error
 from mvdesc.threedmatch import find_scenes, read_gt_overlap
 
 METHOD = "mvdesc"
@@ -83,11 +83,19 @@ def pair_row(scene, i: int, j: int, overlap: float, fi, fj, clouds: dict, settin
     err = None if t is None else (rotation_error_deg(t, truth_v), translation_error(t, truth_v))
     # rule=None returns the candidate with its evidence; the default rule's verdict on that evidence
     # is the one register(rule=SuccessRule()) gives
-    reported = reg.reason is None and rule_failure(SuccessRule(), reg.evidence) is None
+    why = rule_check(SuccessRule(), reg.evidence) if reg.reason is None else None
+    reported = reg.reason is None and why is None
+    hyps = reg.extra.get("estimator", {}).get("verification")
     return {"scene": scene.name, "i": i, "j": j, "overlap": overlap, **judge(reported, err, reg.reason is None),
             "rotation_error_deg": None if err is None else err[0], "translation_error_m": None if err is None else err[1],
-            "reason": reg.reason or (None if reported else "insufficient_evidence"), "candidates": int(reg.num_correspondences),
-            "seconds": seconds, "estimator_s": reg.timing_s.get("estimator", 0.0)}
+            "reason": reg.reason or (None if why is None else why[0]), "candidates": int(reg.num_correspondences),
+            "seconds": seconds, "estimator_s": reg.timing_s.get("estimator", 0.0),
+            "verification_s": reg.timing_s.get("verification", 0.0),
+            # what the ambiguity test and the choice among hypotheses would see (benchmarks.lowoverlap.ambiguity_grid)
+            "evidence": reg.evidence, "hypotheses": None if hyps is None else {"chosen": hyps["chosen"], "rows": [
+                {**{k: h[k] for k in ("support", "overlap", "free_space", "score")},
+                 "error": [rotation_error_deg(np.array(h["transformation"]), truth_v),
+                           translation_error(np.array(h["transformation"]), truth_v)]} for h in hyps["hypotheses"]]}}
 
 
 def run(args) -> dict:

@@ -8,7 +8,7 @@ All transforms are rigid (no scaling). Distances in metres.
 Modules: :mod:`.options` (what is asked), :mod:`.result` (what is returned), :mod:`.matching`
 (correspondences and their fit), :mod:`.estimators` (poses from correspondences),
 :mod:`.sc2` (second-order spatial compatibility), :mod:`.refinement` (ICP and its verdict), :mod:`.evidence` (the success rule's measures and
-verdict), :mod:`.pose_errors` (how far one pose is from another), :mod:`.core` (:func:`register`).
+verdict), :mod:`.pose_errors` (how far one pose is from another), :mod:`.verification` (hypotheses scored on the clouds), :mod:`.core` (:func:`register`).
 """
 
 from .._open3d import RNG_LOCK as _OPEN3D_RNG_LOCK  # noqa: F401  (mvdesc.baselines' import path)
@@ -20,14 +20,29 @@ from .evidence import (
     chance_inliers,
     cloud_overlap,
     free_space_violation,
+    range_image,
+    rule_check,
     rule_failure,
     support_confidence,
 )
 from .matching import candidate_matches, keypoint_fit, mutual_matches, nearest_matches, residuals
-from .options import CANDIDATE_KINDS, ESTIMATOR_NAMES, REASONS, REFINEMENT_DEG, REFINEMENT_M, IcpOptions, RansacOptions, Sc2Options, SuccessRule
+from .options import (
+    CANDIDATE_KINDS,
+    DISTINCT_DEG,
+    DISTINCT_M,
+    ESTIMATOR_NAMES,
+    REASONS,
+    REFINEMENT_DEG,
+    REFINEMENT_M,
+    IcpOptions,
+    RansacOptions,
+    Sc2Options,
+    SuccessRule,
+)
 from .pose_errors import rotation_error_deg, translation_error
 from .refinement import ICP_COARSE_SLACK, icp_refine, icp_verdict, refinement_summary
 from .result import NoEstimate, Registration, StageFit
+from .verification import CloudScorer
 
 __all__ = [
     "CANDIDATE_KINDS", "ESTIMATOR_NAMES", "NoEstimate", "Sc2Options", "candidate_matches", "nearest_matches",
@@ -35,5 +50,5 @@ __all__ = [
     "REFINEMENT_DEG", "REFINEMENT_M", "RansacOptions", "Registration", "StageFit", "SuccessRule", "chance_inliers",
     "cloud_overlap", "free_space_violation", "icp_refine", "icp_verdict", "keypoint_fit", "mutual_matches", "ransac",
     "refinement_summary", "register", "residuals", "rotation_error_deg", "rule_failure", "support_confidence",
-    "translation_error",
+    "translation_error", "CloudScorer", "DISTINCT_DEG", "DISTINCT_M", "range_image", "rule_check",
 ]

@@ -10,11 +10,13 @@ import numpy as np
 
 from ..errors import InputError
 from .estimators import ESTIMATORS
-from .evidence import chance_inliers, cloud_overlap, free_space_violation, rule_failure, support_confidence
+from .evidence import chance_inliers, cloud_overlap, free_space_violation, rule_check, support_confidence
 from .matching import candidate_matches, keypoint_fit
 from .options import IcpOptions, RansacOptions, SuccessRule
 from .refinement import icp_refine, icp_verdict, refinement_summary
 from .result import NoEstimate, Registration, StageFit
+from .verification import CloudScorer, choose
+from .verification import ambiguity as hypothesis_ambiguity
 
 
 def register(
@@ -45,8 +47,11 @@ def register(
     returned only when :func:`~mvdesc.registration.refinement.icp_verdict` keeps it, else the
     estimator's stays; the transform then found must pass ``rule``
     (:class:`~mvdesc.registration.options.SuccessRule`; None: the consensus alone decides),
-    else ``success=False``, reason ``insufficient_evidence``, the identity, and the candidate in
-    ``stages``.
+    else ``success=False``, reason ``insufficient_evidence`` (``ambiguous_symmetry`` when only the
+    ambiguity test fails), the identity, and the candidate in ``stages``. With the clouds and
+    ``RansacOptions.verify`` > 1, the estimator's distinct hypotheses are scored on the canonical
+    samples first and the best one is refined (:mod:`~mvdesc.registration.verification`;
+    ``extra["estimator"]["verification"]``, ``evidence["ambiguity"]``).
     """
     from scipy.spatial import cKDTree
 
@@ -74,8 +79,21 @@ def register(
     except NoEstimate as exc:
         timing["estimator"] = time.perf_counter() - t0
         return _failed(corr, opts, icp, extra, exc.reason, exc.message, timing=timing)
+    alternatives = info.pop("alternatives", None)
     extra["estimator"].update(info)
     timing["estimator"] = time.perf_counter() - t0
+    samples = None
+    if have_clouds:
+        v = icp.voxel if icp is not None else voxel
+        tgt_v = voxel_centroids(target_cloud, v).astype(np.float64)
+        samples = (voxel_centroids(source_cloud, v), tgt_v, cKDTree(tgt_v))  # one tree for every cloud test
+    ambiguity = None
+    if alternatives is not None and samples is not None:
+        t0 = time.perf_counter()
+        chosen_k, scored = choose(alternatives, CloudScorer(samples[0], samples[1], samples[2], opts.distance, sensor_origin))
+        pose, ambiguity = alternatives[chosen_k]["transformation"], hypothesis_ambiguity(scored, chosen_k)
+        extra["estimator"]["verification"] = {"chosen": chosen_k, "hypotheses": scored}
+        timing["verification"] = time.perf_counter() - t0
     estimate_fit, inl = keypoint_fit(src, tgt, corr, pose, opts.distance)
     if estimate_fit.num_inliers < opts.min_inliers:
         return _failed(corr, opts, icp, extra, "ransac_no_consensus",
@@ -102,21 +120,19 @@ def register(
     timing["icp"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     overlap = free_space = None
-    if have_clouds:
-        v = icp.voxel if icp is not None else voxel
-        tgt_v = voxel_centroids(target_cloud, v).astype(np.float64)
-        src_v = voxel_centroids(source_cloud, v)
-        target_tree = cKDTree(tgt_v)  # one tree for both cloud tests
+    if samples is not None:
+        src_v, tgt_v, target_tree = samples
         overlap = cloud_overlap(src_v, target_tree, chosen.transformation, opts.distance)
         free_space = free_space_violation(src_v, tgt_v, chosen.transformation, sensor_origin, target_tree=target_tree)
     chance = chance_inliers(src, tgt, corr, chosen.transformation, opts.distance)
     evidence = {"inliers": chosen.num_inliers, "correspondences": int(len(corr)), "sample": opts.sample,
-                "chance_inliers": chance, "overlap": overlap, "free_space": free_space, "refinement": refinement}
+                "chance_inliers": chance, "overlap": overlap, "free_space": free_space, "refinement": refinement,
+                "ambiguity": ambiguity}
     confidence = support_confidence(chosen.num_inliers, chance, opts.sample, extra["estimator"]["hypotheses"])
-    why = rule_failure(rule, evidence) if rule is not None else None
+    why = rule_check(rule, evidence) if rule is not None else None
     timing["evidence"] = time.perf_counter() - t0
     if why is not None:
-        failed = _failed(corr, opts, None, extra, "insufficient_evidence", why, estimate_fit=estimate_fit, timing=timing)
+        failed = _failed(corr, opts, None, extra, why[0], why[1], estimate_fit=estimate_fit, timing=timing)
         failed.icp, failed.evidence, failed.confidence = icp_stage, evidence, confidence
         return failed
     return Registration(

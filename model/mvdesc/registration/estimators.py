@@ -62,8 +62,9 @@ def ransac_estimate(src_kp: np.ndarray, tgt_kp: np.ndarray, corr: np.ndarray, op
 
 
 def sc2(src_kp: np.ndarray, tgt_kp: np.ndarray, corr: np.ndarray, opts: RansacOptions) -> tuple[np.ndarray, dict]:
-    """:func:`~mvdesc.registration.sc2.sc2_estimate` with ``opts.sc2``."""
-    return sc2_estimate(src_kp, tgt_kp, corr, opts.sc2)
+    """:func:`~mvdesc.registration.sc2.sc2_estimate` with ``opts.sc2``, and ``opts.verify`` distinct
+    alternatives."""
+    return sc2_estimate(src_kp, tgt_kp, corr, opts.sc2, alternatives=opts.verify)
 
 
 ESTIMATORS: dict[str, Estimator] = {"sc2": sc2, "ransac": ransac_estimate}

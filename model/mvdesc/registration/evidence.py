@@ -75,18 +75,28 @@ def _range_bins(points: np.ndarray, origin: np.ndarray, bin_deg: float) -> tuple
     return r, i * w + j, w * h
 
 
+def range_image(seen: np.ndarray, origin, bin_deg: float = FREE_SPACE_BIN_DEG) -> np.ndarray:
+    """The first surface the sensor at ``origin`` saw in each angular bin: (bins,) range (m) of
+    the nearest point of ``seen`` (N, 3), inf where it saw none. A function of the cloud alone,
+    so poses scored against the same cloud share it."""
+    r_seen, b_seen, bins = _range_bins(seen, np.asarray(origin, dtype=np.float64).reshape(3), bin_deg)
+    first = np.full(bins, np.inf)
+    np.minimum.at(first, b_seen, r_seen)
+    return first
+
+
 def _in_free_space(moved: np.ndarray, seen: np.ndarray, origin: np.ndarray, bin_deg: float, margin: float,
-                   seen_tree=None) -> float:
+                   seen_tree=None, first: np.ndarray | None = None) -> float:
     """Share of ``moved`` (N, 3), among those in a direction where the sensor at ``origin`` saw
     a point of ``seen`` (M, 3), that lie more than ``margin`` in front of the nearest such point
     and more than ``margin`` from every point of ``seen`` (a surface seen at a grazing angle
     moves far along the sensor's rays when a pose is a few cm off; it stays near itself).
-    ``seen_tree``: a cKDTree of ``seen`` when the caller has one (built here when needed)."""
+    ``seen_tree`` / ``first``: a cKDTree and :func:`range_image` of ``seen`` when the caller has
+    them (made here when needed)."""
     from scipy.spatial import cKDTree
 
-    r_seen, b_seen, bins = _range_bins(seen, origin, bin_deg)
-    first = np.full(bins, np.inf)
-    np.minimum.at(first, b_seen, r_seen)
+    if first is None:
+        first = range_image(seen, origin, bin_deg)
     r, b, _ = _range_bins(moved, origin, bin_deg)
     wall = first[b]
     hit = np.isfinite(wall) & (r > 1e-9)
@@ -103,7 +113,8 @@ def _in_free_space(moved: np.ndarray, seen: np.ndarray, origin: np.ndarray, bin_
 
 def free_space_violation(source: np.ndarray, target: np.ndarray, transformation: np.ndarray,
                          sensor_origin=(0.0, 0.0, 0.0), bin_deg: float = FREE_SPACE_BIN_DEG,
-                         margin: float = FREE_SPACE_MARGIN, target_tree=None) -> float:
+                         margin: float = FREE_SPACE_MARGIN, target_tree=None, source_tree=None,
+                         images: tuple[np.ndarray, np.ndarray] | None = None, stride: int = 1) -> float:
     """How much of one cloud ``transformation`` (source -> target, (4, 4)) puts in space the
     other's sensor saw empty: the larger, over the two directions, of the share of one cloud's
     points (moved into the other's frame) lying more than ``margin`` metres in front of the first
@@ -112,22 +123,47 @@ def free_space_violation(source: np.ndarray, target: np.ndarray, transformation:
     from any point of it. ``source`` (N, 3) and ``target`` (M, 3) metres, canonical samples. A
     right pose leaves a few per cent (noise, and points a moving sensor saw from elsewhere); a
     wrong one puts walls and furniture in front of surfaces the other sensor saw through.
-    ``target_tree``: a cKDTree of ``target`` the caller already built (register's overlap test)."""
+    ``target_tree`` / ``source_tree``: cKDTrees of the clouds the caller already built;
+    ``images``: their :func:`range_image` (target's, source's) at ``bin_deg``, for scoring many
+    poses; ``stride``: every stride-th point of each cloud is moved and tested (1: all)."""
     t = np.asarray(transformation, dtype=np.float64)
     o = np.asarray(sensor_origin, dtype=np.float64).reshape(3)
     src = np.asarray(source, dtype=np.float64)
     tgt = np.asarray(target, dtype=np.float64)
     if len(src) == 0 or len(tgt) == 0:
         return 0.0
+    first_t, first_s = images if images is not None else (None, None)
     inv = np.linalg.inv(t)
-    into_target = src @ t[:3, :3].T + t[:3, 3]
-    into_source = tgt @ inv[:3, :3].T + inv[:3, 3]
-    return max(_in_free_space(into_target, tgt, o, bin_deg, margin, target_tree),
-               _in_free_space(into_source, src, o, bin_deg, margin))
+    into_target = src[::stride] @ t[:3, :3].T + t[:3, 3]
+    into_source = tgt[::stride] @ inv[:3, :3].T + inv[:3, 3]
+    return max(_in_free_space(into_target, tgt, o, bin_deg, margin, target_tree, first_t),
+               _in_free_space(into_source, src, o, bin_deg, margin, source_tree, first_s))
 
 
 def rule_failure(rule: SuccessRule, evidence: dict) -> str | None:
     """Why ``evidence`` (``Registration.evidence``) fails ``rule``, or None when it passes."""
+    why = rule_check(rule, evidence)
+    return None if why is None else why[1]
+
+
+def rule_check(rule: SuccessRule, evidence: dict) -> tuple[str, str] | None:
+    """``(reason, message)`` of the first test of ``rule`` that ``evidence`` fails, or None when it
+    passes: reason ``ambiguous_symmetry`` when only the ambiguity test fails (a distinct pose the
+    clouds support about as well, :mod:`~mvdesc.registration.verification`), else
+    ``insufficient_evidence``."""
+    why = _evidence_failure(rule, evidence)
+    if why is not None:
+        return "insufficient_evidence", why
+    amb = evidence.get("ambiguity")
+    if rule.max_ambiguity is not None and amb is not None and amb["ratio"] >= rule.max_ambiguity:
+        return "ambiguous_symmetry", (
+            f"another pose {amb['rotation_deg']:.0f} degrees / {100 * amb['translation_m']:.0f} cm away fits the clouds "
+            f"{100 * amb['ratio']:.0f} % as well as this one (at most {100 * rule.max_ambiguity:.0f} % is allowed): "
+            "the scene may repeat itself under that motion")
+    return None
+
+
+def _evidence_failure(rule: SuccessRule, evidence: dict) -> str | None:
     n, chance, overlap = evidence["inliers"], evidence["chance_inliers"], evidence["overlap"]
     if n < rule.min_inliers:
         return f"the transform is supported by {n} keypoint matches; at least {rule.min_inliers} are needed"

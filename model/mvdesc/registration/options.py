@@ -13,6 +13,11 @@ from ..errors import InputError
 
 ESTIMATOR_NAMES = ("sc2", "ransac")
 CANDIDATE_KINDS = ("both", "mutual", "top2")
+MAX_VERIFY = 64  # the most hypotheses RansacOptions.verify may score on the clouds
+# Two poses are distinct hypotheses when they differ by more than this (degrees, metres): a wrong
+# pose's bound throughout (RansacOptions.verify, SuccessRule.max_ambiguity).
+DISTINCT_DEG = 15.0
+DISTINCT_M = 0.30
 
 
 @dataclass(frozen=True)
@@ -62,6 +67,11 @@ class RansacOptions:
     RANSAC: ``ransac_n`` points per hypothesis, ``max_iterations``, ``confidence``,
     ``edge_length_check`` (0: off), seeded by ``seed``.
 
+    ``verify``: how many distinct hypotheses of the estimator (SC2's, best by keypoint support,
+    :data:`DISTINCT_DEG` / :data:`DISTINCT_M` apart) are scored on the clouds' canonical samples
+    where the clouds are given, the best by that score being refined and judged
+    (:mod:`~mvdesc.registration.verification`); 1: the estimator's best alone. RANSAC gives one.
+
     ``min_inliers``: the consensus a transform needs to count as a registration (a minimal
     sample of ``ransac_n`` always agrees with itself, so the default asks for one more).
 
@@ -82,6 +92,7 @@ class RansacOptions:
     estimator: str = "sc2"
     candidates: str = "both"
     sc2: Sc2Options = Sc2Options()
+    verify: int = 1
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.distance) and self.distance > 0):
@@ -102,6 +113,8 @@ class RansacOptions:
             raise InputError("bad_parameter", f"estimator must be one of {', '.join(ESTIMATOR_NAMES)}, got {self.estimator!r}")
         if self.candidates not in CANDIDATE_KINDS:
             raise InputError("bad_parameter", f"candidates must be one of {', '.join(CANDIDATE_KINDS)}, got {self.candidates!r}")
+        if not 1 <= self.verify <= MAX_VERIFY:
+            raise InputError("bad_parameter", f"verify must be in [1, {MAX_VERIFY}] (1: the estimator's best hypothesis alone)")
         if not isinstance(self.sc2, Sc2Options):
             object.__setattr__(self, "sc2", Sc2Options(**dict(self.sc2)))
 
@@ -179,7 +192,13 @@ class SuccessRule:
       matches. RANSAC's near-misses (about a wrong pose's bound off) have the support, overlap
       and free space of a right pose; ICP from them lands near the truth, so how far it moves
       them is about how far off they are. A refined pose (the default) is judged as it is
-      returned.
+      returned;
+    * where the estimator's distinct hypotheses were scored on the clouds
+      (``RansacOptions.verify``), no other pose (more than :data:`DISTINCT_DEG` degrees or
+      :data:`DISTINCT_M` metres away) scoring at least ``max_ambiguity`` times the chosen one's
+      (None: not asked); else the reason is ``ambiguous_symmetry``. A room that repeats itself
+      under a quarter or half turn, or along a corridor, fits a wrong pose as well as the right
+      one: no local test tells them apart, so neither is reported found.
 
     Set on held-out simulated pairs (never the benchmark's): ``benchmarks/studies/success_rule.py`` and
     ``docs/results.md`` give the wrong poses it stops and the correct ones it costs. Right
@@ -192,8 +211,11 @@ class SuccessRule:
     max_free_space: float | None = 0.08
     max_refinement_deg: float | None = REFINEMENT_DEG
     max_refinement_m: float | None = REFINEMENT_M
+    max_ambiguity: float | None = None
 
     def __post_init__(self) -> None:
+        if self.max_ambiguity is not None and not (np.isfinite(self.max_ambiguity) and self.max_ambiguity > 0):
+            raise InputError("bad_parameter", "success rule: max_ambiguity > 0 or None")
         if self.min_inliers < 1 or self.min_excess < 0 or not 0 <= self.min_overlap <= 1:
             raise InputError("bad_parameter", "success rule: min_inliers >= 1, min_excess >= 0, min_overlap in [0, 1]")
         if self.max_free_space is not None and not 0 <= self.max_free_space <= 1:
@@ -217,6 +239,8 @@ REASONS = {
     "insufficient_evidence": "the best transform's support is within what random matches give, its overlap is too "
                              "small, it puts one cloud in space the other's sensor saw empty, or (returned "
                              "unrefined) ICP on the clouds would move it far",
+    "ambiguous_symmetry": "a distinct pose fits the clouds about as well as the one found (the scene may repeat "
+                          "itself under a turn or a shift): neither is reported found",
     "icp_diverged": "ICP returned a non-finite transform or lost every point pair (RANSAC's transform kept)",
     "icp_worse": "ICP lowered the fit on the clouds (RANSAC's transform kept)",
 }

@@ -243,7 +243,7 @@ def hypothesis_support(hyps: np.ndarray, src: np.ndarray, tgt: np.ndarray, dista
 
 
 def sc2_estimate(src_kp: np.ndarray, tgt_kp: np.ndarray, corr: np.ndarray, opts: Sc2Options,
-                 compiled: bool | None = None) -> tuple[np.ndarray, dict]:
+                 compiled: bool | None = None, alternatives: int = 1) -> tuple[np.ndarray, dict]:
     """The pose of the correspondence rows ``corr`` (C, 2) (source row, target row) between
     keypoints (Ks, 3) and (Kt, 3): (4, 4) float64 and ``{"hypotheses", "seeds", "support"}``
     (``support``: rows within ``opts.distance`` of the pose). ``compiled``: the N x N stages as
@@ -252,7 +252,9 @@ def sc2_estimate(src_kp: np.ndarray, tgt_kp: np.ndarray, corr: np.ndarray, opts:
     :class:`~mvdesc.registration.result.NoEstimate` ``too_few_correspondences`` for fewer than 3
     rows and ``degenerate_correspondences`` when the best pose's supporters lie on one line (a
     pose with fewer than 3 supporters is returned: the caller's consensus test refuses it);
-    ``InputError`` for more than ``opts.max_candidates`` rows (the caller keeps the best)."""
+    ``InputError`` for more than ``opts.max_candidates`` rows (the caller keeps the best).
+    ``alternatives`` > 1: ``info["alternatives"]`` also holds up to that many distinct poses, the
+    returned one first (:func:`distinct_alternatives`), for scoring on the clouds."""
     n = len(corr)
     if n < 3:
         raise NoEstimate("too_few_correspondences", f"{n} candidate correspondences; SC2 needs at least 3")
@@ -276,9 +278,21 @@ def sc2_estimate(src_kp: np.ndarray, tgt_kp: np.ndarray, corr: np.ndarray, opts:
     within = hypothesis_support(hyps, src, tgt, opts.distance, compiled)
     support = within.sum(1)
     best = int(np.lexsort((np.arange(len(support)), -support))[0])
-    pose, inliers = hyps[best], within[best]
     src64, tgt64 = src.astype(np.float64), tgt.astype(np.float64)
-    for _ in range(opts.refits):  # least squares on the supporters, while that keeps at least as many
+    pose, inliers = _refit(hyps[best], within[best], src64, tgt64, opts)
+    if inliers.sum() >= 3 and collinear(src64[inliers]):  # a pose about their line is not determined
+        raise NoEstimate("degenerate_correspondences",
+                         f"the {int(inliers.sum())} correspondences that support the best pose lie on one line")
+    info = {"hypotheses": int(len(hyps)), "seeds": int(len(seeds)), "support": int(inliers.sum())}
+    if alternatives > 1:
+        info["alternatives"] = distinct_alternatives(hyps, within, support, pose, inliers, src64, tgt64, opts, alternatives)
+    return pose, info
+
+
+def _refit(pose: np.ndarray, inliers: np.ndarray, src64: np.ndarray, tgt64: np.ndarray,
+           opts: Sc2Options) -> tuple[np.ndarray, np.ndarray]:
+    """Least squares on the supporters (``opts.refits`` times), while that keeps at least as many."""
+    for _ in range(opts.refits):
         if inliers.sum() < 3:
             break
         refit = weighted_kabsch(src64[inliers], tgt64[inliers], np.ones(int(inliers.sum())))
@@ -286,10 +300,39 @@ def sc2_estimate(src_kp: np.ndarray, tgt_kp: np.ndarray, corr: np.ndarray, opts:
         if now.sum() < inliers.sum():
             break
         pose, inliers = refit, now
-    if inliers.sum() >= 3 and collinear(src64[inliers]):  # a pose about their line is not determined
-        raise NoEstimate("degenerate_correspondences",
-                         f"the {int(inliers.sum())} correspondences that support the best pose lie on one line")
-    return pose, {"hypotheses": int(len(hyps)), "seeds": int(len(seeds)), "support": int(inliers.sum())}
+    return pose, inliers
+
+
+def distinct_alternatives(hyps: np.ndarray, within: np.ndarray, support: np.ndarray, pose: np.ndarray,
+                          inliers: np.ndarray, src64: np.ndarray, tgt64: np.ndarray, opts: Sc2Options,
+                          count: int) -> list[dict]:
+    """Up to ``count`` distinct poses, the chosen ``pose`` first: the hypotheses (H, 4, 4) in
+    decreasing ``support`` (ties by index), each refitted as the best one is, kept when it is more
+    than ``DISTINCT_DEG`` degrees or ``DISTINCT_M`` metres from every pose kept before and has 3
+    non-collinear supporters. -> ``[{"transformation": (4, 4), "support": int}, ...]``."""
+    from .options import DISTINCT_DEG, DISTINCT_M
+
+    kept = [{"transformation": pose, "support": int(inliers.sum())}]
+    cos_far = np.cos(np.radians(DISTINCT_DEG))
+
+    def near(t: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        """(P,) whether each of ``poses`` (P, 4, 4) is within both bounds of ``t``."""
+        cos = (np.einsum("ij,pij->p", t[:3, :3], poses[:, :3, :3]) - 1.0) / 2.0  # trace(R_t^T R_p)
+        return (cos >= cos_far) & (np.linalg.norm(poses[:, :3, 3] - t[:3, 3], axis=1) <= DISTINCT_M)
+
+    covered = near(pose, hyps)
+    for h in np.lexsort((np.arange(len(support)), -support)):
+        if len(kept) >= count or support[h] < 3:
+            break
+        if covered[h]:
+            continue
+        t, inl = _refit(hyps[h], within[h], src64, tgt64, opts)
+        covered |= near(hyps[h], hyps)
+        if inl.sum() < 3 or collinear(src64[inl]) or near(t, np.stack([k["transformation"] for k in kept])).any():
+            continue
+        kept.append({"transformation": t, "support": int(inl.sum())})
+        covered |= near(t, hyps)
+    return kept
 
 
 def collinear(points: np.ndarray, tol: float = 1e-3) -> bool:
