@@ -61,14 +61,19 @@ class RenderConfig:
                 raise ValueError(f"{name} must be (low, high) with low <= high")
 
 
+CNN_WIDTHS = (32, 32, 64, 64, 128, 128)  # the published L2-Net's output channels per layer
+
+
 @dataclass(frozen=True)
 class NetConfig:
-    """Network settings (doc section 4)."""
+    """Network settings (doc section 4). ``widths``: the output channels of the CNN's six layers
+    (strides 2, 1, 2, 1, 2, 1); the fusion and the embedding take the last one's channels."""
 
     num_rotations: int = 4
     fusion: str = "soft"
     desc_dim: int = 32
     netvlad_clusters: int = 8
+    widths: tuple[int, ...] = CNN_WIDTHS
 
     def __post_init__(self) -> None:
         if self.fusion not in FUSIONS:
@@ -77,6 +82,10 @@ class NetConfig:
             raise ValueError("num_rotations must be 1, 2 or 4 (multiples of 90 degrees)")
         if self.desc_dim < 1:
             raise ValueError("desc_dim must be >= 1")
+        widths = tuple(self.widths)
+        if len(widths) != len(CNN_WIDTHS) or not all(isinstance(w, int) and not isinstance(w, bool) and w >= 2 for w in widths):
+            raise ValueError(f"widths must be {len(CNN_WIDTHS)} channel counts >= 2 (one per CNN layer), got {self.widths!r}")
+        object.__setattr__(self, "widths", widths)
 
 
 @dataclass(frozen=True)

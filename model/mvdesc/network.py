@@ -1,7 +1,7 @@
 """The MVDesc network (doc section 4): renderer -> in-plane rotations -> CNN -> fusion -> embedding.
 
 Shapes: ``B`` keypoints, ``V`` rendered views, ``R`` in-plane rotations, ``S`` image size,
-``C = 128`` CNN channels, ``H = W = S/8`` CNN output size, ``D`` descriptor dimension.
+``C`` CNN channels (the last of ``net.widths``, 128 as published), ``H = W = S/8`` CNN output size, ``D`` descriptor dimension.
 This module holds inference-time code only; losses and training live elsewhere.
 """
 
@@ -11,10 +11,11 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .config import ModelConfig
+from .config import CNN_WIDTHS, ModelConfig
 from .render.renderer import MultiViewRenderer
 
-CNN_CHANNELS = 128
+CNN_CHANNELS = CNN_WIDTHS[-1]
+CNN_STRIDES = (2, 1, 2, 1, 2, 1)
 
 
 class ConvNormReLU(nn.Module):
@@ -30,17 +31,19 @@ class ConvNormReLU(nn.Module):
 
 
 class L2NetCNN(nn.Module):
-    """L2-Net-like CNN. (n, 1, S, S) depth images -> (n, 128, S/8, S/8)."""
+    """L2-Net-like CNN of six layers with ``widths`` output channels (strides 2, 1, 2, 1, 2, 1).
+    (n, 1, S, S) depth images -> (n, widths[-1], S/8, S/8)."""
 
-    LAYERS = ((1, 32, 2), (32, 32, 1), (32, 64, 2), (64, 64, 1), (64, 128, 2), (128, 128, 1))
-
-    def __init__(self):
+    def __init__(self, widths: tuple[int, ...] = CNN_WIDTHS):
         super().__init__()
-        for i, (cin, cout, stride) in enumerate(self.LAYERS, start=1):
+        if len(widths) != len(CNN_STRIDES):
+            raise ValueError(f"widths must have {len(CNN_STRIDES)} entries, got {widths!r}")
+        self.layers = tuple(zip((1,) + tuple(widths[:-1]), widths, CNN_STRIDES))
+        for i, (cin, cout, stride) in enumerate(self.layers, start=1):
             self.add_module(f"layer{i}", ConvNormReLU(cin, cout, stride))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        for i in range(1, len(self.LAYERS) + 1):
+        for i in range(1, len(self.layers) + 1):
             x = getattr(self, f"layer{i}")(x)
         return x
 
@@ -129,17 +132,18 @@ class NetVLADFusion(nn.Module):
         return self.project(vlad)
 
 
-def make_fusion(name: str, views: int, clusters: int) -> nn.Module:
+def make_fusion(name: str, views: int, clusters: int, channels: int = CNN_CHANNELS) -> nn.Module:
+    """The view fusion ``name`` over ``views`` views of ``channels`` CNN channels."""
     if name == "soft":
-        return SoftViewPool()
+        return SoftViewPool(channels)
     if name == "max":
         return MaxViewPool()
     if name == "mean":
         return MeanViewPool()
     if name == "fuseption":
-        return FuseptionFusion(views)
+        return FuseptionFusion(views, channels)
     if name == "netvlad":
-        return NetVLADFusion(clusters)
+        return NetVLADFusion(clusters, channels)
     raise ValueError(f"unknown fusion {name!r}")
 
 
@@ -174,9 +178,10 @@ class MVDescModel(nn.Module):
         if s % 8:
             raise ValueError("image_size must be a multiple of 8 (three stride-2 layers)")
         self.renderer = MultiViewRenderer(cfg.render)
-        self.cnn = L2NetCNN()
-        self.fusion = make_fusion(cfg.net.fusion, cfg.total_views, cfg.net.netvlad_clusters)
-        self.embed = nn.Sequential(nn.Conv2d(CNN_CHANNELS, cfg.net.desc_dim, kernel_size=s // 8))
+        channels = cfg.net.widths[-1]
+        self.cnn = L2NetCNN(cfg.net.widths)
+        self.fusion = make_fusion(cfg.net.fusion, cfg.total_views, cfg.net.netvlad_clusters, channels)
+        self.embed = nn.Sequential(nn.Conv2d(channels, cfg.net.desc_dim, kernel_size=s // 8))
 
     @property
     def desc_dim(self) -> int:

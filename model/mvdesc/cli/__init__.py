@@ -12,6 +12,7 @@ import typer
 
 from .data import fuse, synth
 from .describe import describe
+from .distill import distill_cmd
 from .evaluate import evaluate_cmd
 from .reconstruct import reconstruct
 from .register import register
@@ -31,6 +32,7 @@ app.command("import-weights")(import_weights)
 app.command()(info)
 app.command("eval")(evaluate_cmd)
 app.command("train")(train_cmd)
+app.command("distill")(distill_cmd)
 app.command()(synth)
 app.command()(fuse)
 app.command()(serve)
