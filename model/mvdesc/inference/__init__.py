@@ -12,16 +12,18 @@ that torch computes, are kept in the disk cache by the first run, :mod:`mvdesc.e
 
 Modules: :mod:`~mvdesc.inference.options` (what is asked, what is reported),
 :mod:`~mvdesc.inference.views` (the renderer's input, shared with training),
-:mod:`~mvdesc.inference.stages` (render and network stages of each path) and
+:mod:`~mvdesc.inference.stages` (render and network stages of each path),
+:mod:`~mvdesc.inference.cached` (a cloud kept for many calls, prepared once) and
 :mod:`~mvdesc.inference.describing` (the describe loop, several clouds in one loop, and the warm-up).
 """
 
 from __future__ import annotations
 
 from ..engines import ENGINES, PRECISIONS
+from .cached import CachedCloud
 from .describing import NUMPY_KEYPOINTS, describe, describe_clouds, warm_up
 from .options import DEFAULT_BATCH, DeadlineExceeded, DescribeOptions, DescribeStats, parse_origin, parse_radius
 from .views import ViewInput, frame_radius, view_input
 
-__all__ = ["DescribeOptions", "DescribeStats", "DeadlineExceeded", "ViewInput", "describe", "describe_clouds", "view_input", "warm_up",
+__all__ = ["CachedCloud", "DescribeOptions", "DescribeStats", "DeadlineExceeded", "ViewInput", "describe", "describe_clouds", "view_input", "warm_up",
            "ENGINES", "PRECISIONS", "DEFAULT_BATCH", "NUMPY_KEYPOINTS", "frame_radius", "parse_origin", "parse_radius"]

@@ -14,13 +14,13 @@ import numpy as np
 
 from .._open3d import open3d
 from ..engines import model_file_engine, read_viewpoint_trig
-from ..io import as_cloud
 from ..model_file import ModelFile
 from ..ops.keypoints import check_keypoints
-from ..ops.radii import scale_warning
+from ..ops.radii import nearest_other_distance
 from ..pointcloud import CloudLike, PointCloud
 from ..render.culling import kernels_loaded
 from ..render.zbuffer import resolve_backend
+from .cached import CachedCloud, cloud_of
 from .options import DeadlineExceeded, DescribeOptions, DescribeStats
 from .stages import compiled_stages, torch_stages
 from .views import frame_radius, view_input
@@ -49,7 +49,7 @@ def _torch_free(mf: ModelFile, opts: DescribeOptions):
 
 
 def describe(
-    cloud: CloudLike,
+    cloud: CloudLike | CachedCloud,
     keypoints,
     model: MVDescModel | LoadedModel | ModelFile,
     options: DescribeOptions | None = None,
@@ -61,7 +61,8 @@ def describe(
 ) -> np.ndarray:
     """Descriptors of ``keypoints`` in ``cloud``, one row per keypoint, in keypoint order.
 
-    ``cloud``: a path (PLY/PCD/XYZ/PTS), an (N, 3) array in metres or a :class:`PointCloud`.
+    ``cloud``: a path (PLY/PCD/XYZ/PTS), an (N, 3) array in metres, a :class:`PointCloud`, or a
+    :class:`~mvdesc.inference.cached.CachedCloud` (its drawn cloud built once for all calls).
     ``keypoints``: (K,) distinct 0-based indices, at least one
     (:func:`~mvdesc.ops.keypoints.check_keypoints`). ``model``: a torch model, a
     :class:`~mvdesc.checkpoint.LoadedModel`, or a :class:`~mvdesc.model_file.ModelFile` (torch
@@ -94,11 +95,12 @@ class _Job:
     cloud: PointCloud
     keypoints: np.ndarray
     out: np.ndarray
+    cached: CachedCloud | None = None
     stages: tuple | None = None
 
 
 def describe_clouds(
-    items: Sequence[tuple[CloudLike, object]],
+    items: Sequence[tuple[CloudLike | CachedCloud, object]],
     model: MVDescModel | LoadedModel | ModelFile,
     options: DescribeOptions | None = None,
     *,
@@ -139,9 +141,10 @@ def describe_clouds(
     t0 = time.perf_counter()
     jobs = []
     for cloud, keypoints in items:
-        pc = as_cloud(cloud)
+        pc = cloud_of(cloud)
         kp = check_keypoints(keypoints, len(pc))
-        jobs.append(_Job(pc, kp, np.zeros((len(kp), cfg.net.desc_dim), dtype=np.float32)))
+        cached = cloud if isinstance(cloud, CachedCloud) else None
+        jobs.append(_Job(pc, kp, np.zeros((len(kp), cfg.net.desc_dim), dtype=np.float32), cached))
     st.prepare_s += time.perf_counter() - t0
     df = cfg.dist_factor if opts.dist_factor is None else float(opts.dist_factor)
     batch_size = opts.batch_size
@@ -152,10 +155,11 @@ def describe_clouds(
         t = time.perf_counter()
         # a few keypoints in a process without the compiled kernels: numpy (the same bits)
         in_numpy = compiled_path and len(job.keypoints) <= NUMPY_KEYPOINTS and not kernels_loaded()
-        vi = view_input(job.cloud, job.keypoints, voxel_size=voxel,
-                        radius=cfg.default_radius if opts.radius is None else opts.radius, knn=opts.knn,
+        radius = cfg.default_radius if opts.radius is None else opts.radius
+        drawn = None if job.cached is None else job.cached.drawn(voxel, radius, compiled=not in_numpy)
+        vi = view_input(job.cloud, job.keypoints, voxel_size=voxel, radius=radius, knn=opts.knn,
                         sensor_origin=opts.sensor_origin, whole_cloud_normals=opts.exact,
-                        frame_radius=frame_radius(cfg, opts.frame, opts.frame_radius), compiled=not in_numpy)
+                        frame_radius=frame_radius(cfg, opts.frame, opts.frame_radius), compiled=not in_numpy, drawn=drawn)
         st.extra.update(drawn_points=len(vi.points), renderer="numpy" if in_numpy else "culled" if compiled_path else "torch")
         st.prepare_s += time.perf_counter() - t
         if compiled_path:
@@ -217,8 +221,9 @@ def warm_up(model: MVDescModel | LoadedModel | ModelFile, options: DescribeOptio
     """Describe a few keypoints of a small generated surface, so that what the first real call
     would pay once is paid now: the compiled rendering kernels load (or compile), the network's
     engine is built (its export read from the disk cache, :mod:`mvdesc.engines`) and compiled;
-    and run the unit check every uploaded cloud gets (:func:`~mvdesc.ops.radii.scale_warning`,
-    a compiled kernel of its own, otherwise set up by the first request); and Open3D is
+    and load the scan of the unit check every uploaded cloud gets (:func:`~mvdesc.ops.radii.scale_warning`
+    measures with it when its sample does not settle the spacing; a compiled kernel of its own,
+    otherwise set up by the first such request); and Open3D is
     imported (the neighbour searches then use its tree). The service runs it before it reports
     ready. Returns the seconds it took."""
     t0 = time.perf_counter()
@@ -229,7 +234,7 @@ def warm_up(model: MVDescModel | LoadedModel | ModelFile, options: DescribeOptio
     cloud = np.concatenate([plane, bump])
     # more keypoints than a cold process draws in numpy: the compiled renderer is what must load
     describe(cloud, np.arange(NUMPY_KEYPOINTS + 1) * 97, model, options, progress=False)
-    scale_warning(cloud)
+    nearest_other_distance(cloud, np.arange(8))
     # a warm process finds the keypoints' neighbours with Open3D's tree, faster once it is loaded
     # (mvdesc.ops.neighbours; the same answers as the direct search a cold process uses)
     open3d()

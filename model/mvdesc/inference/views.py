@@ -41,9 +41,27 @@ def frame_radius(cfg: ModelConfig, frame: str | None = None, radius: float | Non
     return cfg.frame_radius if radius is None else float(radius)
 
 
+@dataclass(frozen=True)
+class DrawnCloud:
+    """The keypoint-independent part of :func:`view_input`: the drawn ``points`` (M, 3) metres
+    (float32 when sampled; else the cloud's own), their world ``radii`` (M,) float32 metres and
+    the neighbour ``search`` over them."""
+
+    points: np.ndarray
+    radii: np.ndarray
+    search: NeighbourSearch
+
+
+def drawn_cloud(cloud: PointCloud, *, voxel_size: float, radius: float | str, compiled: bool = True) -> DrawnCloud:
+    """What :func:`view_input` draws of ``cloud`` whatever the keypoints (sampled at ``voxel_size``,
+    0: the points as given; ``compiled`` as there), for reuse across keypoint sets."""
+    drawn = voxel_centroids(cloud.points, voxel_size, compiled=compiled) if voxel_size > 0 else cloud.points
+    return DrawnCloud(drawn, point_radii(drawn, radius), NeighbourSearch(drawn))
+
+
 def view_input(cloud: PointCloud, keypoints: np.ndarray, *, voxel_size: float, radius: float | str,
                knn: int = DEFAULT_KNN, sensor_origin=(0.0, 0.0, 0.0), whole_cloud_normals: bool = False,
-               frame_radius: float | None = None, compiled: bool = True) -> ViewInput:
+               frame_radius: float | None = None, compiled: bool = True, drawn: DrawnCloud | None = None) -> ViewInput:
     """The renderer's input for ``keypoints`` (K,) (checked indices) of ``cloud``; the one
     function :func:`describe` and training use.
 
@@ -55,12 +73,15 @@ def view_input(cloud: PointCloud, keypoints: np.ndarray, *, voxel_size: float, r
     every point's normal first (the reference path; needs ``voxel_size`` 0). ``frame_radius``
     (metres): also each keypoint's own frame reference ``ups`` (K, 3) float32,
     :func:`~mvdesc.ops.frames.tangent_axes` of the drawn points (None: the checkpoint's up).
-    ``compiled`` False samples with the numpy path (the same bits, no numba set-up)."""
+    ``compiled`` False samples with the numpy path (the same bits, no numba set-up). ``drawn``:
+    :func:`drawn_cloud` of this cloud at the same ``voxel_size`` and ``radius``, built before
+    (the same bits)."""
     kp = np.asarray(keypoints, dtype=np.int64)
     centres = np.ascontiguousarray(cloud.points[kp], dtype=np.float32)
-    drawn = voxel_centroids(cloud.points, voxel_size, compiled=compiled) if voxel_size > 0 else cloud.points
+    if drawn is None:
+        drawn = drawn_cloud(cloud, voxel_size=voxel_size, radius=radius, compiled=compiled)
     # one search of the drawn points for both the normals and the frames
-    tree = NeighbourSearch(drawn)
+    tree, points = drawn.search, drawn.points
     if whole_cloud_normals:
         if voxel_size > 0:
             raise ValueError("whole-cloud normals are the unsampled reference path")
@@ -68,7 +89,7 @@ def view_input(cloud: PointCloud, keypoints: np.ndarray, *, voxel_size: float, r
     elif cloud.normals is not None:
         normals = cloud.normals[kp]
     else:
-        normals = normals_near(drawn, centres, knn, sensor_origin, tree=tree)
+        normals = normals_near(points, centres, knn, sensor_origin, tree=tree)
     normals = np.ascontiguousarray(normals, dtype=np.float32)
-    ups = None if frame_radius is None else tangent_axes(drawn, centres, normals, frame_radius, tree=tree)
-    return ViewInput(np.ascontiguousarray(drawn, dtype=np.float32), point_radii(drawn, radius), centres, normals, ups)
+    ups = None if frame_radius is None else tangent_axes(points, centres, normals, frame_radius, tree=tree)
+    return ViewInput(np.ascontiguousarray(points, dtype=np.float32), drawn.radii, centres, normals, ups)
