@@ -93,7 +93,7 @@ def pair_row(scene, i: int, j: int, overlap: float, fi, fj, clouds: dict, settin
             "verification_s": reg.timing_s.get("verification", 0.0),
             # what the ambiguity test and the choice among hypotheses would see (benchmarks.lowoverlap.ambiguity_grid)
             "evidence": reg.evidence, "hypotheses": None if hyps is None else {"chosen": hyps["chosen"], "rows": [
-                {**{k: h[k] for k in ("support", "overlap", "free_space", "score")},
+                {**{k: h[k] for k in ("support", "overlap", "free_space", "passes")},
                  "error": [rotation_error_deg(np.array(h["transformation"]), truth_v),
                            translation_error(np.array(h["transformation"]), truth_v)]} for h in hyps["hypotheses"]]}}
 

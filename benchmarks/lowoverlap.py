@@ -96,3 +96,38 @@ def summarise(rows: list[dict]) -> dict:
             "candidates p50": int(np.median([r["candidates"] for r in rows])),
             "s/pair p50": round(float(np.median(sec)), 3), "s/pair p90": round(float(np.percentile(sec, 90)), 3),
             "estimator s p50": round(float(np.median([r["estimator_s"] for r in rows])), 3)}
+
+
+def _right(h: dict) -> bool:
+    return h["error"][0] < WRONG_DEG and h["error"][1] < WRONG_M
+
+
+def choice_grid(rows: list[dict], ks=(1, 2, 4, 8, 16)) -> list[dict]:
+    """What scoring the estimator's hypotheses on the clouds would pick (rows of a run with
+    ``verify`` = the largest ``ks``; ``hypotheses`` as :func:`mvdesc.registration.verification.choose`
+    wrote them): per number ``k`` scored, the pairs whose choice (the first passing the cloud
+    tests) is right / wrong before ICP (15 degrees, 30 cm) and passes them. A proxy: ICP and the
+    rule ran only on the pose the run chose."""
+    hs = [r["hypotheses"]["rows"] for r in rows if r.get("hypotheses")]
+    out = []
+    for k in ks:
+        picks = [next((h for h in top[:k] if h["passes"]), None) for top in hs]
+        out.append({"hypotheses": k, "pairs": len(hs), "chosen right, passing": sum(p is not None and _right(p) for p in picks),
+                    "chosen wrong, passing": sum(p is not None and not _right(p) for p in picks)})
+    return out
+
+
+def ambiguity_grid(rows: list[dict], thresholds=(0.5, 0.6, 0.7, 0.8, 0.9, 1.0)) -> list[dict]:
+    """The ambiguity test (``SuccessRule.max_ambiguity``) on one run's rows (its own choice and
+    ratio, ``evidence["ambiguity"]``): per threshold, the right poses reported as success it would
+    turn down (count, % of them) and the wrong ones it stops."""
+    base = [r for r in rows if r.get("hypotheses") and r["reported"]]
+    right = sum(r["correct"] for r in base)
+    out = []
+    for t in thresholds:
+        hit = [r for r in base if (r["evidence"] or {}).get("ambiguity") and r["evidence"]["ambiguity"]["ratio"] >= t]
+        lost = sum(r["correct"] for r in hit)
+        out.append({"max_ambiguity": t, "reported": len(base), "wrong reported": len(base) - right,
+                    "wrong stopped": len(hit) - lost, "right lost": lost,
+                    "right lost %": round(100 * lost / right, 2) if right else 0.0})
+    return out

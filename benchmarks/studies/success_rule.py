@@ -36,6 +36,7 @@ import numpy as np
 from benchmarks.common import print_table, write_json
 from mvdesc.evaluation.variants import Variant
 from mvdesc.io import read_cloud
+from mvdesc.protocol import is_registration_pair, registration_success
 from mvdesc.registration import (
     IcpOptions,
     RansacOptions,
@@ -68,6 +69,7 @@ def pair_rows(scene, i: int, j: int, variant: Variant, cache: Path, sizes: list[
     zi = np.load(cache / variant.key / scene.name / f"cloud_bin_{i}.npz")
     zj = np.load(cache / variant.key / scene.name / f"cloud_bin_{j}.npz")
     truth_v = zi["rotation"] @ scene.gt[(i, j)] @ np.linalg.inv(zj["rotation"])
+    info = scene.info.get((i, j)) if is_registration_pair(i, j) else None
     rows = []
     for n in sizes:
         for path, icp in (("ransac", None), ("default", IcpOptions())):
@@ -79,6 +81,9 @@ def pair_rows(scene, i: int, j: int, variant: Variant, cache: Path, sizes: list[
             if t is not None:
                 row.update(rotation_error_deg=rotation_error_deg(t, truth_v), translation_error_m=translation_error(t, truth_v))
                 row["correct"] = bool(row["rotation_error_deg"] <= WRONG_DEG and row["translation_error_m"] <= WRONG_M)
+                if info is not None:  # the benchmark's rule, in the fragments' own frames (the pose before the verdict)
+                    estimate = np.linalg.inv(zi["rotation"]) @ t @ zj["rotation"]
+                    row["rr_candidate"] = bool(registration_success(estimate, scene.gt[(i, j)], info)[0])
             if reg.icp is not None and reg.estimate_fit is not None:  # the ICP stage, for icp_verdict_table
                 row["icp_cloud"], row["icp_reason"] = reg.icp["cloud"], reg.icp["reason"]
                 for stage, tr in (("ransac", reg.estimate_fit.transformation),
@@ -102,6 +107,25 @@ def judge(rows: list[dict], rule: SuccessRule | None) -> dict:
             wrong += not r["correct"]
             right += r["correct"]
     return {"wrong_success": wrong, "correct_success": right}
+
+
+def recall_table(rows: list[dict], rule: SuccessRule) -> list[dict]:
+    """Registration recall by the benchmark's rule (gt.info, non-consecutive pairs) per benchmark,
+    variant, keypoint count and path: ``candidate`` counts the pose before the verdict (the
+    estimator-alone protocol's figure on the ``ransac`` path), ``reported`` only the poses the
+    path also reports as found under ``rule`` (what a user of ``register`` gets)."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        if "rr_candidate" in r:
+            groups.setdefault((r["benchmark"], r["variant"], r["keypoints"], r["path"]), []).append(r)
+    out = []
+    for key, rs in sorted(groups.items()):
+        cand = sum(r["rr_candidate"] for r in rs)
+        rep = sum(r["rr_candidate"] and r["ransac_reason"] is None and rule_failure(rule, r["evidence"]) is None for r in rs)
+        out.append({"benchmark": key[0], "variant": key[1], "keypoints": key[2], "path": key[3], "pairs": len(rs),
+                    "RR candidate %": round(100 * cand / len(rs), 1), "RR reported %": round(100 * rep / len(rs), 1),
+                    "registered (reported)": rep})
+    return out
 
 
 def evidence_spread(rows: list[dict]) -> list[dict]:
@@ -199,7 +223,7 @@ def compute_rows(args) -> list[dict]:
         print(f"error: no descriptor cache {args.key!r} under --cache; there: {', '.join(keys) or 'none'}", file=sys.stderr)
         sys.exit(2)
     sizes = [int(v) for v in args.sizes.split(",")]
-    opts = RansacOptions(seed=0, estimator=args.estimator, candidates=args.candidates)
+    opts = RansacOptions(seed=0, estimator=args.estimator, candidates=args.candidates, verify=args.verify)
     rows: list[dict] = []
     gt_roots = [Path(args.gt_root) / b for b in args.benchmarks.split(",")] if args.gt_root else [None]
     for kind in args.variants.split(","):
@@ -241,6 +265,8 @@ def main() -> None:
                                                  "registering again: the rules' tables from the same registrations")
     ap.add_argument("--estimator", default="sc2", choices=("sc2", "ransac"), help="the registration's estimator")
     ap.add_argument("--candidates", default="both", choices=("both", "mutual"), help="the estimator's candidates")
+    ap.add_argument("--verify", type=int, default=RansacOptions.verify, help="RansacOptions.verify: the estimator's "
+                    "distinct hypotheses scored on the clouds (default: register's)")
     ap.add_argument("--out", default="benchmarks/results/success_rule.json")
     args = ap.parse_args()
     t0 = time.perf_counter()
@@ -283,8 +309,12 @@ def main() -> None:
     print()
     verdicts = icp_verdict_table(every)
     print_table(verdicts, list(verdicts[0]) if verdicts else [])
+    recall = recall_table(every, default)
+    if recall:
+        print()
+        print_table(recall, list(recall[0]))
     write_json(args.out, {"seconds": time.perf_counter() - t0, "default_rule": vars(default), "table": table,
-                          "grid": grid, "refinement": refine, "icp_verdicts": verdicts, "rows": rows})
+                          "grid": grid, "refinement": refine, "icp_verdicts": verdicts, "recall": recall, "rows": rows})
 
 
 if __name__ == "__main__":

@@ -50,7 +50,7 @@ def register(
     else ``success=False``, reason ``insufficient_evidence`` (``ambiguous_symmetry`` when only the
     ambiguity test fails), the identity, and the candidate in ``stages``. With the clouds and
     ``RansacOptions.verify`` > 1, the estimator's distinct hypotheses are scored on the canonical
-    samples first and the best one is refined (:mod:`~mvdesc.registration.verification`;
+    samples first and the first that passes ``rule``'s cloud tests (or the default rule's) is refined (:mod:`~mvdesc.registration.verification`;
     ``extra["estimator"]["verification"]``, ``evidence["ambiguity"]``).
     """
     from scipy.spatial import cKDTree
@@ -90,7 +90,8 @@ def register(
     ambiguity = None
     if alternatives is not None and samples is not None:
         t0 = time.perf_counter()
-        chosen_k, scored = choose(alternatives, CloudScorer(samples[0], samples[1], samples[2], opts.distance, sensor_origin))
+        scorer = CloudScorer(samples[0], samples[1], samples[2], opts.distance, sensor_origin)
+        chosen_k, scored = choose(alternatives, scorer, rule if rule is not None else SuccessRule())
         pose, ambiguity = alternatives[chosen_k]["transformation"], hypothesis_ambiguity(scored, chosen_k)
         extra["estimator"]["verification"] = {"chosen": chosen_k, "hypotheses": scored}
         timing["verification"] = time.perf_counter() - t0

@@ -1,6 +1,6 @@
 """Hypothesis verification on the clouds: the estimator's distinct poses scored on the canonical
 samples with the success rule's own measures (:mod:`~mvdesc.registration.evidence`: overlap and
-free space), the best one chosen, and how close the runner-up comes (the ambiguity the success
+free space), the first that passes the rule's cloud tests chosen, and how close the runner-up comes (the ambiguity the success
 rule may refuse: a room that repeats itself under a turn fits two poses alike).
 
 A keypoint consensus counts matches; the clouds say how much of one surface lands on the other
@@ -13,16 +13,12 @@ from __future__ import annotations
 import numpy as np
 
 from .evidence import cloud_overlap, free_space_violation, range_image
+from .options import SuccessRule
 from .pose_errors import rotation_error_deg, translation_error
 
 # Every SCORE_STRIDE-th point of the canonical samples is moved and tested per hypothesis: the
 # shares it measures change by well under a point, at a fraction of the cost.
 SCORE_STRIDE = 4
-# A point put in space the other sensor saw empty counts against a pose this many times as much as
-# a point landing on the other surface counts for it.
-FREE_SPACE_WEIGHT = 1.0
-
-
 class CloudScorer:
     """Scores poses on two canonical samples, ``source`` (N, 3) and ``target`` (M, 3): the parts
     that do not depend on the pose (trees, the sensors' range images) made once.
@@ -30,53 +26,58 @@ class CloudScorer:
     distance (m); ``sensor_origin``: each cloud's sensor in its own frame."""
 
     def __init__(self, source: np.ndarray, target: np.ndarray, target_tree, distance: float,
-                 sensor_origin=(0.0, 0.0, 0.0), stride: int = SCORE_STRIDE,
-                 free_space_weight: float = FREE_SPACE_WEIGHT) -> None:
+                 sensor_origin=(0.0, 0.0, 0.0), stride: int = SCORE_STRIDE) -> None:
         from scipy.spatial import cKDTree
 
         self.source = np.asarray(source, dtype=np.float64)
         self.target = np.asarray(target, dtype=np.float64)
         self.target_tree, self.distance, self.stride = target_tree, float(distance), int(stride)
         self.origin = np.asarray(sensor_origin, dtype=np.float64).reshape(3)
-        self.weight = float(free_space_weight)
         self.source_tree = cKDTree(self.source) if len(self.source) else None
         self.images = (range_image(self.target, self.origin), range_image(self.source, self.origin))
 
     def score(self, transformation: np.ndarray) -> dict:
-        """``{"overlap", "free_space", "score"}`` of one pose: the shares of
+        """``{"overlap", "free_space"}`` of one pose: the shares of
         :func:`~mvdesc.registration.evidence.cloud_overlap` and
-        :func:`~mvdesc.registration.evidence.free_space_violation` on every ``stride``-th point,
-        and ``overlap - free_space_weight * free_space``."""
+        :func:`~mvdesc.registration.evidence.free_space_violation` on every ``stride``-th point."""
         t = np.asarray(transformation, dtype=np.float64)
         overlap = cloud_overlap(self.source[::self.stride], self.target_tree, t, self.distance)
         free = free_space_violation(self.source, self.target, t, self.origin, target_tree=self.target_tree,
                                     source_tree=self.source_tree, images=self.images, stride=self.stride)
-        return {"overlap": overlap, "free_space": free, "score": overlap - self.weight * free}
+        return {"overlap": overlap, "free_space": free}
 
 
-def choose(alternatives: list[dict], scorer: CloudScorer) -> tuple[int, list[dict]]:
+def passes(row: dict, rule: SuccessRule) -> bool:
+    """Whether a scored pose passes ``rule``'s cloud tests (overlap, free space) before ICP."""
+    return row["overlap"] >= rule.min_overlap and (rule.max_free_space is None or row["free_space"] <= rule.max_free_space)
+
+
+def choose(alternatives: list[dict], scorer: CloudScorer, rule: SuccessRule) -> tuple[int, list[dict]]:
     """Score each of the estimator's distinct ``alternatives`` (``{"transformation", "support"}``,
-    best by keypoint support first) and pick the highest score (ties: the earlier, so the
-    estimator's own order decides). -> (index, one row per alternative: ``support``,
-    ``overlap``, ``free_space``, ``score``, ``transformation`` as a list)."""
-    rows = [{"support": int(a["support"]), **scorer.score(a["transformation"]),
-             "transformation": np.asarray(a["transformation"]).tolist()} for a in alternatives]
-    best = max(range(len(rows)), key=lambda k: (rows[k]["score"], -k))
+    best by keypoint support first) and pick the first that passes ``rule``'s cloud tests
+    (:func:`passes`; none: the first). Overlap alone does not rank poses: a wrong one that slides
+    one room's floor and walls along the other's overlaps as much as the right one, so the
+    keypoint consensus ranks and the clouds veto. -> (index, one row per alternative:
+    ``support``, ``overlap``, ``free_space``, ``passes``, ``transformation`` as a list)."""
+    rows = []
+    for a in alternatives:
+        row = {"support": int(a["support"]), **scorer.score(a["transformation"])}
+        rows.append({**row, "passes": passes(row, rule), "transformation": np.asarray(a["transformation"]).tolist()})
+    best = next((k for k, r in enumerate(rows) if r["passes"]), 0)
     return best, rows
 
 
 def ambiguity(rows: list[dict], chosen: int) -> dict | None:
-    """How close the best other alternative (every one is distinct from the chosen) comes:
-    ``ratio`` = its score / the chosen one's (1 where the chosen one's is not positive and the
-    other's is at least as high, 0 where both are not positive), its ``rotation_deg`` /
-    ``translation_m`` from the chosen pose, and its own ``overlap`` / ``free_space`` / ``support``;
-    None with no other alternative."""
-    others = [k for k in range(len(rows)) if k != chosen]
-    if not others:
+    """How close the best other alternative that passes the cloud tests (every alternative is
+    distinct from the chosen) comes: ``ratio`` = its keypoint support / the chosen one's (a room
+    repeating itself under a turn gives two consensus sets alike), its ``rotation_deg`` /
+    ``translation_m`` from the chosen pose, and its own ``overlap`` / ``free_space`` /
+    ``support``; None when the chosen one does not pass or no other does."""
+    others = [k for k in range(len(rows)) if k != chosen and rows[k]["passes"]]
+    if not others or not rows[chosen]["passes"]:
         return None
-    k = max(others, key=lambda o: (rows[o]["score"], -o))
-    a, b = rows[chosen]["score"], rows[k]["score"]
-    ratio = b / a if a > 0 else float(b >= a and b > 0)
+    k = max(others, key=lambda o: (rows[o]["support"], -o))
     ta, tb = np.array(rows[chosen]["transformation"]), np.array(rows[k]["transformation"])
-    return {"ratio": float(ratio), "rotation_deg": rotation_error_deg(tb, ta), "translation_m": translation_error(tb, ta),
-            "overlap": rows[k]["overlap"], "free_space": rows[k]["free_space"], "support": rows[k]["support"]}
+    return {"ratio": rows[k]["support"] / max(rows[chosen]["support"], 1), "rotation_deg": rotation_error_deg(tb, ta),
+            "translation_m": translation_error(tb, ta), "overlap": rows[k]["overlap"], "free_space": rows[k]["free_space"],
+            "support": rows[k]["support"]}
