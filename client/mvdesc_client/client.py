@@ -58,14 +58,15 @@ def _describe_request(cloud, keypoints, num_keypoints, seed, radius, dist_factor
 
 def _register_request(source, target, source_keypoints, target_keypoints, num_keypoints, distance, max_iterations,
                       confidence, seed, icp, radius, dist_factor, sensor_origin, free_space_check=True, frame=None,
-                      estimator=None, candidates=None):
+                      estimator=None, candidates=None, verify=None):
     sname, sdata = encode_cloud(source)
     tname, tdata = encode_cloud(target)
     files = {"source": (sname, sdata, "application/octet-stream"), "target": (tname, tdata, "application/octet-stream")}
     form = _form(source_keypoints=_indices(source_keypoints), target_keypoints=_indices(target_keypoints),
                  num_keypoints=num_keypoints, distance=distance, max_iterations=max_iterations, confidence=confidence,
                  seed=seed, icp=icp, radius=radius, dist_factor=dist_factor, sensor_origin=sensor_origin,
-                 free_space_check=free_space_check, frame=frame, estimator=estimator, candidates=candidates)
+                 free_space_check=free_space_check, frame=frame, estimator=estimator, candidates=candidates,
+                 verify=verify)
     return files, form
 
 
@@ -180,15 +181,17 @@ class Client(_Base):
                  confidence: float | None = None, seed: int | None = None, icp: bool = True,
                  radius: float | str | None = None, dist_factor: float | None = None,
                  sensor_origin: Sequence[float] | None = None, free_space_check: bool = True,
-                 frame: str | None = None, estimator: str | None = None, candidates: str | None = None) -> Registration:
+                 frame: str | None = None, estimator: str | None = None, candidates: str | None = None,
+                 verify: int | None = None) -> Registration:
         """Register ``source`` onto ``target``; ``transformation`` maps source into target's frame.
         ``sensor_origin``: where each cloud's sensor was, in its own frame (normals face it, the
         free-space check looks from it); ``free_space_check=False`` for clouds not in their sensor's
         frame; ``frame`` as for :meth:`describe`; ``estimator`` ``"sc2"`` (the server's default) or
-        ``"ransac"`` (``max_iterations``, ``confidence``), ``candidates`` ``"both"`` (default) or ``"mutual"``."""
+        ``"ransac"`` (``max_iterations``, ``confidence``), ``candidates`` ``"both"`` (default) or ``"mutual"``;
+        ``verify``: distinct hypotheses scored on the clouds before the best is refined (None: the server's default)."""
         files, form = _register_request(source, target, source_keypoints, target_keypoints, num_keypoints, distance,
                                         max_iterations, confidence, seed, icp, radius, dist_factor, sensor_origin,
-                                        free_space_check, frame, estimator, candidates)
+                                        free_space_check, frame, estimator, candidates, verify)
         return Registration.from_json(self._request("POST", "/v1/register", files=files, data=form).json())
 
 
@@ -253,8 +256,8 @@ class AsyncClient(_Base):
                        icp: bool = True, radius: float | str | None = None, dist_factor: float | None = None,
                        sensor_origin: Sequence[float] | None = None, free_space_check: bool = True,
                        frame: str | None = None, estimator: str | None = None,
-                       candidates: str | None = None) -> Registration:
+                       candidates: str | None = None, verify: int | None = None) -> Registration:
         files, form = _register_request(source, target, source_keypoints, target_keypoints, num_keypoints, distance,
                                         max_iterations, confidence, seed, icp, radius, dist_factor, sensor_origin,
-                                        free_space_check, frame, estimator, candidates)
+                                        free_space_check, frame, estimator, candidates, verify)
         return Registration.from_json((await self._request("POST", "/v1/register", files=files, data=form)).json())

@@ -46,6 +46,9 @@ def register(
     seed: int = typer.Option(0, "--seed", min=0, help="RANSAC (and keypoint sampling) seed."),
     estimator: Estimator = typer.Option(Estimator.sc2, "--estimator", help=ESTIMATOR_HELP),
     candidates: Candidates = typer.Option(Candidates.both, "--candidates", help=CANDIDATES_HELP),
+    verify: Optional[int] = typer.Option(None, "--verify", min=1, help=(
+        "How many distinct estimator hypotheses are scored on the clouds (overlap, free space) before the best is "
+        "refined (default: the library's); 1: the estimator's best alone.")),
     icp: bool = typer.Option(True, "--icp/--no-icp", help=(
         "Refine the estimator's transform with point-to-plane ICP on the clouds' canonical samples (default; kept only "
         "when it does not lower the fit); --no-icp: the estimator's transform, reported as found only if ICP would "
@@ -96,7 +99,8 @@ def register(
     t0 = time.perf_counter()
     try:
         opts = RansacOptions(distance=distance, max_iterations=max_iterations, confidence=confidence, seed=seed,
-                             estimator=estimator.value, candidates=candidates.value)
+                             estimator=estimator.value, candidates=candidates.value,
+                             **({} if verify is None else {"verify": verify}))
         stats = DescribeStats()
         result, src, tgt = register_clouds(
             *clouds, lm, options, source_keypoints=skp, target_keypoints=tkp, num_keypoints=num_keypoints,

@@ -11,6 +11,7 @@ from mvdesc.checkpoint import LoadedModel
 from mvdesc.inference import DescribeOptions, DescribeStats
 from mvdesc.pipeline import register_clouds
 from mvdesc.registration import CANDIDATE_KINDS, ESTIMATOR_NAMES, RansacOptions, SuccessRule
+from mvdesc.registration.options import MAX_VERIFY
 
 from ..deps import ServiceState, get_model, get_state
 from ..forms import check_num_keypoints, describe_options
@@ -59,6 +60,8 @@ async def register_endpoint(
                            "keypoint's nearest neighbour in descriptor space from both clouds (both), mutual "
                            "nearest neighbours only (mutual), or each keypoint's two nearest from both clouds "
                            "(top2)", json_schema_extra={"enum": list(CANDIDATE_KINDS)}),
+    verify: int = Form(RansacOptions.verify, ge=1, le=MAX_VERIFY, description="distinct estimator hypotheses scored "
+                       "on the clouds (overlap, free space) before the best is refined; 1: the estimator's best alone"),
     distance: float = Form(0.05, gt=0, le=10.0, description="inlier distance of every fit and verdict, metres"),
     max_iterations: int = Form(50_000, ge=1, le=10_000_000),
     confidence: float = Form(0.999, gt=0, le=1),
@@ -77,7 +80,7 @@ async def register_endpoint(
     check_num_keypoints(num_keypoints, s)
     default_count = min(s.default_register_keypoints, s.max_keypoints)
     opts = RansacOptions(distance=distance, max_iterations=max_iterations, confidence=confidence, seed=seed,
-                         estimator=estimator, candidates=candidates)
+                         estimator=estimator, candidates=candidates, verify=verify)
     src_bytes = await read_upload(source)
     tgt_bytes = await read_upload(target)
 
