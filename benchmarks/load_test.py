@@ -5,7 +5,15 @@ describe requests for K keypoints of one cloud (default: the shared 3DMatch frag
 cloud_bin_0, 258k points). Prints a table and writes JSON.
 
 usage: python -m benchmarks.load_test --checkpoint ../shared/weights/mvdesc-3dmatch \
-           [--cloud PLY] [--clients 1,4] [--requests 4] [--keypoints 16] [--workers 1] [--cold]
+           [--cloud PLY] [--clients 1,4] [--requests 4] [--keypoints 16] [--workers 1] [--cold] \
+           [--distinct-clouds] [--cloud-cache-mb MB]
+
+Every request of the default rows sends the same cloud (``clouds: repeated``: after the first,
+the server's cache of prepared clouds answers, ``MVDESC_CLOUD_CACHE_MB``). ``--distinct-clouds``
+adds rows where each request sends its own copy of the cloud, turned about the vertical and moved
+by a per-request amount (``clouds: distinct``: every request a cache miss, what a new cloud costs).
+The copies are encoded before the clock starts; each row reports the cache hits and misses the
+server counted during it (``/metrics``).
 
 ``--cold`` first measures what a fresh deployment's first request costs: each scenario starts a
 server on an empty cache folder (``MVDESC_CACHE_DIR`` and ``NUMBA_CACHE_DIR``: no compiled kernels,
@@ -17,7 +25,9 @@ Dockerfile's build step, the warm-up in a separate process, run first, as ``podm
 from __future__ import annotations
 
 import argparse
+import math
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -26,9 +36,12 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from unittest import mock
 
+import httpx
 import numpy as np
 
 from benchmarks.common import print_table, write_json
+from mvdesc.io import read_cloud
+from mvdesc.io.ply import ply_bytes
 from mvdesc_client import Client
 from tests.servers import running_server
 
@@ -60,6 +73,25 @@ def cold_start(checkpoint: str, data: bytes, keypoints: int, image: bool) -> dic
         return row
 
 
+def distinct_copies(cloud: Path, count: int) -> list[bytes]:
+    """``count`` binary PLYs of ``cloud``, copy ``i`` turned by ``i + 1`` degrees about z and moved
+    ``i + 1`` mm along x: no two alike, so no request finds another's prepared cloud."""
+    points = read_cloud(cloud).points.astype(np.float64)
+    out = []
+    for i in range(count):
+        a = math.radians(i + 1)
+        rot = np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0.0, 0.0, 1.0]])
+        out.append(ply_bytes(points @ rot.T + [0.001 * (i + 1), 0.0, 0.0]))
+    return out
+
+
+def cache_counts(url: str) -> dict[str, float]:
+    """The server's cloud-cache hit and miss counters (zeros for a server without the cache)."""
+    text = httpx.get(url + "/metrics", timeout=30).text
+    found = dict(re.findall(r"^mvdesc_cloud_cache_(hits|misses)_total (\S+)$", text, re.M))
+    return {k: float(found.get(k, 0.0)) for k in ("hits", "misses")}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--checkpoint", required=True)
@@ -70,40 +102,51 @@ def main() -> None:
     ap.add_argument("--keypoints", type=int, default=16)
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--cold", action="store_true", help="also measure first requests on empty caches (see above)")
+    ap.add_argument("--distinct-clouds", action="store_true", help="also rows where every request sends its own cloud")
+    ap.add_argument("--cloud-cache-mb", type=float, default=None, help="the server's MVDESC_CLOUD_CACHE_MB (default: its own)")
     ap.add_argument("--out", default="benchmarks/results/load_test.json")
     args = ap.parse_args()
 
     cloud = Path(args.cloud or Path(args.shared) / "data/3dmatch/fragments/7-scenes-redkitchen/cloud_bin_0.ply")
     data = cloud.read_bytes()
     cold = [cold_start(args.checkpoint, data, args.keypoints, image) for image in (False, True)] if args.cold else []
+    levels = [int(x) for x in args.clients.split(",")]
+    modes = ["repeated"] + (["distinct"] if args.distinct_clouds else [])
+    copies = distinct_copies(cloud, max(levels) * args.requests) if args.distinct_clouds else []
+    env = {} if args.cloud_cache_mb is None else {"cloud_cache_mb": args.cloud_cache_mb}
     rows = []
-    with running_server(args.checkpoint, workers=args.workers, queue_size=64) as url:
+    with running_server(args.checkpoint, workers=args.workers, queue_size=64, **env) as url:
         with Client(url) as c:  # warm-up at the measured size: OpenVINO sets up each input shape on its first call
             c.describe(data, num_keypoints=args.keypoints, seed=0)
-        for level in (int(x) for x in args.clients.split(",")):
-            latencies: list[float] = []
+        for mode in modes:
+            for level in levels:
+                latencies: list[float] = []
 
-            def one_client(i: int) -> None:
-                with Client(url, timeout=3600) as c:
-                    for r in range(args.requests):
-                        t = time.perf_counter()
-                        res = c.describe(data, num_keypoints=args.keypoints, seed=1000 * i + r)
-                        latencies.append(time.perf_counter() - t)
-                        assert res.descriptors.shape == (args.keypoints, res.dim)
+                def one_client(i: int) -> None:
+                    with Client(url, timeout=3600) as c:
+                        for r in range(args.requests):
+                            body = data if mode == "repeated" else copies[i * args.requests + r]
+                            t = time.perf_counter()
+                            res = c.describe(body, num_keypoints=args.keypoints, seed=1000 * i + r)
+                            latencies.append(time.perf_counter() - t)
+                            assert res.descriptors.shape == (args.keypoints, res.dim)
 
-            t0 = time.perf_counter()
-            with ThreadPoolExecutor(level) as ex:
-                list(ex.map(one_client, range(level)))
-            wall = time.perf_counter() - t0
-            total = level * args.requests
-            lat = np.array(latencies)
-            rows.append({
-                "clients": level, "requests": total, "keypoints_per_request": args.keypoints,
-                "server_workers": args.workers,
-                "throughput_kp_per_s": round(total * args.keypoints / wall, 2),
-                "requests_per_s": round(total / wall, 3),
-                "p50_s": round(float(np.percentile(lat, 50)), 2), "p95_s": round(float(np.percentile(lat, 95)), 2),
-            })
+                before = cache_counts(url)
+                t0 = time.perf_counter()
+                with ThreadPoolExecutor(level) as ex:
+                    list(ex.map(one_client, range(level)))
+                wall = time.perf_counter() - t0
+                after = cache_counts(url)
+                total = level * args.requests
+                lat = np.array(latencies)
+                rows.append({
+                    "clouds": mode, "clients": level, "requests": total, "keypoints_per_request": args.keypoints,
+                    "server_workers": args.workers,
+                    "throughput_kp_per_s": round(total * args.keypoints / wall, 2),
+                    "requests_per_s": round(total / wall, 3),
+                    "p50_s": round(float(np.percentile(lat, 50)), 3), "p95_s": round(float(np.percentile(lat, 95)), 3),
+                    "cache_hits": int(after["hits"] - before["hits"]), "cache_misses": int(after["misses"] - before["misses"]),
+                })
     print(f"cloud {cloud} ({len(data)} bytes)")
     print_table(rows, list(rows[0]))
     if cold:

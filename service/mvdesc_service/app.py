@@ -12,12 +12,14 @@ from contextlib import asynccontextmanager
 
 from fastapi import Depends, FastAPI
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.formparsers import MultiPartParser
 from starlette.routing import Match
 
 from mvdesc import __version__
 from mvdesc.checkpoint import LoadedModel, load_model, resolve_checkpoint
 
 from . import errors, openapi
+from .cloud_cache import CloudCache
 from .deps import ServiceState, get_model, get_state, require_api_key  # noqa: F401  (re-exported)
 from .errors import error_response
 from .metrics import Metrics
@@ -124,6 +126,10 @@ def create_app(settings: Settings | None = None, model: LoadedModel | None = Non
     """Build the app. ``model`` skips loading ``settings.checkpoint`` (tests, embedding)."""
     settings = settings or Settings()
     state = ServiceState(settings=settings, metrics=Metrics())
+    # The handlers read each upload whole into memory: keep it there while it arrives (Starlette's
+    # default spools a file part over 1 MiB to disk and hands every later chunk to a thread).
+    # A class setting, so the largest limit of the apps in this process applies.
+    MultiPartParser.spool_max_size = max(MultiPartParser.spool_max_size, settings.max_upload_bytes)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
@@ -145,6 +151,7 @@ def create_app(settings: Settings | None = None, model: LoadedModel | None = Non
             log.info("warmed up in %.1f s", warm_up(loaded, options))
         state.model = loaded
         state.pool = InferencePool(settings.workers, settings.queue_size, settings.request_timeout_s)
+        state.clouds = CloudCache(settings.cloud_cache_bytes, state.metrics)  # empty at each start
         state.metrics.ready.set(1)
         try:
             yield

@@ -57,7 +57,7 @@ def limit_rules(settings: Settings) -> dict[str, dict[str, Any]]:
     return rules
 
 
-def describe_options(
+async def describe_options(
     radius: str | None = Form(None, description="point radius in metres, or 'per-point' (default: the model's)",
                               json_schema_extra=RADIUS_SCHEMA),
     dist_factor: float | None = Form(None, gt=0, description="viewpoint distance multiplier (3 for outdoor scans)"),

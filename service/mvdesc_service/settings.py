@@ -27,6 +27,8 @@ class Settings(BaseSettings):
     max_points: int = Field(2_000_000, gt=0, description="largest cloud accepted, points")
     max_keypoints: int = Field(5_000, gt=0, description="most keypoints per cloud per request")
     default_register_keypoints: int = Field(1_000, gt=0)
+    cloud_cache_mb: float = Field(256.0, ge=0, description="bound of the cache of prepared describe uploads (keyed by "
+                                                           "the bytes' SHA-256), MiB; 0 disables it")
 
     # load: a bounded pool of inference workers with a bounded queue in front of it
     workers: int = Field(1, ge=1, description="inference threads running at once")
@@ -50,3 +52,7 @@ class Settings(BaseSettings):
     @property
     def max_upload_bytes(self) -> int:
         return int(self.max_upload_mb * 1024 * 1024)
+
+    @property
+    def cloud_cache_bytes(self) -> int:
+        return int(self.cloud_cache_mb * 1024 * 1024)

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Depends, File, Form, Request, UploadFile
+from fastapi import APIRouter, Depends, File, Form, Request, Response, UploadFile
 
 from mvdesc.checkpoint import LoadedModel
-from mvdesc.inference import DescribeOptions, DescribeStats
-from mvdesc.pipeline import describe_cloud
+from mvdesc.inference import CachedCloud, DescribeOptions, DescribeStats, describe
+from mvdesc.pipeline import prepare
 
+from ..cloud_cache import PreparedUpload, upload_key
 from ..deps import ServiceState, get_model, get_state
 from ..errors import ApiError
 from ..forms import check_num_keypoints, describe_options
@@ -26,7 +27,10 @@ DOC = dict(
         "distinct 0-based point indices) or `num_keypoints` (the server samples them with `seed`: "
         "`numpy.random.default_rng(seed).choice(N, K, replace=False)`, sorted, and returns them; a count "
         "above the cloud's size is capped with a warning). "
-        "With `Accept: application/x-npy` the body is a float32 K x dim .npy array instead of JSON."
+        "With `Accept: application/x-npy` the body is a float32 K x dim .npy array instead of JSON. "
+        "The server keeps prepared clouds by content (`MVDESC_CLOUD_CACHE_MB`): describing more keypoints of a "
+        "cloud sent before skips its reading and preparation (header `X-MVDesc-Cloud-Cache`: hit, miss or off); "
+        "the descriptors are the same either way."
     ),
     responses={200: {"content": {NPY: {}}, "description": "descriptors (JSON, or .npy with Accept: application/x-npy)"},
                **error_responses(*UPLOAD_ERRORS)},
@@ -38,6 +42,7 @@ DOC = dict(
 @router.post("/describe", operation_id="describe_unversioned", **{**DOC, "summary": DOC["summary"] + " (same as /v1/describe)"})
 async def describe_endpoint(
     request: Request,
+    response: Response,
     cloud: UploadFile = File(..., description=f"point cloud ({UPLOAD_FORMATS}; metres)"),
     keypoints: str | None = Form(None, description="JSON array of point indices, e.g. [0, 17, 256]"),
     num_keypoints: int | None = Form(None, ge=1, description="sample this many keypoints instead"),
@@ -52,28 +57,37 @@ async def describe_endpoint(
     check_num_keypoints(num_keypoints, s)
     data = await read_upload(cloud)
 
+    def read() -> PreparedUpload:
+        pc = read_cloud_upload(data, cloud.filename, "cloud", s.max_points)
+        return PreparedUpload(CachedCloud(pc), tuple(cloud_warnings(pc.points, "cloud")))
+
     def work(deadline):
         timer = Timer()
-        pc = read_cloud_upload(data, cloud.filename, "cloud", s.max_points)
+        key = upload_key(data, "cloud", cloud.filename, s.max_points) if state.clouds.enabled else ""
+        upload, hit = state.clouds.get(key, read)
+        # "parse": reading and checking the upload (a cache hit: its digest and lookup)
         timer.mark("parse")
-        kp = parse_keypoints("keypoints", keypoints, len(pc), s.max_keypoints)
+        kp = parse_keypoints("keypoints", keypoints, len(upload.cloud), s.max_keypoints)
+        prep = prepare(upload.cloud.cloud, kp, num_keypoints, seed=seed)
         stats = DescribeStats()
-        desc, prep = describe_cloud(pc, lm, options, keypoints=kp, num_keypoints=num_keypoints, seed=seed,
-                                    progress=False, stats=stats, deadline=deadline)
-        # "normals": describe's preparation (validation, sampling, normals at the keypoints, radii)
+        desc = describe(upload.cloud, prep.keypoints, lm, options, progress=False, stats=stats, deadline=deadline)
+        state.clouds.settle(key)
+        # "normals": describe's preparation (validation, sampling unless kept, normals at the keypoints, radii)
         timing = timer.result(normals=ms(stats.prepare_s), index=ms(stats.index_s), render=ms(stats.render_s),
                               network=ms(stats.network_s))
-        return desc, prep.keypoints, prep.warnings + cloud_warnings(prep.cloud.points, "cloud"), timing
+        cache = "off" if not state.clouds.enabled else "hit" if hit else "miss"
+        return desc, prep.keypoints, prep.warnings + list(upload.warnings), timing, cache
 
-    desc, kp, warnings, timing = await run_job(state, work)
+    desc, kp, warnings, timing, cache = await run_job(state, work)
     state.metrics.keypoints.inc(len(kp))
     sampled = keypoints is None
     if wants_npy(request):
         headers = {"X-MVDesc-Model": lm.model_id, "X-MVDesc-Count": str(len(kp)), "X-MVDesc-Dim": str(desc.shape[1]),
-                   "X-MVDesc-Timing-Ms": str(timing["total"])}
+                   "X-MVDesc-Timing-Ms": str(timing["total"]), "X-MVDesc-Cloud-Cache": cache}
         if sampled:
             headers["X-MVDesc-Sample-Seed"] = str(seed)
         return npy_response(desc, headers)
+    response.headers["X-MVDesc-Cloud-Cache"] = cache
     return DescribeResponse(
         descriptors=desc.tolist(), keypoints=kp.tolist(), dim=int(desc.shape[1]), model=model_ref(lm),
         seed=seed if sampled else None, warnings=warnings, timing_ms=timing,
