@@ -112,7 +112,8 @@ def main() -> None:
     cold = [cold_start(args.checkpoint, data, args.keypoints, image) for image in (False, True)] if args.cold else []
     levels = [int(x) for x in args.clients.split(",")]
     modes = ["repeated"] + (["distinct"] if args.distinct_clouds else [])
-    copies = distinct_copies(cloud, max(levels) * args.requests) if args.distinct_clouds else []
+    copies = distinct_copies(cloud, sum(levels) * args.requests) if args.distinct_clouds else []
+    first = 0  # the next unused copy: no row sends a copy another row sent
     env = {} if args.cloud_cache_mb is None else {"cloud_cache_mb": args.cloud_cache_mb}
     rows = []
     with running_server(args.checkpoint, workers=args.workers, queue_size=64, **env) as url:
@@ -125,7 +126,7 @@ def main() -> None:
                 def one_client(i: int) -> None:
                     with Client(url, timeout=3600) as c:
                         for r in range(args.requests):
-                            body = data if mode == "repeated" else copies[i * args.requests + r]
+                            body = data if mode == "repeated" else copies[first + i * args.requests + r]
                             t = time.perf_counter()
                             res = c.describe(body, num_keypoints=args.keypoints, seed=1000 * i + r)
                             latencies.append(time.perf_counter() - t)
@@ -138,6 +139,7 @@ def main() -> None:
                 wall = time.perf_counter() - t0
                 after = cache_counts(url)
                 total = level * args.requests
+                first += total if mode == "distinct" else 0
                 lat = np.array(latencies)
                 rows.append({
                     "clouds": mode, "clients": level, "requests": total, "keypoints_per_request": args.keypoints,
