@@ -254,7 +254,7 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=1, help="worker processes for matching and RANSAC (same results)")
     ap.add_argument("--device", default="cpu", help="describe on cpu or cuda")
     ap.add_argument("--fusion-device", default="cpu")
-    ap.add_argument("--precision", default="fp32", choices=["fp32", "bf16"])
+    ap.add_argument("--precision", default="fp32", choices=["fp32", "bf16", "int8"])
     ap.add_argument("--voxel-size", type=float, default=None,
                     help="canonical input sampling of mvdesc/lmvcnn, metres (default: the checkpoint's; 0: none)")
     args = ap.parse_args()

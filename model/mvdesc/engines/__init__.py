@@ -14,8 +14,9 @@ registrations on Kitchen, docs/results.md, "Engines and precision") where the CP
 hardware (AMX or AVX-512 bf16, :func:`cpu_features`), and fp32 everywhere else
 (:func:`~mvdesc.engines.selection.auto_precision`): emulated bf16 is slower than fp32, and the published
 weights' bf16 misses the fidelity bar (``tests/inference/test_published.py``, slow).
-``precision="fp32"`` is the reference. There is no int8: post-training quantisation falls far below
-the fidelity bar.
+``precision="fp32"`` is the reference. ``precision="int8"`` (OpenVINO, CPU; opt-in) runs the network's
+int8 model, made once by NNCF post-training quantisation calibrated on simulated training scans and
+kept in the disk cache (:mod:`~mvdesc.engines.int8`); without that model it is refused.
 
 Engines live in memory, one per (model, engine, precision, device), keyed on the model object
 and refreshed when its tensors change (:mod:`~mvdesc.engines.memory`). Models are never
@@ -28,6 +29,7 @@ so a process that read the checkpoint as a :class:`~mvdesc.model_file.ModelFile`
 
 from __future__ import annotations
 
+from . import int8
 from .cache import CACHE_ENV, CACHE_FORMAT, cache_dir, cached_export, export_key, export_key_of
 from .cpu import cpu_features, openvino_available
 from .memory import _cache  # noqa: F401  (tests read it)
@@ -39,6 +41,6 @@ from .trig import read_viewpoint_trig, write_viewpoint_trig
 _openvino_model = openvino_model  # the name benchmarks/ use
 
 __all__ = ["CACHE_ENV", "CACHE_FORMAT", "ENGINES", "PRECISIONS", "OpenVINOEngine", "TorchEngine", "cache_dir",
-           "cached_export", "cpu_features", "export_key", "export_key_of", "inference_model", "model_file_engine",
+           "cached_export", "cpu_features", "export_key", "export_key_of", "inference_model", "int8", "model_file_engine",
            "network_engine", "openvino_available", "openvino_model", "read_viewpoint_trig", "resolve_engine",
            "write_viewpoint_trig"]

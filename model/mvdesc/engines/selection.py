@@ -7,8 +7,9 @@ from typing import TYPE_CHECKING
 
 from ..errors import InputError
 from ..model_file import ModelFile, part_sha256
-from .cache import cached_export, export_key_of, network_sha256
+from .cache import cached_export, export_key, export_key_of, network_sha256
 from .cpu import cpu_features, openvino_available
+from .int8 import cached_int8, int8_key, require_int8
 from .memory import cached
 from .openvino_engine import OpenVINOEngine, engine_threads, openvino_model
 from .torch_engine import TorchEngine, inference_model
@@ -19,7 +20,7 @@ if TYPE_CHECKING:  # torch is imported where a torch model is used, never for a 
     from torch import nn
 
 ENGINES = ("auto", "torch", "openvino")
-PRECISIONS = ("auto", "fp32", "bf16")
+PRECISIONS = ("auto", "fp32", "bf16", "int8")
 
 
 # Networks (the digest of a checkpoint's tensors but the renderer's, engines.cache.network_sha256)
@@ -49,8 +50,10 @@ def resolve_engine(engine: str, precision: str, device, network: str | None = No
         raise InputError("bad_parameter", f"engine must be one of {ENGINES}, got {engine!r}")
     if precision not in PRECISIONS:
         raise InputError("bad_parameter", f"precision must be one of {PRECISIONS[1:]}, got {precision!r}")
+    if precision == "int8" and (kind != "cpu" or engine == "torch"):
+        raise InputError("bad_parameter", "precision int8 runs on the OpenVINO engine (CPU) only")
     if engine == "auto":
-        engine = "openvino" if kind == "cpu" and openvino_available() else "torch"
+        engine = "openvino" if kind == "cpu" and (openvino_available() or precision == "int8") else "torch"
     if engine == "openvino":
         if kind != "cpu":
             raise InputError("bad_parameter", "engine 'openvino' runs on the CPU only; use engine 'torch' on CUDA")
@@ -80,6 +83,8 @@ def network_engine(net: nn.Module, engine: str = "auto", precision: str = "auto"
     def build():
         converted = cached(net, ("openvino-model",), lambda: openvino_model(model, cfg.image_size, cfg.num_views))
         write_viewpoint_trig(model)
+        if prec == "int8":  # made once by engines.int8.quantise; refused when there is none
+            converted = require_int8(int8_key(export_key(model, cfg.image_size, cfg.num_views)))
         return OpenVINOEngine(converted, prec, threads)
 
     threads = engine_threads()
@@ -97,7 +102,8 @@ def model_file_engine(mf: ModelFile, engine: str = "auto", precision: str = "aut
     cfg = mf.cfg.render
 
     def build():
-        model = cached_export(export_key_of(digest, mf.cfg, cfg.image_size, cfg.num_views))
+        key = export_key_of(digest, mf.cfg, cfg.image_size, cfg.num_views)
+        model = cached_int8(int8_key(key)) if prec == "int8" else cached_export(key)
         return None if model is None else OpenVINOEngine(model, prec, threads)
 
     threads = engine_threads()
