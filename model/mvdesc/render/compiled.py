@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 from .. import _numba
-from .constants import CHUNK, PLANE_MARGIN, SCREEN_MARGIN, SMALL_DISC, SPAN_MARGIN, TILE, Z_MARGIN
+from .constants import CHUNK, PLANE_MARGIN, QUAD_DISC, SCREEN_MARGIN, SMALL_DISC, SPAN_MARGIN, TILE, Z_MARGIN
 
 numba = _numba.get()
 
@@ -97,9 +97,82 @@ def _project_cell(a, xs, ys, zs, radii, b0, b1, consts, xo, yo, zo, ro):  # prag
         zo[i] = zn
         ro[i] = rn if ok else -one
 
+@numba.njit(inline="always", cache=True, nogil=True)
+def _splat_quad(zf, xn, yn, zn, rn, centres, s1, top, us):  # pragma: no cover - compiled
+    """Z-test a disc of screen radius under :data:`~mvdesc.render.constants.QUAD_DISC` pixels
+    into the flat bottom-up z-buffer ``zf[py * S + px]``: only the 2 x 2 pixels around its centre
+    can pass the coverage test (``s1`` = S - 1 in float64, ``top`` = S - 1 and ``us`` = S as
+    unsigned). The test and the z test are the other paths' (``dx*dx + dy*dy <= r*r``, strict
+    ``<``), written as selects. Returns the pixel window ``x0, x1, y0, y1``."""
+    x0 = np.uint64(np.float64(xn) * s1)  # xn in [0, 1]: floor
+    y0 = np.uint64(np.float64(yn) * s1)
+    x1 = min(x0 + np.uint64(1), top)
+    y1 = min(y0 + np.uint64(1), top)
+    rr = rn * rn
+    dxa = xn - centres[x0]
+    dxb = xn - centres[x1]
+    dxa2 = dxa * dxa
+    dxb2 = dxb * dxb
+    dy = yn - centres[y0]
+    dy2 = dy * dy
+    k = y0 * us
+    z = zf[k + x0]
+    zf[k + x0] = zn if ((dxa2 + dy2 <= rr) & (zn < z)) else z
+    z = zf[k + x1]
+    zf[k + x1] = zn if ((dxb2 + dy2 <= rr) & (zn < z)) else z
+    dy = yn - centres[y1]
+    dy2 = dy * dy
+    k = y1 * us
+    z = zf[k + x0]
+    zf[k + x0] = zn if ((dxa2 + dy2 <= rr) & (zn < z)) else z
+    z = zf[k + x1]
+    zf[k + x1] = zn if ((dxb2 + dy2 <= rr) & (zn < z)) else z
+    return np.int64(x0), np.int64(x1), np.int64(y0), np.int64(y1)
+
+
+@numba.njit(inline="always", cache=True, nogil=True)
+def _splat_small(zb, xn, yn, zn, rn, centres, sm1, margin):  # pragma: no cover - compiled
+    """Z-test a disc of screen radius up to :data:`~mvdesc.render.constants.SMALL_DISC` pixels
+    into ``zb[py, px]``, testing only the pixels of its :func:`disc_span` on each axis. Returns
+    the clipped window ``x0, x1, y0, y1``."""
+    s = centres.shape[0]
+    x0, x1 = disc_span(xn, rn, sm1, margin)
+    y0, y1 = disc_span(yn, rn, sm1, margin)
+    x0, x1, y0, y1 = max(x0, 0), min(x1, s - 1), max(y0, 0), min(y1, s - 1)
+    rr = rn * rn
+    for py in range(y0, y1 + 1):
+        dy = yn - centres[py]
+        dy2 = dy * dy
+        if dy2 > rr:
+            continue
+        row = zb[py]
+        for px in range(x0, x1 + 1):
+            dx = xn - centres[px]
+            if dx * dx + dy2 <= rr and zn < row[px]:
+                row[px] = zn
+    return x0, x1, y0, y1
+
+
+@numba.njit(inline="always", cache=True, nogil=True)
+def _depth_image(zb, consts, image):  # pragma: no cover - compiled
+    """:func:`~mvdesc.render.zbuffer.zbuffer_to_depth` of one bottom-up z-buffer ``zb[py, px]``
+    into ``image`` (S, S), row ``S-1-py``: the same operations in the same dtype."""
+    zero, one, two, c1, c2, c3 = consts[0], consts[1], consts[3], consts[6], consts[7], consts[8]
+    s = zb.shape[0]
+    for py in range(s):
+        src = zb[py]
+        dst = image[s - 1 - py]
+        for px in range(s):
+            z = src[px]
+            dst[px] = c1 / (c2 - (two * z - one) * c3) if z < one else zero
+
+
 @numba.njit(parallel=True, cache=True, nogil=True, error_model="numpy")
-def _render_culled_kernel(xs, ys, zs, radii, start, clo, chi, crmax, mvp, consts, centres, zbuf,
+def _render_culled_kernel(xs, ys, zs, radii, start, clo, chi, crmax, mvp, consts, centres, images,
                           visited):  # pragma: no cover - compiled
+    """The culled renderer (:mod:`mvdesc.render.culling`) of every image ``m`` of ``mvp``
+    (M, 4, 4), parallel over images: depth images into ``images`` (M, S, S), the counts of cells
+    in the frustum and drawn into ``visited`` (M, 2)."""
     zero, eps_r, c1, c2, c3, tanh = consts[0], consts[5], consts[6], consts[7], consts[8], consts[9]
     m_count = mvp.shape[0]
     n_cells = clo.shape[0]
@@ -109,8 +182,14 @@ def _render_culled_kernel(xs, ys, zs, radii, start, clo, chi, crmax, mvp, consts
     sm1 = zero + (s - 1)
     small = zero + SMALL_DISC
     margin = zero + SPAN_MARGIN
+    quad = zero + QUAD_DISC
+    s1 = np.float64(s - 1)
+    top = np.uint64(s - 1)
+    us = np.uint64(s)
     for m in numba.prange(m_count):
-        zb = zbuf[m]
+        zf = np.ones(s * s, dtype=xs.dtype)
+        zb = zf.reshape((s, s))
+        rest = np.empty(CHUNK, dtype=np.int64)
         a32 = mvp[m]
         xo = np.empty(CHUNK, dtype=xs.dtype)
         yo = np.empty(CHUNK, dtype=xs.dtype)
@@ -221,28 +300,27 @@ def _render_culled_kernel(xs, ys, zs, radii, start, clo, chi, crmax, mvp, consts
             for b0 in range(start[c], start[c + 1], CHUNK):
                 b1 = min(b0 + CHUNK, start[c + 1])
                 _project_cell(a32, xs, ys, zs, radii, b0, b1, consts, xo, yo, zo, ro)
+                # discs under QUAD_DISC pixels (nearly all at 32 pixels) in one tight loop; the
+                # larger ones after it (the order of the z tests cannot change a pixel)
+                nrest = 0
                 for i in range(b1 - b0):
                     rn = ro[i]
                     if not rn >= zero:
                         continue
+                    if not rn * sm1 < quad:
+                        rest[nrest] = i
+                        nrest += 1
+                        continue
+                    x0, x1, y0, y1 = _splat_quad(zf, xo[i], yo[i], zo[i], rn, centres, s1, top, us)
+                    bx0, bx1, by0, by1 = min(bx0, x0), max(bx1, x1), min(by0, y0), max(by1, y1)
+                for j in range(nrest):
+                    i = rest[j]
+                    rn = ro[i]
                     xn = xo[i]
                     yn = yo[i]
                     zn = zo[i]
                     if rn * sm1 <= small:
-                        x0, x1 = disc_span(xn, rn, sm1, margin)
-                        y0, y1 = disc_span(yn, rn, sm1, margin)
-                        x0, x1, y0, y1 = max(x0, 0), min(x1, s - 1), max(y0, 0), min(y1, s - 1)
-                        rr = rn * rn
-                        for py in range(y0, y1 + 1):
-                            dy = yn - centres[py]
-                            dy2 = dy * dy
-                            if dy2 > rr:
-                                continue
-                            row = zb[py]
-                            for px in range(x0, x1 + 1):
-                                dx = xn - centres[px]
-                                if dx * dx + dy2 <= rr and zn < row[px]:
-                                    row[px] = zn
+                        x0, x1, y0, y1 = _splat_small(zb, xn, yn, zn, rn, centres, sm1, margin)
                     else:
                         _splat(zb, xn, yn, zn, rn, centres)
                         x0 = max(int(math.floor((xn - rn) * s)), 0)
@@ -254,5 +332,6 @@ def _render_culled_kernel(xs, ys, zs, radii, start, clo, chi, crmax, mvp, consts
                 for ty in range(by0 // TILE, by1 // TILE + 1):
                     for tx in range(bx0 // TILE, bx1 // TILE + 1):
                         dirty[ty, tx] = True
+        _depth_image(zb, consts, images[m])
         visited[m, 0] = count
         visited[m, 1] = drawn

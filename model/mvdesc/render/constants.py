@@ -16,3 +16,4 @@ TILE = 8  # pixels per side of the coarse z-maximum tiles
 SPAN_MARGIN = 1e-3  # pixels: disc_span's margin, far above float32 rounding of the coverage test
 CHUNK = 256  # points projected at a time (bounded buffers whatever a cell holds)
 SMALL_DISC = 2.0  # pixels: discs up to this screen radius test their span; larger ones their rows' chords
+QUAD_DISC = 0.99  # pixels: discs under this screen radius test the 2 x 2 pixels around their centre

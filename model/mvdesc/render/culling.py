@@ -12,8 +12,12 @@ Speed (the cells' points are what costs): a visited cell's points are projected 
 branch-free loop over coordinate columns (``CloudIndex.xyz``), which the compiler turns into
 SIMD lanes (IEEE division and comparisons, no fused multiply-add: the same values as the
 scalar code); each small disc then tests only the pixel centres within its radius plus a
-margin (:func:`disc_span`; the coverage test alone decides, as everywhere), and the coarse
-tiles a cell may have lowered are marked once per cell from the union of its discs' windows.
+margin (:func:`disc_span`; the coverage test alone decides, as everywhere), a disc under
+:data:`~mvdesc.render.constants.QUAD_DISC` pixels (nearly every disc of a 32-pixel view) only the
+2 x 2 pixel centres around it, the only ones within its radius (:func:`~mvdesc.render.compiled._splat_quad`),
+and the coarse tiles a cell may have lowered are marked once per cell from the union of its
+discs' windows. Each z-buffer becomes its depth image inside the kernel (the operations of
+:func:`~mvdesc.render.zbuffer.zbuffer_to_depth`).
 
 Kept points (doc section 2): ``|clip_w| >= 1e-5`` and all of ``ndc_x, ndc_y, ndc_z`` in
 ``[0, 1]``, i.e. inside the six clip planes ``w +- x >= 0``, ``w +- y >= 0``, ``w +- z >= 0``;
@@ -124,17 +128,20 @@ def render_culled_np(index: CloudIndex, mvp: np.ndarray, image_size: int, znear:
         raise ValueError(f"index built for {index.points.dtype}, renderer runs in {np_dtype}")
     consts = render_consts(znear, zfar, tan_half_fov, np_dtype)
     centres = pixel_centres_np(image_size, np_dtype)
-    zbuf = np.ones((mats.shape[0], image_size, image_size), dtype=np_dtype)
     visited = np.zeros((mats.shape[0], 2), dtype=np.int64)
     if index.num_cells:
+        # the kernel converts each z-buffer to its depth image (zbuffer_to_depth's operations)
+        images = np.empty((mats.shape[0], image_size, image_size), dtype=np_dtype)
         xs, ys, zs = index.xyz
         _render_culled_kernel(xs, ys, zs, index.radii, index.start, index.lo, index.hi, index.rmax, mats, consts,
-                              centres, zbuf, visited)
+                              centres, images, visited)
+    else:
+        images = zbuffer_to_depth(np.ones((mats.shape[0], image_size, image_size), dtype=np_dtype), znear, zfar)
     if stats is not None:
         stats["cells_in_frustum"] = visited[:, 0]
         stats["cells_drawn"] = visited[:, 1]
         stats["cells"] = index.num_cells
-    return zbuffer_to_depth(zbuf, znear, zfar)
+    return images
 
 
 def render_culled(index: CloudIndex, mvp, image_size: int, znear: float, zfar: float,
