@@ -13,7 +13,8 @@ the server's cache of prepared clouds answers, ``MVDESC_CLOUD_CACHE_MB``). ``--d
 adds rows where each request sends its own copy of the cloud, turned about the vertical and moved
 by a per-request amount (``clouds: distinct``: every request a cache miss, what a new cloud costs).
 The copies are encoded before the clock starts; each row reports the cache hits and misses the
-server counted during it (``/metrics``).
+server counted during it and the CPU time per request of the server (all its threads) and of
+the clients: on a shared machine those vary less than the wall-clock figures.
 
 ``--cold`` first measures what a fresh deployment's first request costs: each scenario starts a
 server on an empty cache folder (``MVDESC_CACHE_DIR`` and ``NUMBA_CACHE_DIR``: no compiled kernels,
@@ -85,11 +86,25 @@ def distinct_copies(cloud: Path, count: int) -> list[bytes]:
     return out
 
 
-def cache_counts(url: str) -> dict[str, float]:
-    """The server's cloud-cache hit and miss counters (zeros for a server without the cache)."""
+def server_counts(url: str) -> dict[str, float]:
+    """The server's cloud-cache hit and miss counters (zeros for a server without the cache) and
+    the CPU seconds of this process's children (the server; Linux /proc, else 0)."""
     text = httpx.get(url + "/metrics", timeout=30).text
     found = dict(re.findall(r"^mvdesc_cloud_cache_(hits|misses)_total (\S+)$", text, re.M))
-    return {k: float(found.get(k, 0.0)) for k in ("hits", "misses")}
+    return {"hits": float(found.get("hits", 0.0)), "misses": float(found.get("misses", 0.0)), "cpu": children_cpu_s()}
+
+
+def children_cpu_s() -> float:
+    """User + system CPU seconds, all threads, of the running direct children of this process."""
+    total, me = 0.0, str(os.getpid())
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if fields[1] == me:  # ppid; utime and stime follow at fields 14 and 15 of the whole line
+            total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return total
 
 
 def main() -> None:
@@ -132,12 +147,12 @@ def main() -> None:
                             latencies.append(time.perf_counter() - t)
                             assert res.descriptors.shape == (args.keypoints, res.dim)
 
-                before = cache_counts(url)
-                t0 = time.perf_counter()
+                before = server_counts(url)
+                t0, c0 = time.perf_counter(), time.process_time()
                 with ThreadPoolExecutor(level) as ex:
                     list(ex.map(one_client, range(level)))
-                wall = time.perf_counter() - t0
-                after = cache_counts(url)
+                wall, client_cpu = time.perf_counter() - t0, time.process_time() - c0
+                after = server_counts(url)
                 total = level * args.requests
                 first += total if mode == "distinct" else 0
                 lat = np.array(latencies)
@@ -148,6 +163,9 @@ def main() -> None:
                     "requests_per_s": round(total / wall, 3),
                     "p50_s": round(float(np.percentile(lat, 50)), 3), "p95_s": round(float(np.percentile(lat, 95)), 3),
                     "cache_hits": int(after["hits"] - before["hits"]), "cache_misses": int(after["misses"] - before["misses"]),
+                    # CPU per request (all threads): the server's and the clients'
+                    "server_cpu_ms": round(1000 * (after["cpu"] - before["cpu"]) / total, 1),
+                    "client_cpu_ms": round(1000 * client_cpu / total, 1),
                 })
     print(f"cloud {cloud} ({len(data)} bytes)")
     print_table(rows, list(rows[0]))
