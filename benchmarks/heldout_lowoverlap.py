@@ -86,6 +86,7 @@ def pair_row(scene, i: int, j: int, overlap: float, fi, fj, clouds: dict, settin
     why = rule_check(SuccessRule(), reg.evidence) if reg.reason is None else None
     reported = reg.reason is None and why is None
     hyps = reg.extra.get("estimator", {}).get("verification")
+    chosen_t = None if hyps is None else np.array(hyps["hypotheses"][hyps["chosen"]]["transformation"])
     return {"scene": scene.name, "i": i, "j": j, "overlap": overlap, **judge(reported, err, reg.reason is None),
             "rotation_error_deg": None if err is None else err[0], "translation_error_m": None if err is None else err[1],
             "reason": reg.reason or (None if why is None else why[0]), "candidates": int(reg.num_correspondences),
@@ -95,7 +96,9 @@ def pair_row(scene, i: int, j: int, overlap: float, fi, fj, clouds: dict, settin
             "evidence": reg.evidence, "hypotheses": None if hyps is None else {"chosen": hyps["chosen"], "rows": [
                 {**{k: h[k] for k in ("support", "overlap", "free_space", "passes")},
                  "error": [rotation_error_deg(np.array(h["transformation"]), truth_v),
-                           translation_error(np.array(h["transformation"]), truth_v)]} for h in hyps["hypotheses"]]}}
+                           translation_error(np.array(h["transformation"]), truth_v)],
+                 "from_chosen": [rotation_error_deg(np.array(h["transformation"]), chosen_t),
+                                 translation_error(np.array(h["transformation"]), chosen_t)]} for h in hyps["hypotheses"]]}}
 
 
 def run(args) -> dict:

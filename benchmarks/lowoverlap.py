@@ -117,17 +117,28 @@ def choice_grid(rows: list[dict], ks=(1, 2, 4, 8, 16)) -> list[dict]:
     return out
 
 
-def ambiguity_grid(rows: list[dict], thresholds=(0.5, 0.6, 0.7, 0.8, 0.9, 1.0)) -> list[dict]:
-    """The ambiguity test (``SuccessRule.max_ambiguity``) on one run's rows (its own choice and
-    ratio, ``evidence["ambiguity"]``): per threshold, the right poses reported as success it would
-    turn down (count, % of them) and the wrong ones it stops."""
+def _far_ratio(r: dict, deg: float, m: float) -> float:
+    """The support of the best other passing hypothesis more than ``deg`` degrees or ``m`` metres
+    from the chosen one, over the chosen one's (0: none)."""
+    hs, c = r["hypotheses"]["rows"], r["hypotheses"]["chosen"]
+    far = [h["support"] for k, h in enumerate(hs) if k != c and h["passes"] and (h["from_chosen"][0] > deg or h["from_chosen"][1] > m)]
+    return max(far) / max(hs[c]["support"], 1) if far and hs[c]["passes"] else 0.0
+
+
+def ambiguity_grid(rows: list[dict], thresholds=(0.5, 0.6, 0.7, 0.8, 0.9, 1.0),
+                   bounds=((15.0, 0.30), (30.0, 1.0), (45.0, 1.0), (60.0, 2.0))) -> list[dict]:
+    """The ambiguity test (``SuccessRule.max_ambiguity``) on one run's rows (its own choice): per
+    threshold and per bound on how far (degrees, metres) a runner-up must be from the chosen pose
+    to count, the right poses reported as success it would turn down (count, % of them) and the
+    wrong ones it stops."""
     base = [r for r in rows if r.get("hypotheses") and r["reported"]]
     right = sum(r["correct"] for r in base)
     out = []
-    for t in thresholds:
-        hit = [r for r in base if (r["evidence"] or {}).get("ambiguity") and r["evidence"]["ambiguity"]["ratio"] >= t]
-        lost = sum(r["correct"] for r in hit)
-        out.append({"max_ambiguity": t, "reported": len(base), "wrong reported": len(base) - right,
-                    "wrong stopped": len(hit) - lost, "right lost": lost,
-                    "right lost %": round(100 * lost / right, 2) if right else 0.0})
+    for deg, m in bounds:
+        for t in thresholds:
+            hit = [r for r in base if _far_ratio(r, deg, m) >= t]
+            lost = sum(r["correct"] for r in hit)
+            out.append({"farther than": f"{deg:g} deg / {m:g} m", "max_ambiguity": t, "reported": len(base),
+                        "wrong reported": len(base) - right, "wrong stopped": len(hit) - lost, "right lost": lost,
+                        "right lost %": round(100 * lost / right, 2) if right else 0.0})
     return out

@@ -63,16 +63,16 @@ def candidate(reg) -> np.ndarray | None:
 
 
 def pair_rows(scene, i: int, j: int, variant: Variant, cache: Path, sizes: list[int], clouds: dict,
-              opts: RansacOptions = RansacOptions()) -> list[dict]:
-    """One row per keypoint count and path (``ransac``: the estimator's pose alone, whatever
-    ``opts.estimator`` is; ``default``: with ICP)."""
+              opts: RansacOptions = RansacOptions(), paths: tuple[str, ...] = ("ransac", "default")) -> list[dict]:
+    """One row per keypoint count and path of ``paths`` (``ransac``: the estimator's pose alone,
+    whatever ``opts.estimator`` is; ``default``: with ICP)."""
     zi = np.load(cache / variant.key / scene.name / f"cloud_bin_{i}.npz")
     zj = np.load(cache / variant.key / scene.name / f"cloud_bin_{j}.npz")
     truth_v = zi["rotation"] @ scene.gt[(i, j)] @ np.linalg.inv(zj["rotation"])
     info = scene.info.get((i, j)) if is_registration_pair(i, j) else None
     rows = []
     for n in sizes:
-        for path, icp in (("ransac", None), ("default", IcpOptions())):
+        for path, icp in [(p, c) for p, c in (("ransac", None), ("default", IcpOptions())) if p in paths]:
             reg = register(zj["coords"][:n], zi["coords"][:n], zj["descriptors"][:n], zi["descriptors"][:n],
                            opts, icp, source_cloud=clouds[j], target_cloud=clouds[i], rule=None)
             t = candidate(reg)
@@ -243,7 +243,7 @@ def compute_rows(args) -> list[dict]:
                 for i, j in pairs:
                     if not (cache / variant.key / scene.name / f"cloud_bin_{i}.npz").is_file():
                         continue
-                    for r in pair_rows(scene, i, j, variant, cache, sizes, clouds, opts):
+                    for r in pair_rows(scene, i, j, variant, cache, sizes, clouds, opts, tuple(args.paths.split(","))):
                         r["benchmark"] = bench
                         rows.append(r)
                 print(f"{bench} {kind} {scene.name}: {len(pairs)} pairs, {len(rows)} rows so far", file=sys.stderr)
@@ -267,6 +267,7 @@ def main() -> None:
     ap.add_argument("--candidates", default="both", choices=("both", "mutual"), help="the estimator's candidates")
     ap.add_argument("--verify", type=int, default=RansacOptions.verify, help="RansacOptions.verify: the estimator's "
                     "distinct hypotheses scored on the clouds (default: register's)")
+    ap.add_argument("--paths", default="ransac,default", help="the paths registered: ransac (the estimator alone), default")
     ap.add_argument("--out", default="benchmarks/results/success_rule.json")
     args = ap.parse_args()
     t0 = time.perf_counter()

@@ -75,7 +75,10 @@ def test_symmetric_room_is_ambiguous_not_success(symmetric):
     assert amb["ratio"] > 0.95 and abs(amb["rotation_deg"] - 180) < 5
     assert "ambiguous_symmetry" in REASONS
     # without the ambiguity test, the same pair is a success (of one of the two poses)
-    assert run(*symmetric, verify=8, rule=SuccessRule()).success
+    assert run(*symmetric, verify=8, rule=SuccessRule(max_ambiguity=None)).success
+    # the default path: the same verdict
+    default = register(*symmetric[1:], source_cloud=symmetric[0], target_cloud=symmetric[0], icp=IcpOptions())
+    assert not default.success and default.reason == "ambiguous_symmetry"
 
 
 def test_asymmetric_room_verification_picks_the_pose_the_clouds_support():
@@ -107,5 +110,7 @@ def test_options_and_reasons():
           "refinement": None, "ambiguity": {"ratio": 0.95, "rotation_deg": 180.0, "translation_m": 0.0}}
     assert rule_check(SuccessRule(max_ambiguity=0.9), ev)[0] == "ambiguous_symmetry"
     assert rule_check(SuccessRule(max_ambiguity=0.99), ev) is None
-    assert rule_check(SuccessRule(), ev) is None  # not asked
+    assert rule_check(SuccessRule(max_ambiguity=None), ev) is None  # not asked
+    assert rule_check(SuccessRule(), {**ev, "ambiguity": {**ev["ambiguity"], "ratio": 1.0}})[0] == "ambiguous_symmetry"
+    assert rule_check(SuccessRule(), {**ev, "ambiguity": None}) is None
     assert rule_check(SuccessRule(max_ambiguity=0.9), {**ev, "overlap": 0.01})[0] == "insufficient_evidence"

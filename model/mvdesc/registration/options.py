@@ -69,8 +69,9 @@ class RansacOptions:
 
     ``verify``: how many distinct hypotheses of the estimator (SC2's, best by keypoint support,
     :data:`DISTINCT_DEG` / :data:`DISTINCT_M` apart) are scored on the clouds' canonical samples
-    where the clouds are given, the best by that score being refined and judged
-    (:mod:`~mvdesc.registration.verification`); 1: the estimator's best alone. RANSAC gives one.
+    where the clouds are given, the first that passes the success rule's cloud tests being
+    refined and judged (:mod:`~mvdesc.registration.verification`); 1: the estimator's best
+    alone. RANSAC gives one. Chosen on the held-out validation rooms (docs/results.md).
 
     ``min_inliers``: the consensus a transform needs to count as a registration (a minimal
     sample of ``ransac_n`` always agrees with itself, so the default asks for one more).
@@ -92,7 +93,7 @@ class RansacOptions:
     estimator: str = "sc2"
     candidates: str = "both"
     sc2: Sc2Options = Sc2Options()
-    verify: int = 1
+    verify: int = 8
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.distance) and self.distance > 0):
@@ -194,9 +195,11 @@ class SuccessRule:
       them is about how far off they are. A refined pose (the default) is judged as it is
       returned;
     * where the estimator's distinct hypotheses were scored on the clouds
-      (``RansacOptions.verify``), no other pose (more than :data:`DISTINCT_DEG` degrees or
-      :data:`DISTINCT_M` metres away) scoring at least ``max_ambiguity`` times the chosen one's
-      (None: not asked); else the reason is ``ambiguous_symmetry``. A room that repeats itself
+      (``RansacOptions.verify``), no other pose that passes the cloud tests, lies far from the
+      chosen one (a quarter turn or a room's width:
+      :data:`~mvdesc.registration.verification.AMBIGUITY_DEG` / ``AMBIGUITY_M``) and has at
+      least ``max_ambiguity`` times its keypoint support (None: not asked); else the reason is
+      ``ambiguous_symmetry``. A room that repeats itself
       under a quarter or half turn, or along a corridor, fits a wrong pose as well as the right
       one: no local test tells them apart, so neither is reported found.
 
@@ -211,7 +214,7 @@ class SuccessRule:
     max_free_space: float | None = 0.08
     max_refinement_deg: float | None = REFINEMENT_DEG
     max_refinement_m: float | None = REFINEMENT_M
-    max_ambiguity: float | None = None
+    max_ambiguity: float | None = 0.9
 
     def __post_init__(self) -> None:
         if self.max_ambiguity is not None and not (np.isfinite(self.max_ambiguity) and self.max_ambiguity > 0):

@@ -19,6 +19,10 @@ from .pose_errors import rotation_error_deg, translation_error
 # Every SCORE_STRIDE-th point of the canonical samples is moved and tested per hypothesis: the
 # shares it measures change by well under a point, at a fraction of the cost.
 SCORE_STRIDE = 4
+# A runner-up counts as another reading of the scene (SuccessRule.max_ambiguity) only this far
+# (degrees, metres) from the chosen pose: a quarter or half turn, or a shift by a room's width.
+AMBIGUITY_DEG = 60.0
+AMBIGUITY_M = 2.0
 class CloudScorer:
     """Scores poses on two canonical samples, ``source`` (N, 3) and ``target`` (M, 3): the parts
     that do not depend on the pose (trees, the sensors' range images) made once.
@@ -67,17 +71,26 @@ def choose(alternatives: list[dict], scorer: CloudScorer, rule: SuccessRule) -> 
     return best, rows
 
 
-def ambiguity(rows: list[dict], chosen: int) -> dict | None:
-    """How close the best other alternative that passes the cloud tests (every alternative is
-    distinct from the chosen) comes: ``ratio`` = its keypoint support / the chosen one's (a room
-    repeating itself under a turn gives two consensus sets alike), its ``rotation_deg`` /
-    ``translation_m`` from the chosen pose, and its own ``overlap`` / ``free_space`` /
-    ``support``; None when the chosen one does not pass or no other does."""
-    others = [k for k in range(len(rows)) if k != chosen and rows[k]["passes"]]
-    if not others or not rows[chosen]["passes"]:
+def ambiguity(rows: list[dict], chosen: int, far_deg: float = AMBIGUITY_DEG, far_m: float = AMBIGUITY_M) -> dict | None:
+    """How close the best other alternative that passes the cloud tests and lies more than
+    ``far_deg`` degrees or ``far_m`` metres from the chosen pose comes: ``ratio`` = its keypoint
+    support / the chosen one's (a room repeating itself under a turn gives two consensus sets
+    alike), its ``rotation_deg`` / ``translation_m`` from the chosen pose, and its own
+    ``overlap`` / ``free_space`` / ``support``; None when the chosen one does not pass or no
+    other does. Nearer alternatives are left out: a right pose's neighbourhood holds variants a
+    few tens of centimetres or degrees off that ICP takes to the same pose."""
+    ta = np.array(rows[chosen]["transformation"])
+    far = []
+    for k, r in enumerate(rows):
+        if k == chosen or not r["passes"]:
+            continue
+        tb = np.array(r["transformation"])
+        deg, m = rotation_error_deg(tb, ta), translation_error(tb, ta)
+        if deg > far_deg or m > far_m:
+            far.append((r["support"], -k, deg, m))
+    if not far or not rows[chosen]["passes"]:
         return None
-    k = max(others, key=lambda o: (rows[o]["support"], -o))
-    ta, tb = np.array(rows[chosen]["transformation"]), np.array(rows[k]["transformation"])
-    return {"ratio": rows[k]["support"] / max(rows[chosen]["support"], 1), "rotation_deg": rotation_error_deg(tb, ta),
-            "translation_m": translation_error(tb, ta), "overlap": rows[k]["overlap"], "free_space": rows[k]["free_space"],
-            "support": rows[k]["support"]}
+    support, k, deg, m = max(far)
+    other = rows[-k]
+    return {"ratio": support / max(rows[chosen]["support"], 1), "rotation_deg": deg, "translation_m": m,
+            "overlap": other["overlap"], "free_space": other["free_space"], "support": support}
