@@ -43,6 +43,7 @@ STATUS: dict[str, int] = {
     "invalid_request": 422,
     "cloud_empty": 422,
     "cloud_nonfinite": 422,
+    "cloud_extent": 422,
     "cloud_bad_shape": 422,
     "ply_unsupported_properties": 422,
     "normals_invalid": 422,

@@ -50,3 +50,16 @@ def test_shared_between_threads(model, points):
     with pytest.raises(InputError) as err:  # a bad radius is refused, and nothing is kept for it
         describe(cached, [0], model, radius=-1.0)
     assert err.value.code == "bad_parameter" and len(cached._drawn) == 1
+
+
+def test_a_point_too_far_to_sample_is_bad_input(points):
+    """A cloud whose canonical grid would hold too many cells (one point tens of thousands of km
+    away) is refused as input (4xx over HTTP, exit 2), not a failure of the server."""
+    from mvdesc.model_file import read_model_file
+
+    mf = read_model_file()  # the bundled default: it samples the cloud
+    assert mf.cfg.voxel_size > 0
+    far = np.vstack([points, [[4e7, -4e7, 4e7]]]).astype(np.float32)
+    with pytest.raises(InputError) as err:
+        describe(CachedCloud(far), [0], mf)
+    assert err.value.code == "cloud_extent" and "far from the others" in err.value.message

@@ -21,14 +21,18 @@ from __future__ import annotations
 import numpy as np
 
 from .. import _numba
+from ..errors import InputError
 from .sampling_constants import MAX_CELL, MAX_KEY
 
 DENSE_CELLS_PER_POINT = 4  # grid boxes up to this many cells per point (plus DENSE_MIN_CELLS) skip the sort
 DENSE_MIN_CELLS = 1 << 22
 
 
-def _span_error(voxel: float) -> ValueError:
-    return ValueError(f"the cloud spans too many {voxel} m cells to index")
+def _span_error(voxel: float) -> InputError:
+    """Bad input, not a failure: a cloud whose box holds too many cells (a point very far from
+    the others, or coordinates not in metres)."""
+    return InputError("cloud_extent", f"the cloud spans too many {voxel} m cells to index (a point very far from "
+                                      "the others, or coordinates not in metres?)")
 
 
 def voxel_keys_reference(points: np.ndarray, voxel: float) -> np.ndarray:
