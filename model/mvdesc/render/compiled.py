@@ -98,11 +98,10 @@ def _project_cell(a, xs, ys, zs, radii, b0, b1, consts, xo, yo, zo, ro):  # prag
         ro[i] = rn if ok else -one
 
 @numba.njit(inline="always", cache=True, nogil=True)
-def _splat_quad(zf, xn, yn, zn, rn, centres, s1, top, us):  # pragma: no cover - compiled
+def _splat_quad(zb, xn, yn, zn, rn, centres, s1, top):  # pragma: no cover - compiled
     """Z-test a disc of screen radius under :data:`~mvdesc.render.constants.QUAD_DISC` pixels
-    into the flat bottom-up z-buffer ``zf[py * S + px]``: only the 2 x 2 pixels around its centre
-    can pass the coverage test (``s1`` = S - 1 in float64, ``top`` = S - 1 and ``us`` = S as
-    unsigned). The test and the z test are the other paths' (``dx*dx + dy*dy <= r*r``, strict
+    into the bottom-up z-buffer ``zb[py, px]``: only the 2 x 2 pixels around its centre can pass
+    the coverage test (``s1`` = S - 1 in float64, ``top`` = S - 1 unsigned). The test and the z test are the other paths' (``dx*dx + dy*dy <= r*r``, strict
     ``<``), written as selects. Returns the pixel window ``x0, x1, y0, y1``."""
     x0 = np.uint64(np.float64(xn) * s1)  # xn in [0, 1]: floor
     y0 = np.uint64(np.float64(yn) * s1)
@@ -115,18 +114,16 @@ def _splat_quad(zf, xn, yn, zn, rn, centres, s1, top, us):  # pragma: no cover -
     dxb2 = dxb * dxb
     dy = yn - centres[y0]
     dy2 = dy * dy
-    k = y0 * us
-    z = zf[k + x0]
-    zf[k + x0] = zn if ((dxa2 + dy2 <= rr) & (zn < z)) else z
-    z = zf[k + x1]
-    zf[k + x1] = zn if ((dxb2 + dy2 <= rr) & (zn < z)) else z
+    z = zb[y0, x0]
+    zb[y0, x0] = zn if ((dxa2 + dy2 <= rr) & (zn < z)) else z
+    z = zb[y0, x1]
+    zb[y0, x1] = zn if ((dxb2 + dy2 <= rr) & (zn < z)) else z
     dy = yn - centres[y1]
     dy2 = dy * dy
-    k = y1 * us
-    z = zf[k + x0]
-    zf[k + x0] = zn if ((dxa2 + dy2 <= rr) & (zn < z)) else z
-    z = zf[k + x1]
-    zf[k + x1] = zn if ((dxb2 + dy2 <= rr) & (zn < z)) else z
+    z = zb[y1, x0]
+    zb[y1, x0] = zn if ((dxa2 + dy2 <= rr) & (zn < z)) else z
+    z = zb[y1, x1]
+    zb[y1, x1] = zn if ((dxb2 + dy2 <= rr) & (zn < z)) else z
     return np.int64(x0), np.int64(x1), np.int64(y0), np.int64(y1)
 
 
@@ -168,11 +165,12 @@ def _depth_image(zb, consts, image):  # pragma: no cover - compiled
 
 
 @numba.njit(parallel=True, cache=True, nogil=True, error_model="numpy")
-def _render_culled_kernel(xs, ys, zs, radii, start, clo, chi, crmax, mvp, consts, centres, images,
+def _render_culled_kernel(xs, ys, zs, radii, start, clo, chi, crmax, mvp, consts, centres, zbuf, images,
                           visited):  # pragma: no cover - compiled
     """The culled renderer (:mod:`mvdesc.render.culling`) of every image ``m`` of ``mvp``
-    (M, 4, 4), parallel over images: depth images into ``images`` (M, S, S), the counts of cells
-    in the frustum and drawn into ``visited`` (M, 2)."""
+    (M, 4, 4), parallel over images: the z-buffers into ``zbuf`` (M, S, S) (all 1 on entry: empty),
+    their depth images into ``images`` (M, S, S), the counts of cells in the frustum and drawn
+    into ``visited`` (M, 2)."""
     zero, eps_r, c1, c2, c3, tanh = consts[0], consts[5], consts[6], consts[7], consts[8], consts[9]
     m_count = mvp.shape[0]
     n_cells = clo.shape[0]
@@ -185,10 +183,8 @@ def _render_culled_kernel(xs, ys, zs, radii, start, clo, chi, crmax, mvp, consts
     quad = zero + QUAD_DISC
     s1 = np.float64(s - 1)
     top = np.uint64(s - 1)
-    us = np.uint64(s)
     for m in numba.prange(m_count):
-        zf = np.ones(s * s, dtype=xs.dtype)
-        zb = zf.reshape((s, s))
+        zb = zbuf[m]
         rest = np.empty(CHUNK, dtype=np.int64)
         a32 = mvp[m]
         xo = np.empty(CHUNK, dtype=xs.dtype)
@@ -311,7 +307,7 @@ def _render_culled_kernel(xs, ys, zs, radii, start, clo, chi, crmax, mvp, consts
                         rest[nrest] = i
                         nrest += 1
                         continue
-                    x0, x1, y0, y1 = _splat_quad(zf, xo[i], yo[i], zo[i], rn, centres, s1, top, us)
+                    x0, x1, y0, y1 = _splat_quad(zb, xo[i], yo[i], zo[i], rn, centres, s1, top)
                     bx0, bx1, by0, by1 = min(bx0, x0), max(bx1, x1), min(by0, y0), max(by1, y1)
                 for j in range(nrest):
                     i = rest[j]

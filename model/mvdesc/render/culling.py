@@ -131,10 +131,11 @@ def render_culled_np(index: CloudIndex, mvp: np.ndarray, image_size: int, znear:
     visited = np.zeros((mats.shape[0], 2), dtype=np.int64)
     if index.num_cells:
         # the kernel converts each z-buffer to its depth image (zbuffer_to_depth's operations)
-        images = np.empty((mats.shape[0], image_size, image_size), dtype=np_dtype)
+        zbuf = np.ones((mats.shape[0], image_size, image_size), dtype=np_dtype)
+        images = np.empty_like(zbuf)
         xs, ys, zs = index.xyz
         _render_culled_kernel(xs, ys, zs, index.radii, index.start, index.lo, index.hi, index.rmax, mats, consts,
-                              centres, images, visited)
+                              centres, zbuf, images, visited)
     else:
         images = zbuffer_to_depth(np.ones((mats.shape[0], image_size, image_size), dtype=np_dtype), znear, zfar)
     if stats is not None:
