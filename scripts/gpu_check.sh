@@ -44,6 +44,8 @@ fi
 export PYTHONPATH="$ROOT:$ROOT/model:$ROOT/service:$ROOT/client${PYTHONPATH:+:$PYTHONPATH}"
 export PYTHONUNBUFFERED=1
 mvdesc() { "$PY" -m mvdesc.cli "$@"; }
+export PY ROOT WORK OUT
+export -f mvdesc  # the steps run in a child bash (bash -c, under timeout)
 
 record() {  # name status seconds note
   printf '%s\t%s\t%s\t%s\n' "$1" "$2" "$3" "$4" >>"$STEPS"
@@ -116,11 +118,12 @@ if [ "$HAVE_MVDESC" != 1 ]; then
 fi
 DEVICE=cuda
 if [ "${GPU_CHECK_DEVICE:-cuda}" = cpu ]; then HAVE_CUDA=1; DEVICE=cpu; echo "GPU_CHECK_DEVICE=cpu: every step on the CPU"; fi
+export DEVICE
 
 # ---------------------------------------------------------------- the CUDA tests
 # every test module that branches on CUDA; -k cuda: the tests about CUDA in them (those that need a
 # GPU skip without one, those about its absence skip with one)
-mapfile -t CUDA_TESTS < <(grep -rl "cuda.is_available" tests --include='test_*.py' | sort)
+mapfile -t CUDA_TESTS < <(grep -rl "cuda.is_available" tests --include='test_*.py' | grep -v test_gpu_script.py | sort)  # not this script's own tests
 run_step tests cuda tests "$PY" -m pytest -q -rs -p no:cacheprovider -k cuda --continue-on-collection-errors "${CUDA_TESTS[@]}"
 
 # ---------------------------------------------------------------- the pair
@@ -162,8 +165,8 @@ for run in runs:
     print(f"COSINE device={dev} precision={prec} vs=cpu-fp32 median={np.median(c):.6f} min={c.min():.6f}")
 EOF
 }
-export PY WORK DEVICE OUT ROOT PAIR
-export -f mvdesc describe_runs
+export PAIR
+export -f describe_runs
 run_step describe "cuda pair" describe describe_runs
 
 # ---------------------------------------------------------------- the training step on CUDA
