@@ -71,3 +71,16 @@ def test_quad_discs_one_at_a_time():
         np.testing.assert_array_equal(render_culled_np(build_index(p, r), mvp, 32, ZN, ZF, TAN), ref)
         covered += int((ref > 0).sum())
     assert covered > 200
+
+
+def test_thread_count_does_not_change_the_images():
+    rng = np.random.default_rng(3)
+    pts, radii = _discs(32, np.float32, rng)
+    # several views: the camera shifted a little each time
+    mvp = np.repeat(_ndc_camera(np.float32), 12, axis=0)
+    mvp[:, 0, 3] += np.linspace(-0.2, 0.2, 12, dtype=np.float32)
+    index = build_index(pts, radii)
+    one = render_culled_np(index, mvp, 32, ZN, ZF, TAN, threads=1)
+    np.testing.assert_array_equal(render_culled_np(index, mvp, 32, ZN, ZF, TAN, threads=2), one)
+    np.testing.assert_array_equal(render_culled_np(index, mvp, 32, ZN, ZF, TAN), one)
+    assert (one > 0).mean() > 0.3
