@@ -42,6 +42,7 @@ def _cloud(seed: int) -> PointCloud:
     return PointCloud(pts, estimate_normals(pts), "estimated")
 
 
+@pytest.mark.slow  # a quantisation: about half a minute on 2 cores
 @needs_openvino
 def test_quantised_model_is_read_back_and_keeps_the_descriptors(tmp_path):
     pytest.importorskip("nncf", reason="making an int8 model needs nncf (pip install nncf)")
