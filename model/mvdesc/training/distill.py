@@ -12,7 +12,8 @@ softmax over the batch's teacher descriptors of the similarities / ``temperature
 student descriptor's nearest teacher descriptors stay the teacher's own), AdamW, a linear warm-up
 then a cosine learning rate. Validation (:func:`~mvdesc.training.validate.validate`) on the held-out
 scenes' pairs the trainer uses; every validation writes a checkpoint, the best validation inlier
-ratio is ``checkpoints/best.safetensors``.
+ratio is ``checkpoints/best.safetensors``. A stop (SIGINT/SIGTERM, ``time_limit_min``) validates and
+saves the step it stopped at.
 """
 
 from __future__ import annotations
