@@ -87,17 +87,24 @@ def test_asymmetric_room_verification_picks_the_pose_the_clouds_support():
     case = (cloud, *planted(cloud, right=30, wrong=45))
     alone = run(*case, verify=1)
     assert rotation_error_deg(alone.estimate_fit.transformation, np.eye(4)) > 170  # the estimator's best is the wrong one
-    reg = run(*case, verify=8, rule=SuccessRule(max_ambiguity=0.9))
+    reg = run(*case, verify=8, rule=SuccessRule(max_ambiguity=0.9, min_promoted_support=20))
     assert reg.success, reg.message
     assert rotation_error_deg(reg.transformation, np.eye(4)) < 1.0
-    chosen = reg.extra["estimator"]["verification"]["chosen"]
-    assert chosen > 0
+    ver = reg.extra["estimator"]["verification"]
+    chosen = ver["chosen"]
+    assert chosen > 0 and ver["hypotheses"][chosen]["passes"] and 20 <= ver["hypotheses"][chosen]["support"] < 50
+    # the same hypothesis below the promotion guard (the default's count) is not chosen: the best is kept and judged
+    guarded = run(*case, verify=8, rule=SuccessRule(max_ambiguity=0.9, min_promoted_support=50))
+    gver = guarded.extra["estimator"]["verification"]
+    assert gver["chosen"] == 0 and gver["hypotheses"][chosen]["passes"]
+    assert rotation_error_deg(guarded.estimate_fit.transformation, np.eye(4)) > 170
+    assert not guarded.success
 
 
 def test_verification_is_deterministic(symmetric):
     a = run(*symmetric, verify=8, rule=None)
     b = run(*symmetric, verify=8, rule=None)
-    np.testing.assert_array_equal(a.transformation, b.transformation)
+    np.testing.assert_allclose(a.transformation, b.transformation, rtol=0, atol=1e-7)  # ICP's threaded sums: last bits only
     assert a.extra["estimator"]["verification"] == b.extra["estimator"]["verification"]
 
 
@@ -106,6 +113,9 @@ def test_options_and_reasons():
         RansacOptions(verify=0)
     with pytest.raises(InputError):
         SuccessRule(max_ambiguity=0.0)
+    for bad in (0, 2.5, True):
+        with pytest.raises(InputError):
+            SuccessRule(min_promoted_support=bad)
     ev = {"inliers": 30, "correspondences": 100, "sample": 20, "chance_inliers": 0.5, "overlap": 0.5, "free_space": 0.0,
           "refinement": None, "ambiguity": {"ratio": 0.95, "rotation_deg": 180.0, "translation_m": 0.0}}
     assert rule_check(SuccessRule(max_ambiguity=0.9), ev)[0] == "ambiguous_symmetry"

@@ -201,7 +201,11 @@ class SuccessRule:
       least ``max_ambiguity`` times its keypoint support (None: not asked); else the reason is
       ``ambiguous_symmetry``. A room that repeats itself
       under a quarter or half turn, or along a corridor, fits a wrong pose as well as the right
-      one: no local test tells them apart, so neither is reported found.
+      one: no local test tells them apart, so neither is reported found;
+    * a hypothesis other than the estimator's best is chosen in its place only with at least
+      ``min_promoted_support`` keypoint support (SC2's consensus count; None: any): weak
+      consensus sets further down the list that pass the cloud tests are often wrong poses.
+      An absolute count, set at the benchmark's keypoint budget.
 
     Set on held-out simulated pairs (never the benchmark's): ``benchmarks/studies/success_rule.py`` and
     ``docs/results.md`` give the wrong poses it stops and the correct ones it costs. Right
@@ -215,10 +219,14 @@ class SuccessRule:
     max_refinement_deg: float | None = REFINEMENT_DEG
     max_refinement_m: float | None = REFINEMENT_M
     max_ambiguity: float | None = 0.9
+    min_promoted_support: int | None = 50
 
     def __post_init__(self) -> None:
         if self.max_ambiguity is not None and not (np.isfinite(self.max_ambiguity) and self.max_ambiguity > 0):
             raise InputError("bad_parameter", "success rule: max_ambiguity > 0 or None")
+        mps = self.min_promoted_support
+        if mps is not None and not (isinstance(mps, (int, np.integer)) and not isinstance(mps, bool) and mps >= 1):
+            raise InputError("bad_parameter", "success rule: min_promoted_support a whole number >= 1 or None")
         if self.min_inliers < 1 or self.min_excess < 0 or not 0 <= self.min_overlap <= 1:
             raise InputError("bad_parameter", "success rule: min_inliers >= 1, min_excess >= 0, min_overlap in [0, 1]")
         if self.max_free_space is not None and not 0 <= self.max_free_space <= 1:

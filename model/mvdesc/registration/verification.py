@@ -1,6 +1,7 @@
 """Hypothesis verification on the clouds: the estimator's distinct poses scored on the canonical
 samples with the success rule's own measures (:mod:`~mvdesc.registration.evidence`: overlap and
-free space), the first that passes the rule's cloud tests chosen, and how close the runner-up comes (the ambiguity the success
+free space), the first that passes the rule's cloud tests chosen (one other than the estimator's
+best only with enough keypoint support of its own), and how close the runner-up comes (the ambiguity the success
 rule may refuse: a room that repeats itself under a turn fits two poses alike).
 
 A keypoint consensus counts matches; the clouds say how much of one surface lands on the other
@@ -59,16 +60,26 @@ def passes(row: dict, rule: SuccessRule) -> bool:
 def choose(alternatives: list[dict], scorer: CloudScorer, rule: SuccessRule) -> tuple[int, list[dict]]:
     """Score each of the estimator's distinct ``alternatives`` (``{"transformation", "support"}``,
     best by keypoint support first) and pick the first that passes ``rule``'s cloud tests
-    (:func:`passes`; none: the first). Overlap alone does not rank poses: a wrong one that slides
-    one room's floor and walls along the other's overlaps as much as the right one, so the
-    keypoint consensus ranks and the clouds veto. -> (index, one row per alternative:
-    ``support``, ``overlap``, ``free_space``, ``passes``, ``transformation`` as a list)."""
+    (:func:`passes`) and, when it is not the first, :func:`promotable` (none: the first). Overlap
+    alone does not rank poses: a wrong one that slides one room's floor and walls along the
+    other's overlaps as much as the right one, so the keypoint consensus ranks and the clouds
+    veto. -> (index, one row per alternative: ``support``, ``overlap``, ``free_space``,
+    ``passes``, ``transformation`` as a list)."""
     rows = []
     for a in alternatives:
         row = {"support": int(a["support"]), **scorer.score(a["transformation"])}
         rows.append({**row, "passes": passes(row, rule), "transformation": np.asarray(a["transformation"]).tolist()})
-    best = next((k for k, r in enumerate(rows) if r["passes"]), 0)
+    best = next((k for k, r in enumerate(rows) if r["passes"] and (k == 0 or promotable(r, rule))), 0)
     return best, rows
+
+
+def promotable(row: dict, rule: SuccessRule) -> bool:
+    """Whether a scored alternative other than the estimator's best may be chosen in its place:
+    its keypoint support is at least ``rule.min_promoted_support`` (None: any). A weak consensus
+    set further down the list that happens to pass the cloud tests is often a wrong pose (a turn
+    that lays one room's floor and walls on the other's), so only a strong one may overrule the
+    estimator's best."""
+    return rule.min_promoted_support is None or row["support"] >= rule.min_promoted_support
 
 
 def ambiguity(rows: list[dict], chosen: int, far_deg: float = AMBIGUITY_DEG, far_m: float = AMBIGUITY_M) -> dict | None:
