@@ -17,7 +17,7 @@ class Settings(BaseSettings):
                                             "checkpoint's name (default, local-frame, upright); empty: the package's bundled "
                                             "default checkpoint, when it has one")
     device: Literal["cpu", "cuda"] = "cpu"
-    precision: Literal["auto", "fp32", "bf16"] = "auto"
+    precision: Literal["auto", "fp32", "bf16", "int8"] = "auto"
     engine: Literal["auto", "torch", "openvino"] = "auto"
     host: str = "127.0.0.1"
     port: int = 8000

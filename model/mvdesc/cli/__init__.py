@@ -1,4 +1,4 @@
-"""``mvdesc`` command line: describe, register, import-weights, info, eval, train, synth, fuse, serve.
+"""``mvdesc`` command line: describe, register, reconstruct, import-weights, info, eval, train, distill, synth, fuse, serve.
 
 One module per command group; each only parses its flags, calls the library and prints. Results
 go to stdout (JSON) or files; progress and messages go to stderr. Bad input is exit 2 with one
