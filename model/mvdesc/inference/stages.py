@@ -7,7 +7,6 @@ other paths' run the torch renderer module."""
 from __future__ import annotations
 
 import math
-import os
 import time
 
 import numpy as np
@@ -23,8 +22,8 @@ from .views import ViewInput
 def compiled_stages(vi: ViewInput, cfg: ModelConfig, net, trig, df: float, batch_size: int, run_net,
                     st: DescribeStats, in_numpy: bool = False):
     """The default path's two stages, torch-free: ``render(a)`` -> (B, V, S, S) float32 depth
-    images of keypoints ``a .. a + batch_size`` (numpy cameras, culled compiled renderer on half
-    the cores, or with ``in_numpy`` the numpy renderer: the same images) and ``embed(images)`` -> (B, D)
+    images of keypoints ``a .. a + batch_size`` (numpy cameras, culled compiled renderer on every
+    core, or with ``in_numpy`` the numpy renderer: the same images) and ``embed(images)`` -> (B, D)
     float32. ``trig``: the viewpoints' trigonometry (None: ``net``'s renderer computes it, as
     its own cameras do)."""
     rc = cfg.render
@@ -33,8 +32,6 @@ def compiled_stages(vi: ViewInput, cfg: ModelConfig, net, trig, df: float, batch
     tan_half_fov = math.tan(math.radians(rc.fov_deg) / 2.0)
     # the world disc radii as the torch renderer scales them (float32 times the float32 ratio)
     world_r = vi.radii.astype(np.float32) * np.float32(rc.radius_ratio)
-    # half the cores draw: the network runs on the others meanwhile (describe overlaps the two)
-    draw_threads = max(1, (os.cpu_count() or 2) // 2)
     t1 = time.perf_counter()
     index = None if in_numpy else build_index(vi.points, world_r, dtype=np.float32)
     st.index_s += time.perf_counter() - t1
@@ -46,7 +43,7 @@ def compiled_stages(vi: ViewInput, cfg: ModelConfig, net, trig, df: float, batch
         if index is None:
             images = render_points_np(vi.points, world_r, mvp, rc.image_size, rc.znear, rc.zfar, tan_half_fov)
         else:
-            images = render_culled_np(index, mvp, rc.image_size, rc.znear, rc.zfar, tan_half_fov, threads=draw_threads)
+            images = render_culled_np(index, mvp, rc.image_size, rc.znear, rc.zfar, tan_half_fov)
         return images.reshape(b - a, rc.num_views, rc.image_size, rc.image_size)
 
     return render, run_net.embed
