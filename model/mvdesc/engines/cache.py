@@ -83,12 +83,13 @@ def entry_path(folder: Path | None, kind: str, key: dict) -> Path:
     return (folder or cache_dir()) / kind / digest
 
 
-def cached_export(key: dict, folder: Path | None = None):
-    """The OpenVINO model of the disk-cache entry with ``key`` (:func:`export_key_of`), or None
-    when there is none (missing, corrupt or written for another key)."""
+def cached_export(key: dict, folder: Path | None = None, kind: str = "openvino"):
+    """The OpenVINO model of the disk-cache entry of ``kind`` with ``key`` (:func:`export_key_of`;
+    the int8 entries have their own kind and key), or None when there is none (missing, corrupt or
+    written for another key)."""
     import openvino as ov
 
-    entry = entry_path(folder, "openvino", key)
+    entry = entry_path(folder, kind, key)
     try:
         if json.loads((entry / "key.json").read_text()) == key:
             return ov.Core().read_model(str(entry / "network.xml"))

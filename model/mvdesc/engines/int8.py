@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import InputError
-from .cache import entry_path
+from .cache import cached_export, entry_path
 
 if TYPE_CHECKING:
     from torch import nn
@@ -47,15 +47,7 @@ def int8_key(export_key: dict) -> dict:
 def cached_int8(key: dict, folder: Path | None = None):
     """The int8 OpenVINO model of the cache entry with ``key`` (:func:`int8_key`), or None when
     there is none (missing, corrupt or written for another key)."""
-    import openvino as ov
-
-    entry = entry_path(folder, KIND, key)
-    try:
-        if json.loads((entry / "key.json").read_text()) == key:
-            return ov.Core().read_model(str(entry / "network.xml"))
-    except Exception:  # noqa: BLE001 - missing, corrupt or foreign
-        pass
-    return None
+    return cached_export(key, folder, kind=KIND)
 
 
 def require_int8(key: dict, folder: Path | None = None):
