@@ -1,8 +1,8 @@
 """Hypothesis verification on the clouds: the estimator's distinct poses scored on the canonical
 samples with the success rule's own measures (:mod:`~mvdesc.registration.evidence`: overlap and
 free space), the first that passes the rule's cloud tests chosen (one other than the estimator's
-best only with enough keypoint support of its own), and how close the runner-up comes (the ambiguity the success
-rule may refuse: a room that repeats itself under a turn fits two poses alike).
+best only with enough keypoint support of its own), and how close the runner-up comes (the
+ambiguity the success rule may refuse: a room that repeats itself under a turn fits two poses alike).
 
 A keypoint consensus counts matches; the clouds say how much of one surface lands on the other
 and how much lands where the other sensor saw through. Poses (4, 4) source -> target; clouds
@@ -24,6 +24,8 @@ SCORE_STRIDE = 4
 # (degrees, metres) from the chosen pose: a quarter or half turn, or a shift by a room's width.
 AMBIGUITY_DEG = 60.0
 AMBIGUITY_M = 2.0
+
+
 class CloudScorer:
     """Scores poses on two canonical samples, ``source`` (N, 3) and ``target`` (M, 3): the parts
     that do not depend on the pose (trees, the sensors' range images) made once.
