@@ -87,7 +87,7 @@ def register(
         v = icp.voxel if icp is not None else voxel
         tgt_v = voxel_centroids(target_cloud, v).astype(np.float64)
         samples = (voxel_centroids(source_cloud, v), tgt_v, cKDTree(tgt_v))  # one tree for every cloud test
-    ambiguity = None
+    ambiguity = scorer = None
     if alternatives is not None and samples is not None:
         t0 = time.perf_counter()
         scorer = CloudScorer(samples[0], samples[1], samples[2], opts.distance, sensor_origin)
@@ -124,7 +124,10 @@ def register(
     if samples is not None:
         src_v, tgt_v, target_tree = samples
         overlap = cloud_overlap(src_v, target_tree, chosen.transformation, opts.distance)
-        free_space = free_space_violation(src_v, tgt_v, chosen.transformation, sensor_origin, target_tree=target_tree)
+        # the scorer's source tree and range images, where verification made them, are the same here
+        free_space = free_space_violation(src_v, tgt_v, chosen.transformation, sensor_origin, target_tree=target_tree,
+                                          source_tree=scorer.source_tree if scorer else None,
+                                          images=scorer.images if scorer else None)
     chance = chance_inliers(src, tgt, corr, chosen.transformation, opts.distance)
     evidence = {"inliers": chosen.num_inliers, "correspondences": int(len(corr)), "sample": opts.sample,
                 "chance_inliers": chance, "overlap": overlap, "free_space": free_space, "refinement": refinement,

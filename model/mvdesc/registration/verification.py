@@ -100,10 +100,10 @@ def ambiguity(rows: list[dict], chosen: int, far_deg: float = AMBIGUITY_DEG, far
         tb = np.array(r["transformation"])
         deg, m = rotation_error_deg(tb, ta), translation_error(tb, ta)
         if deg > far_deg or m > far_m:
-            far.append((r["support"], -k, deg, m))
+            far.append((k, deg, m))
     if not far or not rows[chosen]["passes"]:
         return None
-    support, k, deg, m = max(far)
-    other = rows[-k]
-    return {"ratio": support / max(rows[chosen]["support"], 1), "rotation_deg": deg, "translation_m": m,
-            "overlap": other["overlap"], "free_space": other["free_space"], "support": support}
+    k, deg, m = max(far, key=lambda f: (rows[f[0]]["support"], -f[0]))  # most support, then the earliest
+    other = rows[k]
+    return {"ratio": other["support"] / max(rows[chosen]["support"], 1), "rotation_deg": deg, "translation_m": m,
+            "overlap": other["overlap"], "free_space": other["free_space"], "support": other["support"]}
