@@ -12,7 +12,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .inference import DescribeOptions, DescribeStats, describe, describe_clouds
+from .inference import CachedCloud, DescribeOptions, DescribeStats, describe, describe_clouds
+from .inference.cached import cloud_of
 from .io import as_cloud
 from .model_file import ModelFile
 from .ops.keypoints import check_keypoints, sample_keypoints, sample_warning
@@ -58,14 +59,16 @@ def prepare(
 
 
 def describe_cloud(
-    cloud: CloudLike, model: MVDescModel | LoadedModel | ModelFile, options: DescribeOptions | None = None, *, keypoints=None,
-    num_keypoints: int | None = None, seed: int = 0, progress: bool | None = None, stats: DescribeStats | None = None,
-    deadline: float | None = None,
+    cloud: CloudLike | CachedCloud, model: MVDescModel | LoadedModel | ModelFile, options: DescribeOptions | None = None, *,
+    keypoints=None, num_keypoints: int | None = None, seed: int = 0, progress: bool | None = None,
+    stats: DescribeStats | None = None, deadline: float | None = None,
 ) -> tuple[np.ndarray, PreparedCloud]:
     """Descriptors (K, D) float32 of one cloud's keypoints (given, else ``num_keypoints``
-    sampled with ``seed``; :func:`prepare`) and the prepared cloud (keypoints, warnings)."""
-    prep = prepare(cloud, keypoints, num_keypoints, seed=seed)
-    desc = describe(prep.cloud, prep.keypoints, model, options, progress=progress, stats=stats, deadline=deadline)
+    sampled with ``seed``; :func:`prepare`) and the prepared cloud (keypoints, warnings). A
+    :class:`~mvdesc.inference.CachedCloud` is described as such (its drawn cloud kept)."""
+    prep = prepare(cloud_of(cloud), keypoints, num_keypoints, seed=seed)
+    drawn = cloud if isinstance(cloud, CachedCloud) else prep.cloud
+    desc = describe(drawn, prep.keypoints, model, options, progress=progress, stats=stats, deadline=deadline)
     return desc, prep
 
 

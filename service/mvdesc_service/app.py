@@ -19,7 +19,6 @@ from mvdesc import __version__
 from mvdesc.checkpoint import LoadedModel, load_model, resolve_checkpoint
 
 from . import errors, openapi
-from .cloud_cache import CloudCache
 from .deps import ServiceState, get_model, get_state, require_api_key  # noqa: F401  (re-exported)
 from .errors import error_response
 from .metrics import Metrics
@@ -151,7 +150,6 @@ def create_app(settings: Settings | None = None, model: LoadedModel | None = Non
             log.info("warmed up in %.1f s", warm_up(loaded, options))
         state.model = loaded
         state.pool = InferencePool(settings.workers, settings.queue_size, settings.request_timeout_s)
-        state.clouds = CloudCache(settings.cloud_cache_bytes, state.metrics)  # empty at each start
         state.metrics.ready.set(1)
         try:
             yield

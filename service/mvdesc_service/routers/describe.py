@@ -5,8 +5,8 @@ from __future__ import annotations
 from fastapi import APIRouter, Depends, File, Form, Request, Response, UploadFile
 
 from mvdesc.checkpoint import LoadedModel
-from mvdesc.inference import CachedCloud, DescribeOptions, DescribeStats, describe
-from mvdesc.pipeline import prepare
+from mvdesc.inference import CachedCloud, DescribeOptions, DescribeStats
+from mvdesc.pipeline import describe_cloud
 
 from ..cloud_cache import PreparedUpload, upload_key
 from ..deps import ServiceState, get_model, get_state
@@ -68,9 +68,9 @@ async def describe_endpoint(
         # "parse": reading and checking the upload (a cache hit: its digest and lookup)
         timer.mark("parse")
         kp = parse_keypoints("keypoints", keypoints, len(upload.cloud), s.max_keypoints)
-        prep = prepare(upload.cloud.cloud, kp, num_keypoints, seed=seed)
         stats = DescribeStats()
-        desc = describe(upload.cloud, prep.keypoints, lm, options, progress=False, stats=stats, deadline=deadline)
+        desc, prep = describe_cloud(upload.cloud, lm, options, keypoints=kp, num_keypoints=num_keypoints, seed=seed,
+                                    progress=False, stats=stats, deadline=deadline)
         state.clouds.settle(key)
         # "normals": describe's preparation (validation, sampling unless kept, normals at the keypoints, radii)
         timing = timer.result(normals=ms(stats.prepare_s), index=ms(stats.index_s), render=ms(stats.render_s),
