@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from mvdesc import _numba
 from mvdesc.render.constants import QUAD_DISC
 from mvdesc.render.culling import build_index, render_culled_np
 from mvdesc.render.numpy_raster import render_points_np
@@ -80,7 +81,16 @@ def test_thread_count_does_not_change_the_images():
     mvp = np.repeat(_ndc_camera(np.float32), 12, axis=0)
     mvp[:, 0, 3] += np.linspace(-0.2, 0.2, 12, dtype=np.float32)
     index = build_index(pts, radii)
-    one = render_culled_np(index, mvp, 32, ZN, ZF, TAN, threads=1)
-    np.testing.assert_array_equal(render_culled_np(index, mvp, 32, ZN, ZF, TAN, threads=2), one)
-    np.testing.assert_array_equal(render_culled_np(index, mvp, 32, ZN, ZF, TAN), one)
+    numba = _numba.get()
+    before = numba.get_num_threads()
+    images = {}
+    try:
+        for n in sorted({1, min(2, numba.config.NUMBA_NUM_THREADS), before}):
+            numba.set_num_threads(n)
+            images[n] = render_culled_np(index, mvp, 32, ZN, ZF, TAN)
+    finally:
+        numba.set_num_threads(before)
+    one = images[1]
+    for n, img in images.items():
+        np.testing.assert_array_equal(img, one, err_msg=f"{n} threads")
     assert (one > 0).mean() > 0.3

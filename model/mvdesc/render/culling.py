@@ -113,25 +113,15 @@ def kernels_loaded() -> bool:
 
 
 def render_culled_np(index: CloudIndex, mvp: np.ndarray, image_size: int, znear: float, zfar: float,
-                     tan_half_fov: float, stats: dict | None = None, threads: int | None = None) -> np.ndarray:
+                     tan_half_fov: float, stats: dict | None = None) -> np.ndarray:
     """The culled compiled renderer on numpy arrays: ``mvp`` (M, 4, 4) in the index's dtype ->
     depth images (M, S, S) metres, 0 = empty: :func:`~mvdesc.render.rasterize.render_numba`'s
     images, bit for bit, visiting only the cells that can show. ``stats`` (optional dict)
-    receives ``cells_in_frustum`` and ``cells_drawn`` (M,) and ``cells`` (C). ``threads``: at most
-    this many threads draw the images (None: numba's setting for the calling thread); every
-    image is drawn by one thread, so the images do not depend on it."""
+    receives ``cells_in_frustum`` and ``cells_drawn`` (M,) and ``cells`` (C). Every image is drawn
+    by one of numba's threads, so the images do not depend on their number."""
     if not _numba.available():  # pragma: no cover
         raise RuntimeError(f"numba is not importable here ({_numba.error()}); use backend='torch'")
     from .compiled import _render_culled_kernel
-
-    if threads is not None:
-        numba = _numba.get()
-        before = numba.get_num_threads()
-        numba.set_num_threads(max(1, min(int(threads), before)))  # this thread's setting only
-        try:
-            return render_culled_np(index, mvp, image_size, znear, zfar, tan_half_fov, stats)
-        finally:
-            numba.set_num_threads(before)
 
     mats = np.ascontiguousarray(mvp)
     np_dtype = mats.dtype
