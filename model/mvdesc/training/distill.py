@@ -34,12 +34,14 @@ from ..checkpoint import load_model, save_checkpoint
 from ..config import ModelConfig
 from ..devices import host_info
 from ..engines import network_engine
+from ..engines.cache import numpy_state
 from ..errors import InputError
 from ..inference import DescribeOptions, frame_radius, view_input
 from ..inference.options import DescribeStats
 from ..inference.stages import compiled_stages
 from ..io import read_cloud
 from ..io.atomic import save_npz
+from ..model_file import part_sha256
 from ..network import MVDescModel
 from ..ops.sampling import voxel_centroids
 from ..pointcloud import PointCloud
@@ -214,11 +216,9 @@ def build_stacks(fragments: list[tuple[str, Path]], teacher: MVDescModel, cfg: D
 
 
 def _digest(model: MVDescModel) -> str:
-    h = hashlib.sha256()
-    for name, t in sorted(model.state_dict().items()):
-        h.update(name.encode())
-        h.update(t.detach().cpu().contiguous().numpy().tobytes())
-    return h.hexdigest()[:16]
+    """The model's tensors, renderer and network, by the inference caches' digest (:func:`~mvdesc.model_file.part_sha256`)."""
+    state = numpy_state(model)
+    return f"{part_sha256(state, renderer=True)[:16]}-{part_sha256(state, renderer=False)[:16]}"
 
 
 # ---------------------------------------------------------------------------- one step
