@@ -37,6 +37,7 @@ import subprocess
 import sys
 import time
 import zlib
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -51,10 +52,12 @@ from mvdesc.evaluation.cache import fragment_descriptors
 from mvdesc.inference import DescribeOptions
 from mvdesc.io import read_cloud
 from mvdesc.io.atomic import write_text
-from mvdesc.registration import IcpOptions, SuccessRule, register, rotation_error_deg, rule_check, translation_error
+from mvdesc.registration import IcpOptions, register, rotation_error_deg, translation_error
 from mvdesc.threedmatch import find_scenes, read_gt_overlap
 
 METHOD = "mvdesc"
+# the success rule's own reasons: the estimator found a consensus, the rule turned it down
+RULE_REASONS = ("insufficient_evidence", "ambiguous_symmetry")
 
 
 def make_rooms(args) -> list[str]:
@@ -77,19 +80,16 @@ def pair_row(scene, i: int, j: int, overlap: float, fi, fj, clouds: dict, settin
     t0 = time.perf_counter()
     reg = register(fj.coords[:n], fi.coords[:n], fj.descriptors[:n], fi.descriptors[:n], opts,
                    IcpOptions(distance=opts.distance, voxel=voxel), source_cloud=clouds[j], target_cloud=clouds[i],
-                   rule=None, voxel=voxel)
+                   rule=setting.rule, voxel=voxel)
     seconds = time.perf_counter() - t0
-    t = candidate(reg)
+    t = candidate(reg)  # the pose before the verdict, also when the rule turned it down
     err = None if t is None else (rotation_error_deg(t, truth_v), translation_error(t, truth_v))
-    # rule=None returns the candidate with its evidence; the default rule's verdict on that evidence
-    # is the one register(rule=SuccessRule()) gives
-    why = rule_check(SuccessRule(), reg.evidence) if reg.reason is None else None
-    reported = reg.reason is None and why is None
+    reported, consensus = reg.success, reg.reason is None or reg.reason in RULE_REASONS
     hyps = reg.extra.get("estimator", {}).get("verification")
     chosen_t = None if hyps is None else np.array(hyps["hypotheses"][hyps["chosen"]]["transformation"])
-    return {"scene": scene.name, "i": i, "j": j, "overlap": overlap, **judge(reported, err, reg.reason is None),
+    return {"scene": scene.name, "i": i, "j": j, "overlap": overlap, **judge(reported, err, consensus),
             "rotation_error_deg": None if err is None else err[0], "translation_error_m": None if err is None else err[1],
-            "reason": reg.reason or (None if why is None else why[0]), "candidates": int(reg.num_correspondences),
+            "reason": reg.reason, "candidates": int(reg.num_correspondences),
             "seconds": seconds, "estimator_s": reg.timing_s.get("estimator", 0.0),
             "verification_s": reg.timing_s.get("verification", 0.0),
             # what the ambiguity test and the choice among hypotheses would see (benchmarks.lowoverlap.ambiguity_grid)
@@ -107,7 +107,7 @@ def run(args) -> dict:
     if args.reference not in names:
         sys.exit(f"error: --reference {args.reference!r} is not one of --settings")
     kp_max = max(s.keypoints or args.keypoints for s in settings)
-    settings = [s if s.keypoints else type(s)(s.name, s.options, args.keypoints) for s in settings]
+    settings = [s if s.keypoints else replace(s, keypoints=args.keypoints) for s in settings]
     scene_names = make_rooms(args)
     if not scene_names:
         sys.exit(f"error: no complete scene of seed {args.seed} under {args.data}")

@@ -5,7 +5,9 @@ judged, and the per-setting summary.
 A setting is ``estimator/candidates[/field=value...][@keypoints]``: ``sc2/both`` (``register``'s
 default), ``ransac/mutual`` (the protocol's), ``sc2/both/k1=40/k2=30``, ``sc2/both@2500``. Fields
 are :class:`mvdesc.registration.Sc2Options`'s for SC2 and :class:`~mvdesc.registration.RansacOptions`'
-own otherwise (``distance``, in both, is SC2's under SC2); a bad one is an error, never ignored.
+own otherwise (``distance``, in both, is SC2's under SC2); ``rule.FIELD=VALUE`` sets a field of the
+success rule (:class:`~mvdesc.registration.SuccessRule`; ``none`` for None), which also steers the
+choice among hypotheses: ``sc2/both/rule.min_promoted_support=none``. A bad one is an error, never ignored.
 """
 
 from __future__ import annotations
@@ -14,19 +16,21 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from mvdesc.registration import RansacOptions, Sc2Options
+from mvdesc.registration import RansacOptions, Sc2Options, SuccessRule
 
 WRONG_DEG, WRONG_M = 15.0, 0.30  # a pose further off than this is wrong (the evaluation's rule without gt.info)
 
 
 @dataclass(frozen=True)
 class Setting:
-    """One estimator setting: its name (the spec as written), the options, and the keypoints per
-    fragment it uses (a prefix of the described ones; None: the run's ``--keypoints``)."""
+    """One estimator setting: its name (the spec as written), the options, the keypoints per
+    fragment it uses (a prefix of the described ones; None: the run's ``--keypoints``) and the
+    success rule ``register`` applies (and chooses among hypotheses by)."""
 
     name: str
     options: RansacOptions
     keypoints: int | None = None
+    rule: SuccessRule = SuccessRule()
 
 
 def _number(text: str, like):
@@ -44,9 +48,19 @@ def parse_setting(spec: str) -> Setting:
     estimator, candidates, *assigns = parts
     sc2 = {f.name: getattr(Sc2Options(), f.name) for f in fields(Sc2Options)}
     own = {f.name: getattr(RansacOptions(), f.name) for f in fields(RansacOptions) if f.name not in ("sc2", "estimator", "candidates")}
-    sc2_set, own_set = {}, {}
+    sc2_set, own_set, rule_set = {}, {}, {}
+    rule_fields = {f.name: getattr(SuccessRule(), f.name) for f in fields(SuccessRule)}
     for a in assigns:
         key, eq, value = a.partition("=")
+        if eq and key.startswith("rule."):
+            name = key[len("rule."):]
+            if name not in rule_fields:
+                raise ValueError(f"setting {spec!r}: {name!r} is not a field of SuccessRule")
+            like = rule_fields[name]
+            if like is None:  # a field off by default: a whole number if written as one
+                like = 0 if value.lstrip("+-").isdigit() else 0.0
+            rule_set[name] = None if value.lower() == "none" else _number(value, like)
+            continue
         if not eq or key not in sc2 and key not in own:
             raise ValueError(f"setting {spec!r}: {a!r} is not field=value of Sc2Options or RansacOptions")
         # a field of both (distance) is SC2's under SC2, the registration's under RANSAC
@@ -56,7 +70,7 @@ def parse_setting(spec: str) -> Setting:
     keypoints = int(kp) if kp else None
     if keypoints is not None and keypoints < 1:
         raise ValueError(f"setting {spec!r}: keypoints must be at least 1")
-    return Setting(spec.strip(), opts, keypoints)
+    return Setting(spec.strip(), opts, keypoints, replace(SuccessRule(), **rule_set))
 
 
 def low_overlap_pairs(overlaps: dict[tuple[int, int], float], gt_pairs, lo: float, hi: float) -> list[tuple[int, int, float]]:

@@ -21,8 +21,18 @@ def test_parse_setting_fields_go_where_they_belong():
     assert parse_setting("ransac/mutual").keypoints is None
 
 
+def test_parse_setting_rule_fields():
+    from mvdesc.registration import SuccessRule
+
+    assert parse_setting("sc2/both").rule == SuccessRule()
+    s = parse_setting("sc2/both/verify=8/rule.min_promoted_support=none/rule.max_ambiguity=0.8")
+    assert s.options.verify == 8 and s.rule == SuccessRule(min_promoted_support=None, max_ambiguity=0.8)
+    r = parse_setting("sc2/both/rule.min_promoted_support=30").rule.min_promoted_support
+    assert r == 30 and isinstance(r, int)
+
+
 @pytest.mark.parametrize("spec", ["sc2", "sc2/both/k9=3", "sc2/both/k1", "sc2/both@0", "sc2/both/k1=x",
-                                  "sc2/both/threads=true"])
+                                  "sc2/both/threads=true", "sc2/both/rule.nope=1", "sc2/both/rule.max_ambiguity=x"])
 def test_parse_setting_rejects_what_it_cannot_honour(spec):
     with pytest.raises(ValueError):
         parse_setting(spec)
@@ -33,6 +43,8 @@ def test_parse_setting_keeps_the_library_checks():
         parse_setting("sc2/topk")  # an unknown candidate kind
     with pytest.raises(InputError):
         parse_setting("sc2/both/k1=10/k2=20")  # k2 > k1
+    with pytest.raises(InputError):
+        parse_setting("sc2/both/rule.max_ambiguity=-1")
 
 
 def test_low_overlap_pairs_half_open_and_known_only():
