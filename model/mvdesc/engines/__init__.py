@@ -8,15 +8,17 @@ An engine maps depth images (B, V, S, S) float32 metres to (B, D) float32 unit d
   bf16 (:mod:`~mvdesc.engines.openvino_engine`), faster than torch on the CPU.
 
 ``engine="auto"`` picks OpenVINO on CPU when the ``openvino`` package imports, torch otherwise
-and on CUDA (:func:`resolve_engine`); ``precision="auto"`` is bf16 on OpenVINO only for a network
-listed in ``selection.BF16_NETWORKS`` (none today: the bundled default's bf16 path lost low-overlap
-registrations on Kitchen, docs/results.md, "Engines and precision") where the CPU has bf16 arithmetic in
-hardware (AMX or AVX-512 bf16, :func:`cpu_features`), and fp32 everywhere else
-(:func:`~mvdesc.engines.selection.auto_precision`): emulated bf16 is slower than fp32, and the published
-weights' bf16 misses the fidelity bar (``tests/inference/test_published.py``, slow).
-``precision="fp32"`` is the reference. ``precision="int8"`` (OpenVINO, CPU; opt-in) runs the network's
-int8 model, made once by NNCF post-training quantisation calibrated on simulated training scans and
-kept in the disk cache (:mod:`~mvdesc.engines.int8`); without that model it is refused.
+and on CUDA (:func:`resolve_engine`); ``precision="auto"`` (:func:`~mvdesc.engines.selection.auto_precision`)
+is int8 on OpenVINO for a network listed in ``selection.INT8_NETWORKS`` whose int8 model ships with the
+package (the bundled default) where the CPU has int8 dot products (VNNI or AMX int8,
+:func:`cpu_features`), bf16 for a network listed in ``selection.BF16_NETWORKS`` (none today: the bundled
+default's bf16 path lost low-overlap registrations on Kitchen, docs/results.md, "Engines and precision")
+where it has bf16 arithmetic (AMX or AVX-512 bf16), and fp32 everywhere else: emulated int8 or bf16
+gains little or loses, and the published weights' bf16 misses the fidelity bar
+(``tests/inference/test_published.py``, slow). ``precision="fp32"`` is the reference.
+``precision="int8"`` (OpenVINO, CPU) runs the network's int8 model: NNCF post-training quantisation
+calibrated on simulated training scans, shipped for the bundled default or made once and kept in the
+disk cache (:mod:`~mvdesc.engines.int8`); without one it is refused.
 
 Engines live in memory, one per (model, engine, precision, device), keyed on the model object
 and refreshed when its tensors change (:mod:`~mvdesc.engines.memory`). Models are never

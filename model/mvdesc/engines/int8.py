@@ -7,6 +7,12 @@ engine reads it back with OpenVINO alone (:func:`cached_int8`). NNCF is needed o
 entry (``pip install nncf``; it is not a dependency of mvdesc). Without an entry, precision int8 is
 refused with ``engine_unavailable``, never quantised on the fly from a user's own data.
 
+A bundled checkpoint's int8 model can also ship with the package (:data:`SHIPPED`, one folder per
+network, written by :func:`ship`): :func:`cached_int8` falls back to it, so precision int8 needs no
+NNCF and no first run there, and ``auto`` may choose it (:func:`~mvdesc.engines.selection.auto_precision`).
+A shipped model is matched on what the network is (its tensors' digest, input shape, rotations,
+fusion, the recipe), not on the versions of the tools that made it: the IR is read by any later OpenVINO.
+
 The recipe: NNCF's mixed preset (weights symmetric per output channel, activations asymmetric per
 tensor), activation ranges from the mean of per-batch quantiles rather than the extremes, the
 first convolution and its instance norm left in fp32 (the depth images and the first feature
@@ -44,10 +50,46 @@ def int8_key(export_key: dict) -> dict:
     return {**export_key, "int8": RECIPE}
 
 
+# int8 models shipped with the package: SHIPPED / <first 16 hex digits of the network's digest> /
+# network.xml, network.bin, key.json (the export key of :func:`int8_key`), calibration.json
+SHIPPED = Path(__file__).resolve().parent.parent / "weights" / "int8"
+SHIPPED_FIELDS = ("format", "network_sha256", "input", "rotations", "fusion", "int8")
+
+
+def shipped_entry(network_sha256: str, root: Path | None = None) -> Path:
+    """The folder a shipped int8 model of the network with digest ``network_sha256`` lives in."""
+    return (root or SHIPPED) / network_sha256[:16]
+
+
+def shipped_int8(key: dict, root: Path | None = None):
+    """The shipped int8 OpenVINO model for ``key`` (:func:`int8_key`; matched on
+    :data:`SHIPPED_FIELDS` only), or None when none ships (or it does not read back)."""
+    import openvino as ov
+
+    entry = shipped_entry(key["network_sha256"], root)
+    try:
+        rec = json.loads((entry / "key.json").read_text())
+        if all(rec.get(f) == key.get(f) for f in SHIPPED_FIELDS):
+            return ov.Core().read_model(str(entry / "network.xml"))
+    except Exception:  # noqa: BLE001 - none ships, or a broken copy: as if none shipped
+        pass
+    return None
+
+
+def ships_int8(network_sha256: str, root: Path | None = None) -> bool:
+    """Whether an int8 model of this network (its digest) ships with the package for :data:`RECIPE`."""
+    try:
+        rec = json.loads((shipped_entry(network_sha256, root) / "key.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return rec.get("network_sha256") == network_sha256 and rec.get("int8") == RECIPE
+
+
 def cached_int8(key: dict, folder: Path | None = None):
-    """The int8 OpenVINO model of the cache entry with ``key`` (:func:`int8_key`), or None when
-    there is none (missing, corrupt or written for another key)."""
-    return cached_export(key, folder, kind=KIND)
+    """The int8 OpenVINO model of the cache entry with ``key`` (:func:`int8_key`), else the one
+    shipped for that network (:func:`shipped_int8`), or None when there is neither (missing,
+    corrupt or written for another key)."""
+    return cached_export(key, folder, kind=KIND) or shipped_int8(key)
 
 
 def require_int8(key: dict, folder: Path | None = None):
@@ -110,3 +152,29 @@ def quantise(net: nn.Module, stacks: np.ndarray, folder: Path | None = None, sou
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return require_int8(key, folder)
+
+
+def ship(key: dict, folder: Path | None = None, root: Path | None = None) -> Path:
+    """Copy the cache entry with ``key`` (:func:`int8_key`; made by :func:`quantise`) to where a
+    shipped model is read (:func:`shipped_entry`), with the calibration's scene names rather than
+    its paths. Returns the folder written."""
+    src = entry_path(folder, KIND, key)
+    if cached_export(key, folder, kind=KIND) is None:
+        raise InputError("engine_unavailable", "no int8 model of this network in the cache to ship: make it first (int8_fidelity --save-int8)")
+    dest = shipped_entry(key["network_sha256"], root)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dest.with_name(f"{dest.name}.{os.getpid()}.tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    try:
+        for name in ("network.xml", "network.bin", "key.json"):
+            shutil.copyfile(src / name, tmp / name)
+        cal = json.loads((src / "calibration.json").read_text())
+        cal["source"] = " ".join(Path(p).name for p in cal.get("source", "").split())
+        (tmp / "calibration.json").write_text(json.dumps(cal, sort_keys=True))
+        shutil.rmtree(dest, ignore_errors=True)
+        os.replace(tmp, dest)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return dest
+

@@ -9,7 +9,7 @@ from ..errors import InputError
 from ..model_file import ModelFile, part_sha256
 from .cache import cached_export, export_key, export_key_of, network_sha256
 from .cpu import cpu_features, openvino_available
-from .int8 import cached_int8, int8_key, require_int8
+from .int8 import cached_int8, int8_key, require_int8, ships_int8
 from .memory import cached
 from .openvino_engine import OpenVINOEngine, engine_threads, openvino_model
 from .torch_engine import TorchEngine, inference_model
@@ -30,15 +30,26 @@ PRECISIONS = ("auto", "fp32", "bf16", "int8")
 # bf16 misses the fidelity bar (tests/inference/test_published.py, slow). bf16 stays --precision bf16.
 BF16_NETWORKS: frozenset[str] = frozenset()
 
+# Networks whose int8 model (engines.int8's recipe) ships with the package and kept registration
+# within the paired noise of fp32 on Kitchen and on validation rooms, so that "auto" may run them in
+# int8 where the CPU has int8 dot products: the bundled default (docs/results.md, "int8 on AVX-512 VNNI").
+INT8_NETWORKS: frozenset[str] = frozenset({"2ffe8482ac1672cda1fb8f147906529eb20dbd890a1263194f3212cdb72c49a7"})
+
 
 def auto_precision(engine: str, network: str | None = None) -> str:
     """What ``precision="auto"`` means for a resolved ``engine`` and a network of digest
-    ``network``: bf16 on the OpenVINO engine for a network of :data:`BF16_NETWORKS` where the CPU
-    has bf16 arithmetic in hardware (:func:`~mvdesc.engines.cpu.cpu_features`: AMX or AVX-512
-    bf16), fp32 elsewhere (emulated bf16 is slower than fp32; torch's bf16 autocast on the CPU
-    gains little, and CUDA keeps the reference precision)."""
-    native = engine == "openvino" and network in BF16_NETWORKS and cpu_features()["native_bf16"]
-    return "bf16" if native else "fp32"
+    ``network``: on the OpenVINO engine, int8 for a network of :data:`INT8_NETWORKS` whose int8
+    model ships (:func:`~mvdesc.engines.int8.ships_int8`) where the CPU has int8 dot products
+    (:func:`~mvdesc.engines.cpu.cpu_features`: VNNI or AMX int8), bf16 for a network of
+    :data:`BF16_NETWORKS` where it has bf16 arithmetic (AMX or AVX-512 bf16); fp32 elsewhere
+    (emulated int8 or bf16 gains little or loses; torch's bf16 autocast on the CPU gains little,
+    and CUDA keeps the reference precision)."""
+    if engine != "openvino" or network is None:
+        return "fp32"
+    feats = cpu_features()
+    if network in INT8_NETWORKS and feats["native_int8"] and ships_int8(network):
+        return "int8"
+    return "bf16" if network in BF16_NETWORKS and feats["native_bf16"] else "fp32"
 
 
 def resolve_engine(engine: str, precision: str, device, network: str | None = None) -> tuple[str, str]:
@@ -83,12 +94,17 @@ def network_engine(net: nn.Module, engine: str = "auto", precision: str = "auto"
     def build():
         converted = cached(net, ("openvino-model",), lambda: openvino_model(model, cfg.image_size, cfg.num_views))
         write_viewpoint_trig(model)
-        if prec == "int8":  # made once by engines.int8.quantise; refused when there is none
-            converted = require_int8(int8_key(export_key(model, cfg.image_size, cfg.num_views)))
+        if prec == "int8":  # shipped, or made once by engines.int8.quantise; asked for and missing: refused
+            key = int8_key(export_key(model, cfg.image_size, cfg.num_views))
+            q = cached_int8(key) if precision == "auto" else require_int8(key)
+            if q is None:  # auto chose int8 for this network, but not for this input shape: the reference instead
+                return OpenVINOEngine(converted, "fp32", threads)
+            converted = q
         return OpenVINOEngine(converted, prec, threads)
 
     threads = engine_threads()
-    return cached(net, ("openvino", prec, threads), build)
+    # an int8 that auto chose may fall back to fp32 (build): never the engine an explicit int8 gets
+    return cached(net, ("openvino", prec, threads, precision == "auto" and prec == "int8"), build)
 
 
 def model_file_engine(mf: ModelFile, engine: str = "auto", precision: str = "auto") -> OpenVINOEngine | None:
