@@ -114,7 +114,8 @@ def run(args) -> dict:
     from mvdesc.checkpoint import load_model
 
     profile = PROFILES["custom"]  # mvdesc eval's on simulated rooms
-    describer = MVDescDescriber(load_model(args.checkpoint), DescribeOptions(radius=profile.radius, dist_factor=profile.dist_factor))
+    describer = MVDescDescriber(load_model(args.checkpoint), DescribeOptions(radius=profile.radius, dist_factor=profile.dist_factor,
+                                                                             precision=args.precision))
     voxel = describer.voxel_size or 0.025
     out = Path(args.out)
     cache = Path(args.cache or args.out)
@@ -201,6 +202,8 @@ def main() -> None:
     ap.add_argument("--max-overlap", type=float, default=0.3)
     ap.add_argument("--max-pairs-per-scene", type=int, default=0, help="every k-th pair so that at most this many remain (0: all)")
     ap.add_argument("--checkpoint", default=None, help="default: the bundled default")
+    ap.add_argument("--precision", default="auto", choices=["auto", "fp32", "bf16", "int8"],
+                    help="the network's precision (mvdesc.engines; int8 needs its int8 model made first)")
     ap.add_argument("--keypoints", type=int, default=1000, help="per fragment, for settings without @N")
     ap.add_argument("--variants", default="plain,rotated")
     ap.add_argument("--settings", default="ransac/mutual,sc2/both")
