@@ -203,7 +203,7 @@ def main() -> None:
     ap.add_argument("--max-pairs-per-scene", type=int, default=0, help="every k-th pair so that at most this many remain (0: all)")
     ap.add_argument("--checkpoint", default=None, help="default: the bundled default")
     ap.add_argument("--precision", default="auto", choices=["auto", "fp32", "bf16", "int8"],
-                    help="the network's precision (mvdesc.engines; int8 needs its int8 model made first)")
+                    help="the network's precision (mvdesc.engines; int8: shipped for the bundled default, made first for others)")
     ap.add_argument("--keypoints", type=int, default=1000, help="per fragment, for settings without @N")
     ap.add_argument("--variants", default="plain,rotated")
     ap.add_argument("--settings", default="ransac/mutual,sc2/both")

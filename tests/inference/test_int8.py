@@ -171,3 +171,31 @@ def test_auto_falls_back_to_fp32_where_no_int8_model_fits_the_input(monkeypatch)
     with pytest.raises(InputError) as e:
         engines.network_engine(net, "openvino", "int8")
     assert e.value.code == "engine_unavailable"
+
+
+@needs_openvino
+def test_ship_copies_a_cache_entry_with_scene_names_instead_of_paths(tmp_path):
+    """``ship`` copies the int8 cache entry for a key to the shipped layout (the calibration's
+    scene names, not the machine's paths), where ``shipped_int8`` reads it; no entry: refused."""
+    import json
+    import shutil
+
+    from mvdesc.engines.cache import entry_path
+
+    key = {"format": 1, "network_sha256": DEFAULT_NETWORK, "input": [8, 32, 32], "rotations": 2, "fusion": "soft",
+           "mvdesc": "0", "torch": "0", "openvino": "0", "int8": engines.int8.RECIPE}
+    cache, root = tmp_path / "cache", tmp_path / "shipped"
+    with pytest.raises(InputError) as e:
+        engines.int8.ship(key, cache, root)
+    assert e.value.code == "engine_unavailable"
+    entry = entry_path(cache, engines.int8.KIND, key)
+    entry.mkdir(parents=True)
+    for name in ("network.xml", "network.bin"):
+        shutil.copyfile(engines.int8.shipped_entry(DEFAULT_NETWORK) / name, entry / name)
+    (entry / "key.json").write_text(json.dumps(key, sort_keys=True))
+    (entry / "calibration.json").write_text(json.dumps({"source": "/home/x/rooms/synth-a /home/x/rooms/synth-b", "stacks": 2}))
+    dest = engines.int8.ship(key, cache, root)
+    assert dest == engines.int8.shipped_entry(DEFAULT_NETWORK, root)
+    assert json.loads((dest / "calibration.json").read_text())["source"] == "synth-a synth-b"
+    assert engines.int8.ships_int8(DEFAULT_NETWORK, root)
+    assert engines.int8.shipped_int8({**key, "openvino": "another"}, root) is not None  # tool versions do not matter

@@ -89,7 +89,8 @@ def cached_int8(key: dict, folder: Path | None = None):
     """The int8 OpenVINO model of the cache entry with ``key`` (:func:`int8_key`), else the one
     shipped for that network (:func:`shipped_int8`), or None when there is neither (missing,
     corrupt or written for another key)."""
-    return cached_export(key, folder, kind=KIND) or shipped_int8(key)
+    model = cached_export(key, folder, kind=KIND)
+    return model if model is not None else shipped_int8(key)
 
 
 def require_int8(key: dict, folder: Path | None = None):
@@ -177,4 +178,3 @@ def ship(key: dict, folder: Path | None = None, root: Path | None = None) -> Pat
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return dest
-
