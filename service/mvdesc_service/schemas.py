@@ -102,7 +102,9 @@ class ModelInfo(BaseModel):
     viewpoints: dict[str, list[float]]
     meta: dict[str, Any]
     device: str
-    precision: str
+    precision: str  # as configured (MVDESC_PRECISION)
+    engine: str  # what the network runs on here, after auto
+    network_precision: str  # and in what precision, after auto (int8 for the bundled default on a CPU with VNNI)
 
 
 class Health(BaseModel):

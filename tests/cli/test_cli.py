@@ -125,6 +125,8 @@ def test_register_json_contract(tmp_path, scene_ply, tiny_checkpoint):
     # the estimator and its candidates are one flag each, reported with the estimator's stage time
     assert printed["estimator"]["name"] == "sc2" and printed["ransac"]["candidates"] == "both"
     assert {"estimator", "icp", "evidence"} <= set(printed["timing_s"])
+    # what the network ran in, after auto (a network not listed for int8 or bf16: fp32)
+    assert printed["network"]["precision"] == "fp32" and printed["network"]["engine"] in ("openvino", "torch")
     res = runner.invoke(app, [*args, "--estimator", "ransac", "--candidates", "mutual"])
     chosen = json.loads(res.stdout)
     assert res.exit_code == 0 and chosen["estimator"] == {**chosen["estimator"], "name": "ransac", "candidates": "mutual"}

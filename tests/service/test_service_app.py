@@ -49,6 +49,11 @@ def test_health_ready_model_and_openapi(client):
     assert client.get("/readyz").json() == {"status": "ready"}
     info = client.get("/v1/model").json()
     assert info["model"]["id"].startswith("mvdesc-") and len(info["viewpoints"]["rho"]) == 8
+    from mvdesc.engines import openvino_available
+
+    # what auto resolves to: a network not listed for int8 or bf16 runs in fp32, on OpenVINO where installed
+    assert (info["precision"], info["network_precision"]) == ("auto", "fp32")
+    assert info["engine"] == ("openvino" if openvino_available() else "torch")
     spec = client.get("/openapi.json").json()
     ops = {op["operationId"] for path in spec["paths"].values() for op in path.values()}
     assert ops == {"healthz", "readyz", "metrics", "model_info", "describe", "register", "describe_unversioned",

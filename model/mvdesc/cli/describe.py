@@ -120,7 +120,8 @@ def describe(
     secs = time.perf_counter() - t0
     typer.echo(
         f"{len(desc)} descriptors ({desc.shape[1]}-d) written to {out} in {secs:.1f} s "
-        f"(render {stats.render_s:.1f} s, network {stats.network_s:.1f} s; model {lm.model_id})",
+        f"(render {stats.render_s:.1f} s, network {stats.network_s:.1f} s; model {lm.model_id}, "
+        f"{stats.extra.get('engine')} {stats.extra.get('precision')})",
         err=True,
     )
 

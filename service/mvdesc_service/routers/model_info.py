@@ -21,8 +21,22 @@ def model_ref(lm: LoadedModel) -> ModelRef:
 async def model_info(state: ServiceState = Depends(get_state), lm: LoadedModel = Depends(get_model)) -> ModelInfo:
     r = lm.model.renderer
     rho, phi, theta = (t.detach().cpu().tolist() for t in r.clamped_viewpoints())
+    engine, precision = resolved_network(lm, state.settings)
     return ModelInfo(
         model=model_ref(lm), config=lm.model.cfg.to_dict(),
         viewpoints={"rho": rho, "phi": phi, "theta": theta, "up": r.up.detach().cpu().tolist()},
         meta=lm.meta, device=state.settings.device, precision=state.settings.precision,
+        engine=engine, network_precision=precision,
     )
+
+
+def resolved_network(lm: LoadedModel, settings) -> tuple[str, str]:
+    """The engine and precision the settings' ``auto`` resolve to for this model here
+    (:func:`mvdesc.engines.resolve_engine`, the network's digest computed once per model)."""
+    from mvdesc.engines import resolve_engine
+    from mvdesc.engines.cache import network_sha256
+    from mvdesc.engines.memory import cached
+
+    net = lm.model
+    digest = cached(net, ("network-sha256",), lambda: network_sha256(net))
+    return resolve_engine(settings.engine, settings.precision, settings.device, digest)
