@@ -23,6 +23,7 @@ fp32 (so descriptors stay unit vectors). Each choice is measured in
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -61,28 +62,44 @@ def shipped_entry(network_sha256: str, root: Path | None = None) -> Path:
     return (root or SHIPPED) / network_sha256[:16]
 
 
+def _shipped_key(entry: Path) -> dict:
+    """The key a shipped entry records ({} when it has none or it does not parse)."""
+    try:
+        rec = json.loads((entry / "key.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    return rec if isinstance(rec, dict) else {}
+
+
 def shipped_int8(key: dict, root: Path | None = None):
     """The shipped int8 OpenVINO model for ``key`` (:func:`int8_key`; matched on
     :data:`SHIPPED_FIELDS` only), or None when none ships (or it does not read back)."""
     import openvino as ov
 
     entry = shipped_entry(key["network_sha256"], root)
-    try:
-        rec = json.loads((entry / "key.json").read_text())
-        if all(rec.get(f) == key.get(f) for f in SHIPPED_FIELDS):
+    rec = _shipped_key(entry)
+    if rec and all(rec.get(f) == key.get(f) for f in SHIPPED_FIELDS):
+        try:
             return ov.Core().read_model(str(entry / "network.xml"))
-    except Exception:  # noqa: BLE001 - none ships, or a broken copy: as if none shipped
-        pass
+        except Exception:  # noqa: BLE001 - a broken copy: as if none shipped
+            pass
     return None
 
 
 def ships_int8(network_sha256: str, root: Path | None = None) -> bool:
-    """Whether an int8 model of this network (its digest) ships with the package for :data:`RECIPE`."""
-    try:
-        rec = json.loads((shipped_entry(network_sha256, root) / "key.json").read_text())
-    except (OSError, ValueError):
-        return False
+    """Whether an int8 model of this network (its digest) ships with the package for :data:`RECIPE`
+    (the package's own folder is read once per process: ``auto`` asks on every engine choice)."""
+    return _ships_packaged(network_sha256) if root is None else _ships(network_sha256, root)
+
+
+def _ships(network_sha256: str, root: Path) -> bool:
+    rec = _shipped_key(shipped_entry(network_sha256, root))
     return rec.get("network_sha256") == network_sha256 and rec.get("int8") == RECIPE
+
+
+@functools.lru_cache(maxsize=16)
+def _ships_packaged(network_sha256: str) -> bool:
+    return _ships(network_sha256, SHIPPED)
 
 
 def cached_int8(key: dict, folder: Path | None = None):

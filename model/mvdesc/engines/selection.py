@@ -75,6 +75,15 @@ def resolve_engine(engine: str, precision: str, device, network: str | None = No
     return engine, precision
 
 
+def resolve_for(net: nn.Module, engine: str = "auto", precision: str = "auto", device="cpu") -> tuple[str, str]:
+    """:func:`resolve_engine` for the torch model ``net`` (its network's digest, which ``auto``
+    precision on the CPU depends on, computed once per model): what :func:`network_engine` builds."""
+    kind = getattr(device, "type", str(device).split(":")[0])
+    auto_cpu = precision == "auto" and kind == "cpu"
+    digest = cached(net, ("network-sha256",), lambda: network_sha256(net)) if auto_cpu else None
+    return resolve_engine(engine, precision, device, digest)
+
+
 def network_engine(net: nn.Module, engine: str = "auto", precision: str = "auto",
                    device: torch.device | str = "cpu") -> TorchEngine | OpenVINOEngine:
     """The engine that runs ``net``'s network on ``device`` (see :mod:`mvdesc.engines`). Building
@@ -83,9 +92,7 @@ def network_engine(net: nn.Module, engine: str = "auto", precision: str = "auto"
     import torch
 
     dev = torch.device(device)
-    auto_cpu = precision == "auto" and dev.type == "cpu"
-    digest = cached(net, ("network-sha256",), lambda: network_sha256(net)) if auto_cpu else None
-    name, prec = resolve_engine(engine, precision, dev, digest)
+    name, prec = resolve_for(net, engine, precision, dev)
     model = inference_model(net, dev)
     if name == "torch":
         return TorchEngine(model, prec, dev)

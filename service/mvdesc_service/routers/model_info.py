@@ -5,6 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter, Depends
 
 from mvdesc.checkpoint import LoadedModel
+from mvdesc.engines.selection import resolve_for
 
 from ..deps import ServiceState, get_model, get_state
 from ..schemas import ModelInfo, ModelRef, error_responses
@@ -21,7 +22,8 @@ def model_ref(lm: LoadedModel) -> ModelRef:
 async def model_info(state: ServiceState = Depends(get_state), lm: LoadedModel = Depends(get_model)) -> ModelInfo:
     r = lm.model.renderer
     rho, phi, theta = (t.detach().cpu().tolist() for t in r.clamped_viewpoints())
-    engine, precision = resolved_network(lm, state.settings)
+    settings = state.settings
+    engine, precision = resolve_for(lm.model, settings.engine, settings.precision, settings.device)
     return ModelInfo(
         model=model_ref(lm), config=lm.model.cfg.to_dict(),
         viewpoints={"rho": rho, "phi": phi, "theta": theta, "up": r.up.detach().cpu().tolist()},
@@ -29,14 +31,3 @@ async def model_info(state: ServiceState = Depends(get_state), lm: LoadedModel =
         engine=engine, network_precision=precision,
     )
 
-
-def resolved_network(lm: LoadedModel, settings) -> tuple[str, str]:
-    """The engine and precision the settings' ``auto`` resolve to for this model here
-    (:func:`mvdesc.engines.resolve_engine`, the network's digest computed once per model)."""
-    from mvdesc.engines import resolve_engine
-    from mvdesc.engines.cache import network_sha256
-    from mvdesc.engines.memory import cached
-
-    net = lm.model
-    digest = cached(net, ("network-sha256",), lambda: network_sha256(net))
-    return resolve_engine(settings.engine, settings.precision, settings.device, digest)
