@@ -112,19 +112,19 @@ def _splat_quad(zb, xn, yn, zn, rn, centres, s1, top):  # pragma: no cover - com
     dxb = xn - centres[x1]
     dxa2 = dxa * dxa
     dxb2 = dxb * dxb
-    dy = yn - centres[y0]
-    dy2 = dy * dy
-    z = zb[y0, x0]
-    zb[y0, x0] = zn if ((dxa2 + dy2 <= rr) & (zn < z)) else z
-    z = zb[y0, x1]
-    zb[y0, x1] = zn if ((dxb2 + dy2 <= rr) & (zn < z)) else z
-    dy = yn - centres[y1]
-    dy2 = dy * dy
-    z = zb[y1, x0]
-    zb[y1, x0] = zn if ((dxa2 + dy2 <= rr) & (zn < z)) else z
-    z = zb[y1, x1]
-    zb[y1, x1] = zn if ((dxb2 + dy2 <= rr) & (zn < z)) else z
+    for y in (y0, y1):  # unrolled by numba (a tuple): four branch-free pixel updates
+        dy = yn - centres[y]
+        dy2 = dy * dy
+        _keep_nearer(zb, y, x0, zn, dxa2 + dy2 <= rr)
+        _keep_nearer(zb, y, x1, zn, dxb2 + dy2 <= rr)
     return np.int64(x0), np.int64(x1), np.int64(y0), np.int64(y1)
+
+
+@numba.njit(inline="always", cache=True, nogil=True)
+def _keep_nearer(zb, y, x, zn, covered):  # pragma: no cover - compiled
+    """``zb[y, x]`` becomes ``zn`` where the disc covers the pixel and is nearer, as a select."""
+    z = zb[y, x]
+    zb[y, x] = zn if (covered & (zn < z)) else z
 
 
 @numba.njit(inline="always", cache=True, nogil=True)
