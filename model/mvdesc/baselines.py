@@ -154,7 +154,9 @@ def _neighbours(tree, queries: np.ndarray, radius: float, max_nn: int) -> tuple[
 
 def support_surface(cloud: PointCloud, voxel: float) -> tuple[np.ndarray, np.ndarray]:
     """(N, 3) points and (N, 3) unit normals of ``cloud`` downsampled on a ``voxel`` grid (m)."""
-    import open3d as o3d
+    from ._open3d import open3d
+
+    o3d = open3d()
 
     full = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(cloud.points.astype(np.float64)))
     full.normals = o3d.utility.Vector3dVector(cloud.normals.astype(np.float64))
@@ -216,7 +218,9 @@ def open3d_global_registration(source: np.ndarray, target: np.ndarray, voxel: fl
     timings (s)."""
     import time
 
-    import open3d as o3d
+    from ._open3d import open3d
+
+    o3d = open3d()
 
     reg = o3d.pipelines.registration
     t0 = time.perf_counter()

@@ -147,7 +147,10 @@ def register(
 def _write_aligned(path: Path, cloud, transformation) -> None:
     """``cloud`` (a PointCloud, metres) moved by the 4x4 ``transformation``, written as PLY."""
     import numpy as np
-    import open3d as o3d
+
+    from .._open3d import open3d
+
+    o3d = open3d()
 
     rot, t = transformation[:3, :3], transformation[:3, 3]
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(cloud.points.astype(np.float64) @ rot.T + t))

@@ -16,7 +16,7 @@ from typing import Callable
 
 import numpy as np
 
-from .._open3d import RNG_LOCK, point_cloud
+from .._open3d import RNG_LOCK, open3d, point_cloud
 from ..errors import InputError
 from .options import RansacOptions
 from .sc2 import sc2_estimate
@@ -29,7 +29,7 @@ def ransac(src_kp: np.ndarray, tgt_kp: np.ndarray, corr: np.ndarray, opts: Ransa
 
     Seeded with ``opts.seed`` on ``opts.threads`` threads under :data:`~mvdesc._open3d.RNG_LOCK`;
     Open3D's thread limit is restored afterwards."""
-    import open3d as o3d
+    o3d = open3d()
 
     reg = o3d.pipelines.registration
     if len(corr) < opts.ransac_n:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._open3d import point_cloud
+from .._open3d import open3d, point_cloud
 from .options import IcpOptions
 from .pose_errors import rotation_error_deg, translation_error
 from .result import StageFit
@@ -27,7 +27,7 @@ def icp_refine(
     the result, on the same clouds at the same distance, so the two can be compared; ``fine``:
     the same at the last (smallest) ICP scale's distance, where the refinement converged.
     """
-    import open3d as o3d
+    o3d = open3d()
 
     from ..ops.sampling import voxel_means
 

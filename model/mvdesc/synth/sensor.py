@@ -102,7 +102,9 @@ def _directions(width, height, fx, fy, cx, cy) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _cast(scene, origins: np.ndarray, dirs: np.ndarray):
-    import open3d as o3d
+    from .._open3d import open3d
+
+    o3d = open3d()
 
     rays = np.concatenate([np.broadcast_to(origins, dirs.shape), dirs], axis=-1).astype(np.float32)
     out = scene.cast_rays(o3d.core.Tensor(rays))

@@ -11,9 +11,9 @@ _STAND = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0.0]])  # turns a z-axis mesh o
 
 
 def _o3d():
-    import open3d as o3d
+    from ..._open3d import open3d
 
-    return o3d
+    return open3d()
 
 
 @dataclass
