@@ -67,6 +67,24 @@ def test_sliced_student_of_the_teachers_widths_is_the_teacher():
     assert not any(p.requires_grad for p in make_student(teacher, DistillConfig()).renderer.parameters())
 
 
+def test_one_rotation_student_starts_as_the_teachers_tensors_on_unrotated_views():
+    teacher = tiny_teacher()
+    student = make_student(teacher, DistillConfig(widths=teacher.cfg.net.widths, rotations=1)).eval()
+    assert student.cfg.net.num_rotations == 1 and student.cfg.total_views == 4
+    assert make_student(teacher, DistillConfig()).cfg.net.num_rotations == 2  # 0: the teacher's
+    t_state = teacher.state_dict()
+    assert all(torch.equal(t, t_state[k]) for k, t in student.state_dict().items())
+    images = torch.rand(2, 4, 16, 16)
+    with torch.inference_mode():
+        # the teacher pools [x, rot180(x)]; the student x alone: the same tensors, another descriptor
+        assert not torch.allclose(student.embed_views(images), teacher.embed_views(images))
+        feats = teacher.cnn(images.reshape(8, 1, 16, 16)).reshape(2, 4, *student.cnn(images[:1, :1]).shape[1:])
+        own = torch.nn.functional.normalize(teacher.embed(teacher.fusion(feats)).flatten(1), dim=1)
+        assert torch.allclose(student.embed_views(images), own, atol=1e-6)
+    with raises_code("bad_config"):
+        DistillConfig(rotations=3)
+
+
 def test_stacks_give_describes_descriptors(rooms):
     teacher = tiny_teacher()
     cloud = read_cloud(rooms / "room-a" / "cloud_bin_0.ply")

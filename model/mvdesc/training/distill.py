@@ -1,9 +1,9 @@
 """Distillation (``mvdesc distill``): a narrower student network trained to give a teacher's descriptors.
 
 The student shares the teacher's renderer (its viewpoints copied and frozen), input and fusion;
-only its CNN widths (``widths``) differ. Its data: keypoints drawn among the canonical samples of
-the training fragments (a share of the fragments turned by a uniform random rotation first), their
-view stacks drawn once through the library's own describe stages
+only its CNN widths (``widths``) and the in-plane rotations it pools over (``rotations``) may
+differ. Its data: keypoints drawn among the canonical samples of the training fragments (a share
+of the fragments turned by a uniform random rotation first), their view stacks drawn once through the library's own describe stages
 (:func:`~mvdesc.inference.view_input`, :func:`~mvdesc.inference.stages.compiled_stages`) and the
 teacher's descriptors of them computed once by its inference engine (what ``describe`` gives), the
 stacks kept as float16. Each step: a batch of stacks through the student,
@@ -61,6 +61,7 @@ class DistillConfig:
     """Everything that decides a distillation run (the data, teacher and run folder are arguments)."""
 
     widths: tuple[int, ...] = (16, 16, 32, 32, 64, 64)  # the student's CNN widths
+    rotations: int = 0  # the in-plane rotations of each view the student pools over (0: the teacher's)
     init: str = "slice"  # "slice": each tensor the teacher's leading channels; "random"
     keypoints_per_fragment: int = 300
     rotate_share: float = 0.5  # share of the fragments turned by a uniform random rotation before drawing
@@ -91,6 +92,7 @@ class DistillConfig:
     def __post_init__(self) -> None:
         checks = [
             (self.init in ("slice", "random"), "init must be slice or random"),
+            (self.rotations in (0, 1, 2, 4), "rotations must be 0 (the teacher's), 1, 2 or 4"),
             (self.keypoints_per_fragment >= 1 and self.max_fragments >= 0, "keypoints_per_fragment >= 1, max_fragments >= 0"),
             (0 <= self.rotate_share <= 1, "rotate_share must be in [0, 1]"),
             (self.batch >= 2 and self.steps >= 1, "batch >= 2 and steps >= 1"),
@@ -126,12 +128,15 @@ class DistillConfig:
 # ---------------------------------------------------------------------------- the student
 
 def make_student(teacher: MVDescModel, cfg: DistillConfig) -> MVDescModel:
-    """The teacher's model with ``cfg.widths`` CNN widths: the renderer the teacher's (frozen);
-    with ``init`` slice every other tensor the teacher's leading entries along each axis."""
+    """The teacher's model with ``cfg.widths`` CNN widths and ``cfg.rotations`` in-plane rotations
+    (the teacher's where 0): the renderer the teacher's (frozen); with ``init`` slice every other
+    tensor the teacher's leading entries along each axis (every tensor's shape is independent of the
+    rotations: soft-view pooling weighs any number of views)."""
+    rotations = cfg.rotations or teacher.cfg.net.num_rotations
     try:
-        student_cfg = replace(teacher.cfg, net=replace(teacher.cfg.net, widths=tuple(cfg.widths)))
+        student_cfg = replace(teacher.cfg, net=replace(teacher.cfg.net, widths=tuple(cfg.widths), num_rotations=rotations))
     except ValueError as exc:
-        raise InputError("bad_config", f"widths: {exc}") from None
+        raise InputError("bad_config", f"widths or rotations: {exc}") from None
     torch.manual_seed(cfg.seed)
     student = MVDescModel(student_cfg)
     teacher_state = teacher.state_dict()
