@@ -62,7 +62,8 @@ def main() -> None:
         src, tgt = clouds[1].points[kps[1]], clouds[0].points[kps[0]]  # source = 1, target = 0
         corr = mutual_matches(desc[1], desc[0])
         res = residuals(src, tgt, corr, truth)
-        reg = register(src, tgt, desc[1], desc[0], RansacOptions(seed=args.seed, estimator="ransac", candidates="mutual"), rule=None)  # the protocol: RANSAC alone
+        # the protocol: RANSAC alone
+        reg = register(src, tgt, desc[1], desc[0], RansacOptions(seed=args.seed, estimator="ransac", candidates="mutual"), rule=None)
         rows.append({
             "descriptor": name if name == "fpfh" else f"mvdesc ({model.model_id}, {args.precision})",
             "keypoints": f"{len(kps[0])}+{len(kps[1])}",

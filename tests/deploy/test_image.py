@@ -28,10 +28,10 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-from servers import free_port
 from test_deploy import copied_sources
 
 from conftest import WEIGHTS, need, synthetic_scene
+from servers import free_port
 
 pytestmark = pytest.mark.slow
 

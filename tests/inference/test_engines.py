@@ -8,12 +8,12 @@ import threading
 import numpy as np
 import pytest
 import torch
+from test_inference import cloud, model  # noqa: F401  (the same module-scoped fixtures)
 
 from mvdesc import engines
 from mvdesc.checkpoint import load_checkpoint
 from mvdesc.errors import InputError
 from mvdesc.inference import DescribeStats, describe
-from test_inference import cloud, model  # noqa: F401  (the same module-scoped fixtures)
 
 needs_openvino = pytest.mark.skipif(not engines.openvino_available(), reason="openvino is not installed")
 
