@@ -20,7 +20,7 @@ from mvdesc.engines import network_engine
 from mvdesc.inference import describe
 from mvdesc.io import read_cloud
 from mvdesc.network import MVDescModel
-from mvdesc.training.distill import DistillConfig, distill_loss, make_student, teacher_stacks
+from mvdesc.training.distill import DistillConfig, distill_loss, make_student, teacher_stacks, turned_stacks
 
 HALF = (16, 16, 32, 32, 64, 64)
 
@@ -83,6 +83,22 @@ def test_one_rotation_student_starts_as_the_teachers_tensors_on_unrotated_views(
         assert torch.allclose(student.embed_views(images), own, atol=1e-6)
     with raises_code("bad_config"):
         DistillConfig(rotations=3)
+
+
+def test_turned_stacks_keep_the_teachers_descriptor():
+    teacher = tiny_teacher()  # pools each view and its 180-degree turn
+    images = torch.rand(64, 4, 16, 16)
+    turned = turned_stacks(images, 2, torch.Generator().manual_seed(0))
+    half = images.flip(-2).flip(-1)
+    kept = (turned == images).flatten(1).all(1)
+    assert torch.equal(turned[~kept], half[~kept]) and 10 < int(kept.sum()) < 54  # each stack as it is or turned
+    with torch.inference_mode():
+        assert torch.allclose(teacher.embed_views(turned), teacher.embed_views(images), atol=1e-5)
+        one = make_student(teacher, DistillConfig(widths=teacher.cfg.net.widths, rotations=1)).eval()
+        assert not torch.allclose(one.embed_views(turned), one.embed_views(images), atol=1e-3)
+    quarter = turned_stacks(images, 4, torch.Generator().manual_seed(1))
+    kinds = {next(q for q in range(4) if torch.equal(quarter[i], torch.rot90(images[i], q, dims=(-2, -1)))) for i in range(64)}
+    assert kinds == {0, 1, 2, 3}
 
 
 def test_stacks_give_describes_descriptors(rooms):

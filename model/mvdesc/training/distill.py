@@ -42,7 +42,7 @@ from ..inference.stages import compiled_stages
 from ..io import read_cloud
 from ..io.atomic import save_npz
 from ..model_file import part_sha256
-from ..network import MVDescModel
+from ..network import MVDescModel, rot90_images
 from ..ops.sampling import voxel_centroids
 from ..pointcloud import PointCloud
 from ..threedmatch import discover_scenes
@@ -62,6 +62,7 @@ class DistillConfig:
 
     widths: tuple[int, ...] = (16, 16, 32, 32, 64, 64)  # the student's CNN widths
     rotations: int = 0  # the in-plane rotations of each view the student pools over (0: the teacher's)
+    turn_stacks: bool = False  # each training stack turned in-plane by a random one of the teacher's rotations
     init: str = "slice"  # "slice": each tensor the teacher's leading channels; "random"
     keypoints_per_fragment: int = 300
     rotate_share: float = 0.5  # share of the fragments turned by a uniform random rotation before drawing
@@ -228,6 +229,23 @@ def _digest(model: MVDescModel) -> str:
 
 # ---------------------------------------------------------------------------- one step
 
+def turned_stacks(images: torch.Tensor, rotations: int, generator: torch.Generator) -> torch.Tensor:
+    """(B, V, S, S) view stacks, each turned in-plane (all its views alike) by a random one of the
+    ``rotations`` turns a teacher pools over (multiples of 360 / ``rotations`` degrees). Soft-view
+    pooling is blind to the order of its views, and the teacher pools each view's turns, so its
+    descriptor of a turned stack is its descriptor of the stack: the same target, and a student that
+    pools over fewer turns learns the teacher's indifference to them."""
+    step = 4 // rotations
+    k = torch.randint(0, rotations, (len(images),), generator=generator) * step
+    out = images.clone()
+    for q in range(step, 4, step):
+        sel = k == q
+        if bool(sel.any()):
+            out[sel] = rot90_images(images[sel], q)
+    return out
+
+
+
 def distill_loss(student: torch.Tensor, teacher: torch.Tensor, temperature: float, relational_weight: float) -> tuple[torch.Tensor, dict]:
     """(B, D) unit student and teacher descriptors -> the loss and its parts: mean(1 - cos) and the
     KL divergence of the softmaxed similarities to the batch's teacher descriptors (teacher's from
@@ -314,8 +332,10 @@ def distill(data_root: str | Path, out: str | Path, cfg: DistillConfig, teacher_
             lr = learning_rate(step, cfg)
             for group in opt.param_groups:
                 group["lr"] = lr
-            loss, stats = distill_loss(student.embed_views(stacks.images[idx].float()), stacks.targets[idx],
-                                       cfg.temperature, cfg.relational_weight)
+            images = stacks.images[idx].float()
+            if cfg.turn_stacks and teacher.cfg.net.num_rotations > 1:
+                images = turned_stacks(images, teacher.cfg.net.num_rotations, torch.Generator().manual_seed(cfg.seed * 1_000_003 + step))
+            loss, stats = distill_loss(student.embed_views(images), stacks.targets[idx], cfg.temperature, cfg.relational_weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
