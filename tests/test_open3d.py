@@ -58,6 +58,16 @@ def test_packages_imported_before_are_left_alone():
                           "quiet": o3d.utility.get_verbosity_level() == o3d.utility.VerbosityLevel.Error}))
     """)
     assert out == {"same": True, "real": True, "quiet": True}
+    out = _run("""
+        import json, sys
+        import plotly  # the package, not yet its graph_objects
+        from mvdesc._open3d import _Placeholder, open3d
+        open3d()
+        go = sys.modules["open3d.visualization.draw_plotly"].go
+        print(json.dumps({"real_go": go is sys.modules.get("plotly.graph_objects") and not isinstance(go, _Placeholder),
+                          "attribute": plotly.graph_objects is go, "dash": "dash" in sys.modules}))
+    """)
+    assert out == {"real_go": True, "attribute": True, "dash": False}
 
 
 def test_concurrent_first_use_gives_one_module():

@@ -58,13 +58,15 @@ class _Placeholder(types.ModuleType):
 
 
 class _ViewerFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
-    """Serves :class:`_Placeholder` modules for :data:`VIEWER_MODULES` not yet imported."""
+    """Serves :class:`_Placeholder` modules for :data:`VIEWER_MODULES` of packages not yet imported
+    (a package already imported keeps its own submodules)."""
 
     def __init__(self):
+        self.deferred = {m for m in VIEWER_MODULES if m.partition(".")[0] not in sys.modules}
         self.served: list[str] = []
 
     def find_spec(self, fullname, path=None, target=None):
-        if fullname not in VIEWER_MODULES:
+        if fullname not in self.deferred:
             return None
         return importlib.machinery.ModuleSpec(fullname, self, is_package=fullname != "plotly.graph_objects")
 
