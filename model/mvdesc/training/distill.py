@@ -3,10 +3,10 @@
 The student shares the teacher's renderer (its viewpoints copied and frozen), input and fusion;
 only its CNN widths (``widths``) and the in-plane rotations it pools over (``rotations``) may
 differ. Its data: keypoints drawn among the canonical samples of the training fragments (a share
-of the fragments turned by a uniform random rotation first), their view stacks drawn once through the library's own describe stages
-(:func:`~mvdesc.inference.view_input`, :func:`~mvdesc.inference.stages.compiled_stages`) and the
-teacher's descriptors of them computed once by its inference engine (what ``describe`` gives), the
-stacks kept as float16. Each step: a batch of stacks through the student,
+of the fragments turned by a uniform random rotation first), their view stacks drawn once through
+the library's own describe stages (:func:`~mvdesc.inference.view_input`,
+:func:`~mvdesc.inference.stages.compiled_stages`) and the teacher's descriptors of them computed
+once by its inference engine (what ``describe`` gives), the stacks kept as float16. Each step: a batch of stacks through the student,
 loss = mean(1 - cos(student, teacher)) + ``relational_weight`` * KL(teacher || student) of the
 softmax over the batch's teacher descriptors of the similarities / ``temperature`` (so that each
 student descriptor's nearest teacher descriptors stay the teacher's own), AdamW, a linear warm-up
@@ -243,7 +243,6 @@ def turned_stacks(images: torch.Tensor, rotations: int, generator: torch.Generat
         if bool(sel.any()):
             out[sel] = rot90_images(images[sel], q)
     return out
-
 
 
 def distill_loss(student: torch.Tensor, teacher: torch.Tensor, temperature: float, relational_weight: float) -> tuple[torch.Tensor, dict]:

@@ -27,7 +27,6 @@ async def model_info(state: ServiceState = Depends(get_state), lm: LoadedModel =
     return ModelInfo(
         model=model_ref(lm), config=lm.model.cfg.to_dict(),
         viewpoints={"rho": rho, "phi": phi, "theta": theta, "up": r.up.detach().cpu().tolist()},
-        meta=lm.meta, device=state.settings.device, precision=state.settings.precision,
+        meta=lm.meta, device=settings.device, precision=settings.precision,
         engine=engine, network_precision=precision,
     )
-
