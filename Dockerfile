@@ -21,7 +21,9 @@ ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
 RUN python3 -m venv /opt/venv
 WORKDIR /src
 COPY deploy/wheelhouse/ /wheelhouse/
-COPY pyproject.toml README.md ./
+# setup.py: the compiled kernels, built where the base has a C compiler (python:3.11-slim has none:
+# the image then runs numba's twins of them, the same bits)
+COPY pyproject.toml setup.py README.md ./
 COPY model ./model
 COPY service ./service
 COPY client ./client

@@ -24,6 +24,22 @@ def error() -> str:
     return _ERROR or ("not installed" if importlib.util.find_spec("numba") is None else "")
 
 
+def launch_threads() -> None:
+    """Start numba's parallel thread pool now, where numba imports. Its OpenMP layer sets the
+    process's OpenMP thread count when the pool starts, torch's included (they share libgomp), so
+    a process that fixes torch's threads starts numba's pool first, then sets them: otherwise the
+    first parallel kernel changes torch's threads mid-run (and with them its float sums)."""
+    if not available():
+        return
+    try:
+        get()
+        from numba.np.ufunc import parallel
+
+        parallel._launch_threads()
+    except (ImportError, AttributeError):  # pragma: no cover - a numba without this entry point
+        pass
+
+
 def get():
     """The numba module (imported now if it was not), with OpenMP preferred as its threading
     layer: thread-safe for concurrent callers (a server's worker pool), and it avoids numba's

@@ -52,6 +52,19 @@ def test_in_process_restores_threads():
     assert o3d.utility.get_max_threads() == before
 
 
+def test_pin_threads_holds_torch_and_the_compiled_kernels_to_the_count():
+    """A fresh process (numba's pool not started yet: starting it resets torch's OpenMP threads,
+    so pin_threads starts it before it sets torch's), torch imported first, as in a worker."""
+    import subprocess
+    import sys
+
+    code = ("import torch; from mvdesc import _native; from mvdesc.executors import pin_threads; restore = pin_threads(1); "
+            "print(torch.get_num_threads(), _native.get_num_threads()); restore(); print(_native.get_num_threads() >= 1)")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.split() == ["1", "1", "True"]
+
+
 def test_context_built_once_per_process():
     spec = WorkerSpec(threads=1)
     assert worker_context(spec) is worker_context(spec)

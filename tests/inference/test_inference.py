@@ -154,7 +154,9 @@ def test_warm_up_compiles_the_upload_unit_check_too(tiny_checkpoint):
     compiled renderer (not the numpy one a cold process uses for a few keypoints), and runs the
     units check every uploaded cloud gets (``scale_warning``, its own compiled kernels, about 1 s
     to compile or load), for float32 clouds as the readers give them. A fresh interpreter, so no
-    other test has called those kernels first."""
+    other test has called those kernels first. With the ahead-of-time kernels there is nothing
+    to load (tests/test_native.py)."""
+    import os
     import subprocess
     import sys
 
@@ -164,6 +166,8 @@ def test_warm_up_compiles_the_upload_unit_check_too(tiny_checkpoint):
             "warm_up(load_checkpoint(sys.argv[1])); assert kernels_loaded(); "
             "sigs = k._nearest_other_kernel.signatures + k._project_kernel.signatures; "
             "print(sorted({str(s[0].dtype) for s in sigs}))")
-    res = subprocess.run([sys.executable, "-c", code, str(tiny_checkpoint)], capture_output=True, text=True, timeout=600)
+    # numba's kernels: where the ahead-of-time ones (mvdesc._native) are not built
+    res = subprocess.run([sys.executable, "-c", code, str(tiny_checkpoint)], capture_output=True, text=True, timeout=600,
+                         env={**os.environ, "MVDESC_NATIVE": "0"})
     assert res.returncode == 0, res.stderr[-2000:]
     assert res.stdout.strip().splitlines()[-1] == "['float32']"

@@ -235,3 +235,17 @@ def test_run_config_keeps_a_resumed_runs_model(tmp_path):
         run_config(tmp_path, None, [], resume=True)
     assert err.value.code == "state_not_found"
     assert run_config(tmp_path, None, ["lr=0.5"]).lr == 0.5
+
+
+def test_training_keeps_its_thread_count_through_the_first_compiled_backward(data_root, tmp_path):
+    """numba's OpenMP pool resets the process's OpenMP threads (torch's too) when it starts; the
+    loop starts it before fixing torch's, so a renderer step (the compiled soft backward, maybe
+    the first numba kernel of the process: the hard forward is not numba's where the ahead-of-time
+    kernels are built) leaves ``threads`` in force. A fresh process: no other test started the pool."""
+    code = ("import sys, torch; sys.path.insert(0, sys.argv[3]); from trainingdata import tiny; from mvdesc.training import train; "
+            "train(sys.argv[1], sys.argv[2], tiny(max_steps=2, renderer_every=2, val_pairs=0, threads=1)); "
+            "print(torch.get_num_threads())")
+    res = subprocess.run([sys.executable, "-c", code, str(data_root), str(tmp_path / "run"), str(ROOT / "tests")],
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.strip().splitlines()[-1] == "1"

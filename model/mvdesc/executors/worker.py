@@ -25,8 +25,9 @@ def check_spec(spec: WorkerSpec) -> None:
 
 
 def pin_threads(threads: int) -> Callable[[], None]:
-    """Limit this process's intra-op threads to ``threads``: torch (when imported), numba's
-    parallel kernels (for the calling thread), Open3D (process-wide), and the OpenMP / BLAS
+    """Limit this process's intra-op threads to ``threads``: torch (when imported), the compiled
+    renderer (:mod:`mvdesc._native`, process-wide) and numba's parallel kernels (for the calling
+    thread), Open3D (process-wide), and the OpenMP / BLAS
     environment variables read by libraries loaded later. Returns a function that restores the
     previous settings (the environment included)."""
     undo: list[Callable[[], None]] = []
@@ -42,18 +43,20 @@ def pin_threads(threads: int) -> Callable[[], None]:
                 os.environ[k] = v
 
     undo.append(restore_env)
+    from .. import _native, _numba
+
+    native_before = _native.set_num_threads(threads)
+    undo.append(lambda: _native.set_num_threads(native_before))
+    if _numba.available():  # before torch: starting numba's OpenMP pool resets torch's threads
+        numba = _numba.get()
+        n_before = numba.get_num_threads()
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+        undo.append(lambda: numba.set_num_threads(n_before))
     if "torch" in sys.modules:
         torch = sys.modules["torch"]
         before = torch.get_num_threads()
         torch.set_num_threads(threads)
         undo.append(lambda: torch.set_num_threads(before))
-    from .. import _numba
-
-    if _numba.available():
-        numba = _numba.get()
-        n_before = numba.get_num_threads()
-        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-        undo.append(lambda: numba.set_num_threads(n_before))
     from .._open3d import open3d
 
     o3d = open3d()

@@ -189,7 +189,7 @@ def describe_clouds(
             raise DeadlineExceeded(f"describe stopped after {done} of {total} keypoints: time limit reached")
 
     steps = [(j, a) for j, job in enumerate(jobs) for a in range(0, len(job.keypoints), batch_size)]
-    # Overlap: render step i+1 on a worker thread (the numba kernel releases the GIL) while
+    # Overlap: render step i+1 on a worker thread (the compiled kernel releases the GIL) while
     # the network runs step i. The exact path runs the stages one after the other.
     pool = (ThreadPoolExecutor(max_workers=1, thread_name_prefix="mvdesc-render")
             if not opts.exact and len(steps) > 1 else None)

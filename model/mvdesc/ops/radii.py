@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from .. import _numba
+from .. import _native
 from ..errors import InputError
 
 RADIUS_NEIGHBOURHOOD = 0.075  # metres, for per-point radii (published preprocessing)
@@ -61,21 +61,25 @@ def nearest_other_distance(points: np.ndarray, queries: np.ndarray, compiled: bo
     can still beat the best distance so far. The direction is oblique so that no axis-aligned
     plane (walls, floors of synthetic rooms) projects onto one value. ``compiled`` False: the
     same distances in numpy (:func:`_nearest_other_numpy`: no numba set-up in a process that has
-    not paid it); None: compiled where numba imports."""
+    not paid it); None: compiled where compiled kernels run (:mod:`mvdesc._native`'s, else numba's)."""
     pts = np.asarray(points)
     q = np.asarray(queries, dtype=np.int64)
     if pts.dtype not in (np.float32, np.float64):  # pragma: no cover - other dtypes
         return nearest_other_distance_reference(pts, q)
     pts = np.ascontiguousarray(pts)
-    if compiled is False or not _numba.available():
+    if compiled is False or not _native.any_compiled():
         return _nearest_other_numpy(pts, q)
-    from .radii_kernels import _nearest_other_kernel, _project_kernel
+    if _native.available():
+        project, nearest = _native.project, _native.nearest_other
+    else:
+        from .radii_kernels import _nearest_other_kernel as nearest
+        from .radii_kernels import _project_kernel as project
 
-    key = _project_kernel(pts, _OBLIQUE)
+    key = project(pts, _OBLIQUE)
     order = np.argsort(key)  # the order of equal keys does not change the distances
     rank = np.empty(len(order), np.int64)
     rank[order] = np.arange(len(order))
-    return _nearest_other_kernel(pts, key, order, rank[q])
+    return nearest(pts, key, order, rank[q])
 
 
 # a unit vector with no simple relation to the axes

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import _numba
+from .. import _native, _numba
 from ..errors import InputError
 from .sampling_constants import MAX_CELL, MAX_KEY
 
@@ -58,12 +58,15 @@ def voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:
 def _keys_and_cells(points: np.ndarray, voxel: float, compiled: bool = True) -> tuple[np.ndarray, int]:
     """The cell keys (N,) and the number of cells in the grid's bounding box."""
     pts = np.asarray(points)
-    if not compiled or not _numba.available() or len(pts) == 0 or pts.dtype not in (np.float32, np.float64):
+    if not compiled or not _native.any_compiled() or len(pts) == 0 or pts.dtype not in (np.float32, np.float64):
         keys = voxel_keys_reference(pts, voxel)
         return keys, (int(keys.max()) + 1 if len(keys) else 0)
-    from .sampling_kernels import _keys_kernel
+    if _native.available():
+        keys, span = _native.voxel_keys(pts, float(voxel))
+    else:
+        from .sampling_kernels import _keys_kernel
 
-    keys, span = _keys_kernel(np.ascontiguousarray(pts), float(voxel))
+        keys, span = _keys_kernel(np.ascontiguousarray(pts), float(voxel))
     if span[0] < 0:
         raise _span_error(voxel)
     return keys, int(span[0] * span[1] * span[2])
@@ -108,6 +111,8 @@ def _cells(pts: np.ndarray, voxel: float, dense: bool | None, compiled: bool = T
     keys, cells = _keys_and_cells(pts, voxel, compiled)
     if dense is None:
         dense = cells <= DENSE_CELLS_PER_POINT * len(pts) + DENSE_MIN_CELLS
+    if dense and compiled and _native.available():
+        return _native.dense_cells(keys, cells)
     if dense and compiled and _numba.available():
         from .sampling_kernels import _dense_cells_kernel
 

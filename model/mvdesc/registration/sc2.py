@@ -9,9 +9,10 @@ per neighbourhood) each grow a consensus set in two stages; each set gives one w
 least-squares pose, and the pose most correspondences agree with wins and is refitted on them.
 
 The N x N stages (C, SC2, its leading eigenvector) and the per-seed selections run as compiled
-kernels (:mod:`~mvdesc.registration.sc2_kernels`: C as bit-packed rows, SC2 by popcount where C
-is 1, the power iteration streaming SC2 as uint16) where numba imports; the numpy definitions
-here give the same bits (``compiled=False``). Lengths are float32 as an FMA BLAS computes them,
+kernels (C as bit-packed rows, SC2 by popcount where C is 1, the power iteration streaming SC2
+as uint16): the ahead-of-time ones (:mod:`mvdesc._native`) where built, else numba's
+(:mod:`~mvdesc.registration.sc2_kernels`); the numpy definitions here give the same bits
+(``compiled=False``). Lengths are float32 as an FMA BLAS computes them,
 SC2's counts exact integers, and the power iteration sums in float64 in a fixed order.
 Deterministic: no random draws, ties broken by index. Points (N, 3) metres, ``src[i] <->
 tgt[i]``; poses (4, 4) source -> target.
@@ -21,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import _numba
+from .. import _native
 from ..errors import InputError
 from .options import Sc2Options
 from .result import NoEstimate
@@ -77,11 +78,11 @@ def compatibility(src: np.ndarray, tgt: np.ndarray, compat: float) -> np.ndarray
 def compatibility_bits(src: np.ndarray, tgt: np.ndarray, compat: float, compiled: bool | None = None) -> np.ndarray:
     """:func:`compatibility` as bit-packed rows: (N, ceil(N / 64)) uint64, bit ``j % 64`` of
     word ``j // 64`` of row i set where i and j are compatible. ``compiled``: the kernel
-    (None: where numba imports) or the numpy definition; the same bits."""
+    (None: where compiled kernels run, :func:`mvdesc._native.any_compiled`) or the numpy
+    definition; the same bits."""
     s, t = (np.ascontiguousarray(a, dtype=np.float32) for a in (src, tgt))
     if _compiled(compiled):
-        from .sc2_kernels import compatibility_bits as kernel
-
+        kernel = _kernels().compatibility_bits
         return kernel(s, t, np.float32(compat))
     n = len(s)
     packed = np.packbits(compatibility(s, t, compat) > 0, axis=1, bitorder="little")
@@ -121,8 +122,7 @@ def second_order_counts(bits: np.ndarray, n: int, compiled: bool | None = None) 
     65536 rows), exact integers. ``compiled`` as :func:`compatibility_bits`."""
     dtype = np.uint16 if n < 2**16 else np.uint32
     if _compiled(compiled):
-        from .sc2_kernels import second_order_counts as kernel
-
+        kernel = _kernels().second_order_counts
         out = np.zeros((n, n), dtype=dtype)
         kernel(bits, n, out)
         return out
@@ -145,7 +145,7 @@ def spectral_scores(counts: np.ndarray, iterations: int = SPECTRAL_ITERATIONS, c
                 w += counts[j] * np.float64(v[j])
             v = _unit32(w)
         return v
-    from .sc2_kernels import symmetric_matvec
+    symmetric_matvec = _kernels().symmetric_matvec
 
     before = None
     for k in range(1, iterations + 1):
@@ -164,7 +164,16 @@ def _unit32(w: np.ndarray) -> np.ndarray:
 
 
 def _compiled(compiled: bool | None) -> bool:
-    return _numba.available() if compiled is None else bool(compiled)
+    return _native.any_compiled() if compiled is None else bool(compiled)
+
+
+def _kernels():
+    """The compiled twins: :mod:`mvdesc._native`'s where built, else the numba kernels."""
+    if _native.available():
+        return _native
+    from . import sc2_kernels
+
+    return sc2_kernels
 
 
 def leading_vector(m: np.ndarray, iterations: int = 20) -> np.ndarray:
@@ -218,8 +227,7 @@ def top_rows(rows: np.ndarray, first: np.ndarray, k: int, compiled: bool | None 
     """Per row of (S, N) float32 ``rows``, the column ``first[s]`` then the k - 1 largest others,
     ties to the lower column: (S, k) int64. ``compiled`` as :func:`compatibility_bits`."""
     if _compiled(compiled):
-        from .sc2_kernels import top_rows as kernel
-
+        kernel = _kernels().top_rows
         return kernel(np.ascontiguousarray(rows, dtype=np.float32), np.asarray(first, dtype=np.int64), int(k))
     r = rows.copy()
     r[np.arange(len(r)), first] = np.inf
@@ -234,8 +242,7 @@ def hypothesis_support(hyps: np.ndarray, src: np.ndarray, tgt: np.ndarray, dista
     rot = np.ascontiguousarray(hyps[:, :3, :3], dtype=np.float32)
     trans = np.ascontiguousarray(hyps[:, :3, 3], dtype=np.float32)
     if _compiled(compiled):
-        from .sc2_kernels import hypothesis_support as kernel
-
+        kernel = _kernels().hypothesis_support
         return kernel(rot, trans, src, tgt, np.float32(distance))
     d = [((rot[:, i, 0, None] * src[:, 0] + rot[:, i, 1, None] * src[:, 1]) + rot[:, i, 2, None] * src[:, 2]) + trans[:, i, None]
          - tgt[:, i] for i in range(3)]
@@ -247,7 +254,7 @@ def sc2_estimate(src_kp: np.ndarray, tgt_kp: np.ndarray, corr: np.ndarray, opts:
     """The pose of the correspondence rows ``corr`` (C, 2) (source row, target row) between
     keypoints (Ks, 3) and (Kt, 3): (4, 4) float64 and ``{"hypotheses", "seeds", "support"}``
     (``support``: rows within ``opts.distance`` of the pose). ``compiled``: the N x N stages as
-    compiled kernels (None: where numba imports) or in numpy; the same bits.
+    compiled kernels (None: where they run here) or in numpy; the same bits.
 
     :class:`~mvdesc.registration.result.NoEstimate` ``too_few_correspondences`` for fewer than 3
     rows and ``degenerate_correspondences`` when the best pose's supporters lie on one line (a

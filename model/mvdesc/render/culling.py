@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import _numba
+from .. import _native, _numba
 from .zbuffer import pixel_centres_np, render_consts, zbuffer_to_depth
 
 TARGET_POINTS_PER_CELL = 256
@@ -106,8 +106,11 @@ def build_index(points, radii, dtype=np.float32,
 
 
 def kernels_loaded() -> bool:
-    """Whether this process has loaded the compiled renderer (numba's one-time set-up is paid).
-    Answered without importing numba."""
+    """Whether the compiled renderer is ready in this process without a one-time set-up: the
+    ahead-of-time kernels (:mod:`mvdesc._native`, loaded in about a millisecond), or numba's
+    once it has loaded its kernel. Answered without importing numba."""
+    if _native.available():
+        return True
     compiled = sys.modules.get("mvdesc.render.compiled")
     return compiled is not None and bool(compiled._render_culled_kernel.signatures)
 
@@ -118,11 +121,8 @@ def render_culled_np(index: CloudIndex, mvp: np.ndarray, image_size: int, znear:
     depth images (M, S, S) metres, 0 = empty: :func:`~mvdesc.render.rasterize.render_numba`'s
     images, bit for bit, visiting only the cells that can show. ``stats`` (optional dict)
     receives ``cells_in_frustum`` and ``cells_drawn`` (M,) and ``cells`` (C). Every image is drawn
-    by one of numba's threads, so the images do not depend on their number."""
-    if not _numba.available():  # pragma: no cover
-        raise RuntimeError(f"numba is not importable here ({_numba.error()}); use backend='torch'")
-    from .compiled import _render_culled_kernel
-
+    by one thread, so the images do not depend on their number. The kernel: :mod:`mvdesc._native`'s
+    for float32 where built, else numba's."""
     mats = np.ascontiguousarray(mvp)
     np_dtype = mats.dtype
     if index.points.dtype != np_dtype:
@@ -135,8 +135,8 @@ def render_culled_np(index: CloudIndex, mvp: np.ndarray, image_size: int, znear:
         zbuf = np.ones((mats.shape[0], image_size, image_size), dtype=np_dtype)
         images = np.empty_like(zbuf)
         xs, ys, zs = index.xyz
-        _render_culled_kernel(xs, ys, zs, index.radii, index.start, index.lo, index.hi, index.rmax, mats, consts,
-                              centres, zbuf, images, visited)
+        _render_kernel(np_dtype)(xs, ys, zs, index.radii, index.start, index.lo, index.hi, index.rmax, mats, consts,
+                                 centres, zbuf, images, visited)
     else:
         images = zbuffer_to_depth(np.ones((mats.shape[0], image_size, image_size), dtype=np_dtype), znear, zfar)
     if stats is not None:
@@ -144,6 +144,17 @@ def render_culled_np(index: CloudIndex, mvp: np.ndarray, image_size: int, znear:
         stats["cells_drawn"] = visited[:, 1]
         stats["cells"] = index.num_cells
     return images
+
+
+def _render_kernel(dtype):
+    """The culled renderer's kernel for ``dtype``: the ahead-of-time one (float32) where built, else numba's."""
+    if dtype == np.float32 and _native.available():
+        return _native.render_culled
+    if not _numba.available():  # pragma: no cover
+        raise RuntimeError(f"numba is not importable here ({_numba.error()}); use backend='torch'")
+    from .compiled import _render_culled_kernel
+
+    return _render_culled_kernel
 
 
 def render_culled(index: CloudIndex, mvp, image_size: int, znear: float, zfar: float,

@@ -1,8 +1,8 @@
 """The z-buffer renderer in numpy: the compiled renderer's images, bit for bit, without numba.
 
-A process pays numba's one-time set-up on its first compiled call (even with every kernel in
-the disk cache), more than drawing a few keypoints' views in numpy costs.
-So :func:`mvdesc.inference.describe` draws a few keypoints with :func:`render_points_np` in a
+Where the ahead-of-time kernels (:mod:`mvdesc._native`) are not built, a process pays numba's
+one-time set-up on its first compiled call (even with every kernel in the disk cache), more than
+drawing a few keypoints' views in numpy costs. So :func:`mvdesc.inference.describe` draws a few keypoints with :func:`render_points_np` in a
 process that has not loaded the compiled kernels yet (:func:`~mvdesc.render.culling.kernels_loaded`),
 and uses the compiled renderer otherwise.
 

@@ -30,6 +30,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from .. import _numba
 from ..checkpoint import load_model, save_checkpoint
 from ..config import ModelConfig
 from ..devices import host_info
@@ -277,6 +278,7 @@ def distill(data_root: str | Path, out: str | Path, cfg: DistillConfig, teacher_
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if cfg.threads:
+        _numba.launch_threads()  # first: starting its OpenMP pool resets torch's threads
         torch.set_num_threads(cfg.threads)
     loaded = load_model(teacher_path)
     teacher = loaded.model.eval()

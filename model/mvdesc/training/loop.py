@@ -32,6 +32,7 @@ from typing import Callable, Collection
 import numpy as np
 import torch
 
+from .. import _numba
 from ..checkpoint import save_checkpoint
 from ..devices import host_info
 from ..errors import InputError
@@ -198,6 +199,7 @@ def train(data_root: str | Path, out: str | Path, cfg: TrainConfig, *, init: str
     out = Path(out)
     ctx = D.setup(cfg.device)
     if cfg.threads:
+        _numba.launch_threads()  # first: starting its OpenMP pool resets torch's threads
         torch.set_num_threads(cfg.threads)
     state_path = out / STATE_FILE
     saved = read_train_state(state_path) if resume else None
