@@ -58,9 +58,10 @@ def export_key_of(network_sha256: str, cfg, image_size: int, views: int) -> dict
     """Everything an exported network depends on (its tensors' digest, ``cfg`` a
     :class:`~mvdesc.config.ModelConfig`, the input shape, the versions); its digest names the
     cache entry."""
-    import openvino as ov
-
     from .. import __version__
+    from .._openvino import openvino
+
+    ov = openvino()
 
     return {"format": CACHE_FORMAT, "network_sha256": network_sha256, "input": [views, image_size, image_size],
             "rotations": cfg.net.num_rotations, "fusion": cfg.net.fusion, "mvdesc": __version__,
@@ -87,7 +88,9 @@ def cached_export(key: dict, folder: Path | None = None, kind: str = "openvino")
     """The OpenVINO model of the disk-cache entry of ``kind`` with ``key`` (:func:`export_key_of`;
     the int8 entries have their own kind and key), or None when there is none (missing, corrupt or
     written for another key)."""
-    import openvino as ov
+    from .._openvino import openvino
+
+    ov = openvino()
 
     entry = entry_path(folder, kind, key)
     try:

@@ -11,7 +11,9 @@ import functools
 
 def openvino_available() -> bool:
     try:
-        import openvino  # noqa: F401
+        from .._openvino import openvino
+
+        openvino()
     except Exception:
         return False
     return True

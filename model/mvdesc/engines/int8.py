@@ -74,7 +74,9 @@ def _shipped_key(entry: Path) -> dict:
 def shipped_int8(key: dict, root: Path | None = None):
     """The shipped int8 OpenVINO model for ``key`` (:func:`int8_key`; matched on
     :data:`SHIPPED_FIELDS` only), or None when none ships (or it does not read back)."""
-    import openvino as ov
+    from .._openvino import openvino
+
+    ov = openvino()
 
     entry = shipped_entry(key["network_sha256"], root)
     rec = _shipped_key(entry)
@@ -149,10 +151,11 @@ def quantise(net: nn.Module, stacks: np.ndarray, folder: Path | None = None, sou
     calibration ``stacks`` (N, V, S, S), written atomically to the cache entry (under ``folder``,
     default :func:`~mvdesc.engines.cache.cache_dir`) that precision int8 reads; ``source`` (what
     the stacks were drawn from) and the stacks' digest are recorded beside it. Returns the model."""
-    import openvino as ov
-
+    from .._openvino import openvino
     from .cache import export_key
     from .openvino_engine import openvino_model
+
+    ov = openvino()
 
     cfg = net.cfg.render
     key = int8_key(export_key(net, cfg.image_size, cfg.num_views))

@@ -48,8 +48,11 @@ def embedder(net: nn.Module) -> nn.Module:
 
 def convert(net: nn.Module, image_size: int, views: int):
     """``net``'s network traced and converted to an OpenVINO model, batch dimension dynamic."""
-    import openvino as ov
     import torch
+
+    from .._openvino import openvino
+
+    ov = openvino()
 
     example = torch.zeros(2, views, image_size, image_size)
     with torch.no_grad(), warnings.catch_warnings():
@@ -68,7 +71,9 @@ def openvino_model(net: nn.Module, image_size: int, views: int, folder: Path | N
     the graph, and a freshly converted graph computes the last bit differently, so cached and
     uncached runs give the same descriptors only this way. An unwritable cache saves to a
     temporary folder instead."""
-    import openvino as ov
+    from .._openvino import openvino
+
+    ov = openvino()
 
     key = export_key(net, image_size, views)
     entry = entry_path(folder, "openvino", key)
@@ -108,7 +113,9 @@ class OpenVINOEngine:
     name = "openvino"
 
     def __init__(self, model, precision: str, threads: int | None = None):
-        import openvino as ov
+        from .._openvino import openvino
+
+        ov = openvino()
 
         self.precision = precision
         hint = "bf16" if precision == "bf16" else "f32"
