@@ -4,20 +4,11 @@ Each check runs in a fresh interpreter: whether a module is imported is process 
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-import textwrap
-
-
-def _run(code: str) -> dict:
-    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+from fresh import run_fresh
 
 
 def test_viewer_packages_deferred_until_used():
-    out = _run("""
+    out = run_fresh("""
         import json, sys
         import numpy as np
         from mvdesc._open3d import open3d, point_cloud
@@ -47,7 +38,7 @@ def test_viewer_packages_deferred_until_used():
 
 
 def test_packages_imported_before_are_left_alone():
-    out = _run("""
+    out = run_fresh("""
         import json, sys
         import dash
         import open3d as pre  # a user who imported Open3D first: returned as it is, made quiet
@@ -58,7 +49,7 @@ def test_packages_imported_before_are_left_alone():
                           "quiet": o3d.utility.get_verbosity_level() == o3d.utility.VerbosityLevel.Error}))
     """)
     assert out == {"same": True, "real": True, "quiet": True}
-    out = _run("""
+    out = run_fresh("""
         import json, sys
         import plotly  # the package, not yet its graph_objects
         from mvdesc._open3d import _Placeholder, open3d
@@ -71,7 +62,7 @@ def test_packages_imported_before_are_left_alone():
 
 
 def test_concurrent_first_use_gives_one_module():
-    out = _run("""
+    out = run_fresh("""
         import json, sys, threading
         from mvdesc._open3d import open3d
         got = []

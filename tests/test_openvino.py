@@ -4,26 +4,16 @@ Each check runs in a fresh interpreter: whether a module is imported is process 
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-import textwrap
-
 import pytest
+from fresh import run_fresh
 
 from mvdesc.engines.cpu import openvino_available
 
 pytestmark = pytest.mark.skipif(not openvino_available(), reason="OpenVINO is not installed")
 
 
-def _run(code: str) -> dict:
-    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return json.loads(proc.stdout.strip().splitlines()[-1])
-
-
 def test_converter_deferred_until_used():
-    out = _run("""
+    out = run_fresh("""
         import json, sys
         from mvdesc._openvino import openvino
         ov = openvino()
@@ -44,7 +34,7 @@ def test_converter_deferred_until_used():
 
 
 def test_an_openvino_imported_before_is_left_alone():
-    out = _run("""
+    out = run_fresh("""
         import json, sys
         import openvino
         from mvdesc._openvino import openvino as get
@@ -66,5 +56,5 @@ def test_describe_process_does_not_import_the_converter(tiny_checkpoint, tmp_pat
         describe(np.load({str(tmp_path / "c.npy")!r}), np.arange(20), read_model_file({str(tiny_checkpoint)!r}), progress=False)
         print(json.dumps({{"converter": "openvino.tools.ovc" in sys.modules, "torch": "torch" in sys.modules}}))
     """
-    _run(code)  # the first run of a checkpoint exports it (torch and the converter, once)
-    assert _run(code) == {"converter": False, "torch": False}
+    run_fresh(code)  # the first run of a checkpoint exports it (torch and the converter, once)
+    assert run_fresh(code) == {"converter": False, "torch": False}
