@@ -245,11 +245,12 @@ def test_turned_off_by_environment():
     assert res.stdout.strip() == "False turned off (MVDESC_NATIVE=0)"
 
 
-def test_register_process_never_imports_numba(tmp_path, tiny_checkpoint):
+def test_register_process_never_imports_numba_or_scipy(tmp_path, tiny_checkpoint):
     """What the kernels are for: a describe and a registration (sampling, normals, the culled
     renderer, SC2, verification, ICP) in a fresh process on the torch-free path the CLI and the
-    service take import no numba, and give the bits the numba kernels give (MVDESC_NATIVE=0):
-    the descriptors and the estimator's pose (ICP is Open3D's, threaded: not bit-stable)."""
+    service take import neither numba nor scipy (the fixed-radius grid search stands in for its
+    k-d trees), and give the bits the numba kernels and the trees give (MVDESC_NATIVE=0): the
+    descriptors, the estimator's pose and the evidence (ICP is Open3D's, threaded: not bit-stable)."""
     import json
 
     g = np.random.default_rng(0)
@@ -263,7 +264,9 @@ def test_register_process_never_imports_numba(tmp_path, tiny_checkpoint):
             "a, b = np.load(sys.argv[2]), np.load(sys.argv[3]); m = read_model_file(sys.argv[1]); "
             "d = describe(a, np.arange(0, 6000, 150), m, progress=False); "
             "r, _, _ = register_clouds(a, b, m, num_keypoints=200); np.save(sys.argv[4], d); "
-            "print(json.dumps({'numba': 'numba' in sys.modules, 'estimate': r.stages()['estimator'], 'reason': r.reason}))")
+            "print(json.dumps({'numba': 'numba' in sys.modules, 'scipy': 'scipy' in sys.modules, "
+            "'estimate': r.stages()['estimator'], 'reason': r.reason, 'success': r.success, 'evidence': r.evidence, "
+            "'verification': r.extra['estimator'].get('verification')}, default=str))")
     out = {}
     # the first run exports the checkpoint's network for the torch-free engine (torch, and with
     # it numba, are imported for that once); the runs after it are what a user's runs are
@@ -274,5 +277,8 @@ def test_register_process_never_imports_numba(tmp_path, tiny_checkpoint):
         assert res.returncode == 0, res.stderr[-3000:]
         out[run] = json.loads(res.stdout.strip().splitlines()[-1])
     assert out["1"]["numba"] is False and out["0"]["numba"] is True
-    assert out["1"]["estimate"] == out["0"]["estimate"] and out["1"]["reason"] == out["0"]["reason"]
+    assert out["1"]["scipy"] is False and out["0"]["scipy"] is True
+    assert out["1"]["verification"]["hypotheses"]  # the cloud tests ran (overlap, free space)
+    for key in ("estimate", "reason", "evidence", "verification"):
+        assert out["1"][key] == out["0"][key], key
     assert np.array_equal(np.load(tmp_path / "d1.npy"), np.load(tmp_path / "d0.npy"))

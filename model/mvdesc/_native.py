@@ -22,7 +22,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-ABI_VERSION = 2
+ABI_VERSION = 3
 _LOCK = threading.Lock()
 _LIB: ctypes.CDLL | None = None
 _ERROR: str | None = None
@@ -46,6 +46,9 @@ _SIGNATURES = {
     "mv_top_rows": ([_P, _I, _I, _P, _I, _P], None),
     "mv_hypothesis_support": ([_P, _P, _I, _P, _I, _F, _P], None),
     "mv_render_culled": ([_P, _P, _P, _P, _P, _P, _P, _P, _I, _P, _I, _I, _P, _P, _I, _P, _P, _P, _P], _I),
+    "mv_grid_nearest": ([_P, _P, _I, _I, _D, _P], None),
+    "mv_grid_count": ([_P, _P, _I, _I, _D, _P], None),
+    "mv_grid_pairs": ([_P, _I, _D, _P, _I], _I),
 }
 
 
@@ -54,6 +57,13 @@ class _RenderSettings(ctypes.Structure):
 
     _fields_ = [("plane_margin", _D), ("z_margin", _D), ("screen_margin", _D), ("span_margin", _D),
                 ("small_disc", _D), ("quad_disc", _D), ("tile", _I), ("chunk", _I)]
+
+
+class _Grid(ctypes.Structure):
+    """kernels.c's ``Grid``: an :class:`~mvdesc.ops.neighbours.CellGrid`'s buckets."""
+
+    _fields_ = [("x", _P), ("y", _P), ("z", _P), ("keys", _P), ("order", _P), ("n", _I), ("lo", _P), ("h", _D),
+                ("top", _P), ("span", _P), ("pad", _I)]
 
 
 def _load() -> ctypes.CDLL | None:
@@ -287,3 +297,49 @@ def render_culled(xs, ys, zs, radii, start, clo, chi, crmax, mvp, consts, centre
         for h in helpers:  # one still queued (a busy pool) has nothing left to do
             if not h.cancel():
                 h.result()
+
+
+# ------------------------------------------------------------------ fixed-radius search (ops/neighbours.py)
+
+class GridHandle:
+    """A :class:`~mvdesc.ops.neighbours.CellGrid` as kernels.c reads it (the arrays it points
+    into are held here, so they live as long as the handle)."""
+
+    def __init__(self, grid) -> None:
+        self._keep = [_c(grid.xyz[0], np.float64), _c(grid.xyz[1], np.float64), _c(grid.xyz[2], np.float64),
+                      _c(grid.sorted, np.int64), _c(grid.order, np.int64), _c(grid.lo, np.float64),
+                      _c(grid.top, np.int64), _c(grid.span, np.int64)]
+        x, y, z, keys, order, lo, top, span = self._keep
+        self.n = len(keys)
+        self.struct = _Grid(_ptr(x), _ptr(y), _ptr(z), _ptr(keys), _ptr(order), self.n, _ptr(lo), float(grid.h),
+                            _ptr(top), _ptr(span), int(grid.pad))
+
+
+def grid_nearest(handle: GridHandle, queries: np.ndarray, reach: int, bound2: float) -> np.ndarray:
+    """Distance (Q,) float64 from each of ``queries`` (Q, 3) to its nearest grid point at squared
+    distance below ``bound2``, inf where none (every such point within ``reach`` cells)."""
+    q = _c(queries, np.float64)
+    out = np.empty(len(q), np.float64)
+    _load().mv_grid_nearest(ctypes.byref(handle.struct), _ptr(q), len(q), int(reach), float(bound2), _ptr(out))
+    return out
+
+
+def grid_count(handle: GridHandle, queries: np.ndarray, reach: int, bound2: float) -> np.ndarray:
+    """How many grid points (Q,) int64 lie at squared distance at most ``bound2`` from each query."""
+    q = _c(queries, np.float64)
+    out = np.empty(len(q), np.int64)
+    _load().mv_grid_count(ctypes.byref(handle.struct), _ptr(q), len(q), int(reach), float(bound2), _ptr(out))
+    return out
+
+
+def grid_pairs(handle: GridHandle, reach: int, bound2: float) -> np.ndarray:
+    """The pairs (P, 2) int64 ``(i, j)``, i < j, of grid points at squared distance at most
+    ``bound2``, in no set order."""
+    lib = _load()
+    cap = 4 * max(handle.n, 1)
+    while True:
+        out = np.empty((cap, 2), np.int64)
+        total = lib.mv_grid_pairs(ctypes.byref(handle.struct), int(reach), float(bound2), _ptr(out), cap)
+        if total <= cap:
+            return out[:total]
+        cap = total

@@ -75,3 +75,44 @@ def test_chance_inliers_and_confidence():
     assert support_confidence(3, 0.5, 3, 50_000) == 0.0  # the minimal sample alone
     assert support_confidence(6, 0.5, 3, 50_000) < 0.5 < support_confidence(14, 0.5, 3, 50_000)
     assert support_confidence(30, 0.5, 3, 50_000) == pytest.approx(1.0)
+
+
+def test_poisson_tail_is_scipys():
+    """poisson_tail(k, m) = P(X >= k) is scipy.special.pdtrc(k - 1, m): within 1e-12 relative for
+    means up to 100 (the confidence's range) and 1e-10 up to 5000, tails down to 1e-290."""
+    from scipy.special import pdtrc
+
+    from mvdesc.registration.evidence import poisson_tail
+
+    for top, tol in ((100.0, 1e-12), (5000.0, 1e-10)):
+        for m in np.geomspace(1e-12, top, 60):
+            for k in sorted({0, 1, 2, 3, *range(0, int(3 * m) + 60, max(1, int(m) // 20))}):
+                want = float(pdtrc(k - 1, m)) if k > 0 else 1.0
+                if want > 1e-290:
+                    assert poisson_tail(k, m) == pytest.approx(want, rel=tol, abs=0), (k, m)
+    assert poisson_tail(-3, 2.0) == 1.0 and poisson_tail(2000, 0.5) == 0.0
+
+
+def test_the_cloud_tests_are_the_same_with_the_grid_and_the_tree(scene, monkeypatch):
+    """The evidence on the compiled grid search and on scipy's k-d tree (no compiled kernels):
+    the same numbers, bit for bit."""
+    from mvdesc import _native
+    from mvdesc.ops.neighbours import RadiusIndex
+    from mvdesc.registration import cloud_overlap
+
+    if not _native.available():
+        pytest.skip(f"compiled kernels unavailable: {_native.error()}")
+    target, sensor, source = two_scans(scene)
+    g = np.random.default_rng(3)
+    corr = np.stack([np.arange(0, len(source), 7), g.integers(0, len(target), len(range(0, len(source), 7)))], 1)
+
+    def evidence(pose):
+        return (chance_inliers(source, target, corr, pose, 0.05), cloud_overlap(source, RadiusIndex(target), pose, 0.05),
+                free_space_violation(source, target, pose), free_space_violation(source, target, pose, stride=3))
+
+    poses = [sensor, shifted(sensor, deg=5.0), shifted(sensor, dz=0.3), np.eye(4)]
+    grid = [evidence(p) for p in poses]
+    monkeypatch.setattr(_native, "available", lambda: False)
+    tree = [evidence(p) for p in poses]
+    assert grid == tree
+    assert grid[0][1] > 0.3 and grid[0][2] < 0.01  # the right pose overlaps, and leaves the free space alone

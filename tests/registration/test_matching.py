@@ -63,8 +63,9 @@ def test_candidate_cap_keeps_the_nearest_and_says_how_many_went():
 
 @pytest.mark.parametrize("shape", [(300, 200), (257, 700)])
 def test_gram_nearest_neighbours_are_the_k_d_trees(shape):
-    """The Gram path of nearest_both_ways (forced with gram_from=1, several row blocks) gives the
-    k-d tree's neighbours both ways, also with exact duplicates and near-ties planted."""
+    """nearest_both_ways (the Gram path, several row blocks) gives the k-d tree's neighbours both
+    ways wherever the nearest is unique, also with exact matches and a near-tie planted; among
+    exactly equal rows it takes the lowest (the tree takes one of them by its traversal)."""
     from mvdesc.registration.matching import _nearest_gram, nearest_both_ways, nearest_both_ways_tree
 
     rng = np.random.default_rng(shape[0])
@@ -75,15 +76,23 @@ def test_gram_nearest_neighbours_are_the_k_d_trees(shape):
     b[:20] = a[:20]  # exact matches
     a[30:40] = a[29]  # repeated source rows: exact ties for the target row that matches them
     b[25] = a[29]
-    b[50] = np.nextafter(b[51], np.float32(2))  # a near-tie
+    b[50] = np.nextafter(b[51], np.float32(2))  # a near-tie: b[50] and b[51] differ in one last bit
+    a[60] = b[51]
     ref = nearest_both_ways_tree(a, b)
-    got = nearest_both_ways(a, b, gram_from=1)
+    got = nearest_both_ways(a, b)
     np.testing.assert_array_equal(got[0], ref[0])
-    np.testing.assert_array_equal(got[1], ref[1])
+    assert got[0][60] == 51  # the near-tie told apart
+    tied = np.zeros(len(b), bool)
+    tied[25] = True
+    np.testing.assert_array_equal(got[1][~tied], ref[1][~tied])
+    assert got[1][25] == 29 and ref[1][25] in range(29, 40)
     s2t, s_tie, t2s, t_tie = _nearest_gram(a.astype(np.float64), b.astype(np.float64), block=64)
-    assert t_tie.any()  # the repeated rows cannot be told apart by the product: the tree decides
+    assert t_tie[25] and s_tie[60]  # the product cannot tell these apart: exact distances decide
     np.testing.assert_array_equal(s2t[~s_tie], ref[0][~s_tie])
     np.testing.assert_array_equal(t2s[~t_tie], ref[1][~t_tie])
+    # one row on a side: exact distances throughout
+    one = nearest_both_ways(a[:1], b)
+    assert one[0].tolist() == ref[0][:1].tolist() and one[1].tolist() == [0] * len(b)
 
 
 def test_two_nearest_matches_hold_both_sides_nearest_and_runners_up():

@@ -39,4 +39,18 @@ app.command()(serve)
 
 
 def main() -> None:  # pragma: no cover - console entry point
+    _thread_lock_for_progress_bars()
     app()
+
+
+def _thread_lock_for_progress_bars() -> None:
+    """Give tqdm a thread lock before its first bar. Its default adds a multiprocessing RLock,
+    whose import costs about 30 ms a process, for bars drawn by processes forked from this one;
+    the command's bars are all drawn by its own process (workers, Ray's or torchrun's ranks, are
+    processes of their own)."""
+    import threading
+
+    from tqdm.std import tqdm
+
+    if "_lock" not in vars(tqdm):
+        tqdm.set_lock(threading.RLock())

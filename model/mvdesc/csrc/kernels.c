@@ -13,6 +13,9 @@
  * v3 = AVX2 + FMA, and the baseline) and the loader picks one at run time: the results do not
  * depend on which.
  *
+ * The fixed-radius grid search at the end has no numba twin: it answers what scipy's cKDTree does
+ * (tests/ops/test_radius_index.py holds it to the tree, boundaries included).
+ *
  * Threads: none here. The renderer's images are independent, so the caller splits them among
  * its own threads (each call writes only its own images).
  */
@@ -31,7 +34,7 @@
 #define MV_EXPORT __attribute__((visibility("default")))
 
 /* The ABI version the Python side checks (bump on any signature change). */
-MV_EXPORT int64_t mv_abi_version(void) { return 2; }
+MV_EXPORT int64_t mv_abi_version(void) { return 3; }
 
 /* ---------------------------------------------------------------- sampling (ops/sampling_kernels.py) */
 
@@ -614,4 +617,114 @@ MV_EXPORT int64_t mv_render_culled(const float *xs, const float *ys, const float
     }
     free(kc), free(proj), free(rest), free(tmax), free(dirty);
     return 0;
+}
+
+/* ---------------------------------------------------------------- fixed-radius search (ops/neighbours.py) */
+
+/* ops.neighbours.CellGrid's buckets: the points in cell order (x, y, z (n,) float64 each), their
+ * sorted cell keys (n,) and original indices (n,), the grid's corner lo (3,) and cell h (m), the
+ * last cell along each axis top (3,), and the key packing's span (3,) and pad (cells of room
+ * around the grid: a key is ((cx + pad) span1 + cy + pad) span2 + cz + pad, so the cells along z
+ * are consecutive keys). */
+typedef struct {
+    const double *x, *y, *z;
+    const int64_t *keys, *order;
+    int64_t n;
+    const double *lo;
+    double h;
+    const int64_t *top, *span;
+    int64_t pad;
+} Grid;
+
+static inline int64_t lower_bound(const int64_t *a, int64_t n, int64_t key) {
+    int64_t lo = 0, hi = n;
+    while (lo < hi) {
+        int64_t mid = lo + (hi - lo) / 2;
+        if (a[mid] < key) lo = mid + 1;
+        else hi = mid;
+    }
+    return lo;
+}
+
+/* The cell of a point (floor((q - lo) / h) per axis, as CellGrid computes it); 0 when it lies more
+ * than reach cells outside the grid (then no point is within reach cells of it) or is not finite. */
+static inline int grid_cell(const Grid *g, const double *q, int64_t reach, int64_t *c) {
+    for (int a = 0; a < 3; a++) {
+        double f = floor((q[a] - g->lo[a]) / g->h);
+        if (!(f >= (double)-reach && f <= (double)(g->top[a] + reach))) return 0;
+        c[a] = (int64_t)f;
+    }
+    return 1;
+}
+
+static inline int64_t grid_key(const Grid *g, int64_t cx, int64_t cy, int64_t cz) {
+    return ((cx + g->pad) * g->span[1] + cy + g->pad) * g->span[2] + cz + g->pad;
+}
+
+/* Squared distance as scipy's cKDTree sums it in three dimensions: ((dx dx + dy dy) + dz dz). */
+static inline double grid_d2(const Grid *g, int64_t j, const double *q) {
+    double dx = q[0] - g->x[j], dy = q[1] - g->y[j], dz = q[2] - g->z[j];
+    return (dx * dx + dy * dy) + dz * dz;
+}
+
+/* Every point in the (2 reach + 1)^3 cells around q's own: j runs over its positions in cell order. */
+#define GRID_SCAN(g, q, reach, ...)                                                      \
+    do {                                                                                \
+        int64_t c_[3];                                                                  \
+        if (!grid_cell(g, q, reach, c_)) break;                                         \
+        for (int64_t ox_ = -(reach); ox_ <= (reach); ox_++)                             \
+            for (int64_t oy_ = -(reach); oy_ <= (reach); oy_++) {                       \
+                int64_t k0_ = grid_key(g, c_[0] + ox_, c_[1] + oy_, c_[2] - (reach));   \
+                int64_t k1_ = k0_ + 2 * (reach);                                        \
+                for (int64_t j = lower_bound(g->keys, g->n, k0_); j < g->n && g->keys[j] <= k1_; j++) { \
+                    __VA_ARGS__                                                         \
+                }                                                                       \
+            }                                                                           \
+    } while (0)
+
+/* cKDTree.query(q, k=1, distance_upper_bound=r): the distance (nq,) to each query's nearest
+ * point with squared distance below bound2 = r * r (strictly), inf where there is none. */
+MV_EXPORT void mv_grid_nearest(const Grid *g, const double *q, int64_t nq, int64_t reach, double bound2, double *out) {
+    for (int64_t i = 0; i < nq; i++) {
+        const double *qi = q + 3 * i;
+        double best = INFINITY;
+        GRID_SCAN(g, qi, reach, {
+            double s = grid_d2(g, j, qi);
+            if (s < bound2 && s < best) best = s;
+        });
+        out[i] = best < INFINITY ? sqrt(best) : INFINITY;
+    }
+}
+
+/* cKDTree.query_ball_point(q, r, return_length=True): how many points (nq,) lie at squared
+ * distance at most bound2 = r * r from each query. */
+MV_EXPORT void mv_grid_count(const Grid *g, const double *q, int64_t nq, int64_t reach, double bound2, int64_t *out) {
+    for (int64_t i = 0; i < nq; i++) {
+        const double *qi = q + 3 * i;
+        int64_t count = 0;
+        GRID_SCAN(g, qi, reach, {
+            if (grid_d2(g, j, qi) <= bound2) count++;
+        });
+        out[i] = count;
+    }
+}
+
+/* cKDTree.query_pairs(r): the pairs (i, j), i < j original indices, at squared distance at most
+ * bound2; the first cap go to out (cap, 2), in no set order. Returns how many there are. */
+MV_EXPORT int64_t mv_grid_pairs(const Grid *g, int64_t reach, double bound2, int64_t *out, int64_t cap) {
+    int64_t total = 0;
+    for (int64_t p = 0; p < g->n; p++) {
+        const double qi[3] = {g->x[p], g->y[p], g->z[p]};
+        const int64_t i = g->order[p];
+        GRID_SCAN(g, qi, reach, {
+            if (g->order[j] > i && grid_d2(g, j, qi) <= bound2) {
+                if (total < cap) {
+                    out[2 * total] = i;
+                    out[2 * total + 1] = g->order[j];
+                }
+                total++;
+            }
+        });
+    }
+    return total;
 }

@@ -16,6 +16,11 @@ nearest candidates there lie within ``h`` has its exact answer, and the others t
 hold every point within ``r``. Once Open3D is imported (or for more than
 :data:`DIRECT_QUERIES` queries) the tree answers everything: it is then the faster way (16
 keypoints' normals and frames: 20 against 34 ms). Positions in metres.
+
+:class:`RadiusIndex` answers the registration's fixed-radius questions (the nearest point within a
+bound, how many lie within a radius, the close pairs) as scipy's cKDTree does, from the same
+grid searched by the compiled kernels (``mvdesc/csrc/kernels.c``): a register process then never
+imports scipy's spatial module (0.2-0.3 s). Without the kernels the tree answers.
 """
 
 from __future__ import annotations
@@ -46,6 +51,7 @@ class CellGrid:
         cell = np.floor((points - self.lo) / h).astype(np.int64)
         self.top = np.floor((cols.max(axis=1) - self.lo) / h).astype(np.int64)  # the last cell along each axis
         self.span = self.top + 1 + 2 * _PAD
+        self.pad = _PAD
         self.key = self._pack(cell)
         self.order = np.argsort(self.key)  # the order within a cell never matters: ties go to the tree
         self.sorted = self.key[self.order]
@@ -191,3 +197,98 @@ class NeighbourSearch:
 
     def _tree_radius(self, x: np.ndarray, radius: float) -> np.ndarray:
         return np.asarray(self.tree.search_radius_vector_3d(x, radius)[1], dtype=np.int64)
+
+
+# grid spans (cells) from which the packed keys could overflow int64: the tree answers instead
+_MAX_CELLS = 2.0 ** 62
+
+
+class RadiusIndex:
+    """Fixed-radius queries over ``points`` (N, 3) metres with scipy's cKDTree's answers, bit for
+    bit (``tests/ops/test_radius_index.py``): squared distances summed as the tree sums them,
+    ``(dx*dx + dy*dy) + dz*dz`` in float64, and its boundaries (the nearest point *below* a
+    bound; counts and pairs *at most* a radius away). Where the compiled kernels are built, a
+    :class:`CellGrid` of cells just over each radius asked is searched in C (one grid per radius,
+    made on first use); else, or for points the grid cannot pack (not finite, or spans beyond
+    int64 keys), the tree. A query that is not finite has no neighbour. Each query looks at the 27 cells around its own, which hold every
+    point within the radius."""
+
+    def __init__(self, points: np.ndarray):
+        self.points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+        self._grids: dict[float, object] = {}
+        self._tree = None
+
+    @property
+    def tree(self):
+        """scipy's cKDTree of the points (made on first need)."""
+        if self._tree is None:
+            from scipy.spatial import cKDTree
+
+            self._tree = cKDTree(self.points)
+        return self._tree
+
+    def _grid(self, radius: float):
+        """The compiled search's handle for ``radius``, or None where the tree must answer."""
+        from .. import _native
+
+        if radius in self._grids:
+            return self._grids[radius]
+        handle = None
+        if (_native.available() and len(self.points) and np.isfinite(radius) and radius > 0
+                and np.isfinite(self.points).all()):
+            ext = self.points.max(axis=0) - self.points.min(axis=0)
+            h = radius / CELL_MARGIN
+            if float(np.prod(np.floor(ext / h) + 1 + 2 * _PAD)) < _MAX_CELLS:
+                handle = _native.GridHandle(CellGrid(self.points, h))
+        self._grids[radius] = handle
+        return handle
+
+    @staticmethod
+    def _queries(queries: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(queries, dtype=np.float64).reshape(-1, 3)
+
+    def nearest(self, queries: np.ndarray, bound: float) -> np.ndarray:
+        """Distance (Q,) float64 from each of ``queries`` (Q, 3) to its nearest point closer than
+        ``bound`` metres, inf where none is (``cKDTree.query(q, k=1, distance_upper_bound=bound)``)."""
+        from .. import _native
+
+        q = self._queries(queries)
+        if not len(q) or not len(self.points):
+            return np.full(len(q), np.inf)
+        handle = self._grid(bound)
+        if handle is not None:
+            return _native.grid_nearest(handle, q, 1, bound * bound)
+        out = np.full(len(q), np.inf)
+        ok = np.isfinite(q).all(axis=1)  # the tree refuses the rest; the grid finds them nothing
+        out[ok] = self.tree.query(q[ok], k=1, distance_upper_bound=bound)[0]
+        return out
+
+    def count(self, queries: np.ndarray, radius: float) -> np.ndarray:
+        """How many points (Q,) int64 lie at most ``radius`` metres from each of ``queries`` (Q, 3)
+        (``cKDTree.query_ball_point(q, radius, return_length=True)``)."""
+        from .. import _native
+
+        q = self._queries(queries)
+        if not len(q) or not len(self.points):
+            return np.zeros(len(q), np.int64)
+        handle = self._grid(radius)
+        if handle is not None:
+            return _native.grid_count(handle, q, 1, radius * radius)
+        out = np.zeros(len(q), np.int64)
+        ok = np.isfinite(q).all(axis=1)
+        out[ok] = np.asarray(self.tree.query_ball_point(q[ok], radius, return_length=True)).reshape(-1)
+        return out
+
+    def pairs(self, radius: float) -> np.ndarray:
+        """The pairs (P, 2) int64 ``(i, j)``, i < j, of points at most ``radius`` metres apart,
+        sorted (``cKDTree.query_pairs(radius)``)."""
+        from .. import _native
+
+        if len(self.points) < 2:
+            return np.zeros((0, 2), np.int64)
+        handle = self._grid(radius)
+        if handle is None:
+            p = np.asarray(self.tree.query_pairs(radius, output_type="ndarray"), dtype=np.int64).reshape(-1, 2)
+        else:
+            p = _native.grid_pairs(handle, 1, radius * radius)
+        return p[np.lexsort((p[:, 1], p[:, 0]))]

@@ -272,8 +272,7 @@ def free_space_evidence(sample: Callable[[int], np.ndarray], sensor_origin=(0.0,
     right placement leaves next to nothing; a symmetric wrong one puts walls in space some
     fragment saw empty, even when its registrations agree with each other. ``sample(k)``: the
     canonical sample (N, 3) metres of fragment k, each read once when first needed."""
-    from scipy.spatial import cKDTree
-
+    from ..ops.neighbours import RadiusIndex
     from ..registration.evidence import free_space_violation
 
     clouds: dict[int, tuple[np.ndarray, object]] = {}
@@ -281,7 +280,7 @@ def free_space_evidence(sample: Callable[[int], np.ndarray], sensor_origin=(0.0,
     def cloud(k: int) -> tuple[np.ndarray, object]:
         if k not in clouds:
             pts = np.asarray(sample(k), dtype=np.float64)
-            clouds[k] = (pts, cKDTree(pts))
+            clouds[k] = (pts, RadiusIndex(pts))
         return clouds[k]
 
     def cost(k: int, poses: dict[int, np.ndarray]) -> float:

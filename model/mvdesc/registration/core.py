@@ -53,8 +53,7 @@ def register(
     samples first and the first that passes ``rule``'s cloud tests (or the default rule's) is refined (:mod:`~mvdesc.registration.verification`;
     ``extra["estimator"]["verification"]``, ``evidence["ambiguity"]``).
     """
-    from scipy.spatial import cKDTree
-
+    from ..ops.neighbours import RadiusIndex
     from ..ops.sampling import voxel_centroids
 
     opts = ransac_options or RansacOptions()
@@ -86,7 +85,7 @@ def register(
     if have_clouds:
         v = icp.voxel if icp is not None else voxel
         tgt_v = voxel_centroids(target_cloud, v).astype(np.float64)
-        samples = (voxel_centroids(source_cloud, v), tgt_v, cKDTree(tgt_v))  # one tree for every cloud test
+        samples = (voxel_centroids(source_cloud, v), tgt_v, RadiusIndex(tgt_v))  # one index for every cloud test
     ambiguity = scorer = None
     if alternatives is not None and samples is not None:
         t0 = time.perf_counter()

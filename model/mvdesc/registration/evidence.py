@@ -7,8 +7,11 @@ transforms (4, 4) source -> target.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from ..ops.neighbours import RadiusIndex
 from .options import SuccessRule
 
 
@@ -18,13 +21,11 @@ def chance_inliers(src: np.ndarray, tgt: np.ndarray, corr: np.ndarray, transform
     ``distance``) if each one's target were a target keypoint drawn at random: the sum over the
     correspondences of the share of target keypoints (K_t, 3) within ``distance`` of the moved
     source keypoint. Keypoints (K, 3) metres, ``corr`` (C, 2) rows (source row, target row)."""
-    from scipy.spatial import cKDTree
-
     if len(corr) == 0 or len(tgt) == 0:
         return 0.0
     s = src[corr[:, 0]].astype(np.float64)
     moved = s @ transformation[:3, :3].T + transformation[:3, 3]
-    near = cKDTree(np.asarray(tgt, dtype=np.float64)).query_ball_point(moved, distance, return_length=True)
+    near = RadiusIndex(tgt).count(moved, distance)
     return float(np.sum(near) / len(tgt))
 
 
@@ -33,24 +34,48 @@ def support_confidence(inliers: int, chance: float, sample: int, hypotheses: int
     its own ``sample`` (RANSAC's ransac_n) exactly, and beyond it random matches add a
     Poisson(``chance``) number of inliers; over ``hypotheses`` tries (RANSAC's iterations) the
     probability that one reaches ``inliers`` is at most ``hypotheses * P(X >= inliers - sample)``."""
-    # P(X >= extra) = P(X > extra - 1): scipy.special's complemented Poisson CDF, the function
-    # scipy.stats.poisson.sf calls (scipy.stats is slow to import)
-    from scipy.special import pdtrc
-
     extra = inliers - sample
     if extra <= 0:
         return 0.0
-    tail = float(pdtrc(extra - 1, max(chance, 1e-12)))
+    tail = poisson_tail(extra, max(chance, 1e-12))
     return float(max(0.0, 1.0 - min(1.0, hypotheses * tail)))
 
 
+def poisson_tail(k: int, mean: float) -> float:
+    """P(X >= ``k``) for X ~ Poisson(``mean`` > 0), ``k`` an integer: scipy.special's
+    ``pdtrc(k - 1, mean)`` within 1e-12 relative for means up to 100 and 1e-10 up to 5000 (the
+    rounding of ``exp`` of a large logarithm; ``tests/registration/test_evidence.py``), without
+    importing scipy. From the mean up, the tail's own terms ``p(j) = e^-m m^j / j!`` are
+    summed from ``j = k`` upwards (each ``m / j`` times the last); below it, one minus the head's,
+    summed from ``j = k - 1`` down (each ``j / m`` times the last): both fall off geometrically, and
+    the first term comes from logarithms, so a large mean neither overflows nor underflows."""
+    if k <= 0:
+        return 1.0
+    m = float(mean)
+    j = k if k >= m else k - 1
+    term = math.exp(-m + j * math.log(m) - math.lgamma(j + 1))
+    total = 0.0
+    if k >= m:
+        while term > total * 1e-17:
+            total += term
+            j += 1
+            term *= m / j
+        return min(1.0, total)
+    while j >= 0 and term > total * 1e-17:
+        total += term
+        term *= j / m
+        j -= 1
+    return max(0.0, 1.0 - total)
+
+
 def cloud_overlap(source: np.ndarray, target_tree, transformation: np.ndarray, distance: float) -> float:
-    """Share of ``source`` (N, 3) points with a point of the target (a cKDTree) within
-    ``distance`` (m) once moved by ``transformation``."""
+    """Share of ``source`` (N, 3) points with a point of the target (its
+    :class:`~mvdesc.ops.neighbours.RadiusIndex`) within ``distance`` (m) once moved by
+    ``transformation``."""
     if len(source) == 0:
         return 0.0
     moved = np.asarray(source, dtype=np.float64) @ transformation[:3, :3].T + transformation[:3, 3]
-    d, _ = target_tree.query(moved, k=1, distance_upper_bound=distance)
+    d = target_tree.nearest(moved, distance)
     return float(np.mean(d < distance))
 
 
@@ -91,10 +116,8 @@ def _in_free_space(moved: np.ndarray, seen: np.ndarray, origin: np.ndarray, bin_
     a point of ``seen`` (M, 3), that lie more than ``margin`` in front of the nearest such point
     and more than ``margin`` from every point of ``seen`` (a surface seen at a grazing angle
     moves far along the sensor's rays when a pose is a few cm off; it stays near itself).
-    ``seen_tree`` / ``first``: a cKDTree and :func:`range_image` of ``seen`` when the caller has
-    them (made here when needed)."""
-    from scipy.spatial import cKDTree
-
+    ``seen_tree`` / ``first``: a :class:`~mvdesc.ops.neighbours.RadiusIndex` and
+    :func:`range_image` of ``seen`` when the caller has them (made here when needed)."""
     if first is None:
         first = range_image(seen, origin, bin_deg)
     r, b, _ = _range_bins(moved, origin, bin_deg)
@@ -106,8 +129,8 @@ def _in_free_space(moved: np.ndarray, seen: np.ndarray, origin: np.ndarray, bin_
     front = np.flatnonzero(hit & (r < wall - margin))
     if len(front) == 0:
         return 0.0
-    tree = seen_tree if seen_tree is not None else cKDTree(seen)
-    d, _ = tree.query(moved[front], k=1, distance_upper_bound=margin)
+    tree = seen_tree if seen_tree is not None else RadiusIndex(seen)
+    d = tree.nearest(moved[front], margin)
     return float(np.sum(~(d <= margin)) / n)
 
 
@@ -123,7 +146,8 @@ def free_space_violation(source: np.ndarray, target: np.ndarray, transformation:
     from any point of it. ``source`` (N, 3) and ``target`` (M, 3) metres, canonical samples. A
     right pose leaves a few per cent (noise, and points a moving sensor saw from elsewhere); a
     wrong one puts walls and furniture in front of surfaces the other sensor saw through.
-    ``target_tree`` / ``source_tree``: cKDTrees of the clouds the caller already built;
+    ``target_tree`` / ``source_tree``: the clouds' :class:`~mvdesc.ops.neighbours.RadiusIndex`
+    where the caller already has them;
     ``images``: their :func:`range_image` (target's, source's) at ``bin_deg``, for scoring many
     poses; ``stride``: every stride-th point of each cloud is moved and tested (1: all)."""
     t = np.asarray(transformation, dtype=np.float64)

@@ -11,35 +11,46 @@ import numpy as np
 
 from .result import StageFit
 
-# From this many descriptor pairs (Ks * Kt) on, the nearest neighbours come from one Gram product
-# (a k-d tree in 32 dimensions visits most of the points anyway); below, the tree is as fast.
-GRAM_FROM = 4_000_000
 # Squared-distance gap (per unit of the rows' squared norms) above which the Gram product's order
 # is the exact order: float64 rounding there is below 1e-13.
 _GRAM_GAP = 1e-9
 
 
-def nearest_both_ways(desc_source: np.ndarray, desc_target: np.ndarray,
-                      gram_from: int = GRAM_FROM) -> tuple[np.ndarray, np.ndarray] | None:
+def nearest_both_ways(desc_source: np.ndarray, desc_target: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """Each source row's nearest target row (Ks,) and each target row's nearest source row (Kt,)
-    in descriptor space (Euclidean), or None when either side is empty. The k-d tree's answer
-    (:func:`nearest_both_ways_tree`, the reference) in every case: from ``gram_from`` pairs on,
-    a float64 Gram product in row blocks decides every row whose best and second-best distances
-    are apart by more than its rounding, and the tree the few near-ties."""
+    in descriptor space (Euclidean), or None when either side is empty: the k-d tree's answer
+    (:func:`nearest_both_ways_tree`, the reference) wherever the nearest is unique. A float64
+    Gram product in row blocks decides every row whose best and second-best distances are apart
+    by more than its rounding; the few near-ties are decided on exact float64 distances (summed
+    dimension by dimension), the lowest row among equal ones (where the tree's pick follows its
+    own traversal). Faster than the tree from a few hundred rows on (1000 x 1000: 8 against
+    27 ms), and no scipy to import."""
     ds = np.asarray(desc_source, dtype=np.float32)
     dt = np.asarray(desc_target, dtype=np.float32)
     if len(ds) == 0 or len(dt) == 0:
         return None
-    if len(ds) * len(dt) < gram_from or len(ds) < 2 or len(dt) < 2:
-        return nearest_both_ways_tree(ds, dt)
-    from scipy.spatial import cKDTree
-
+    if len(ds) < 2 or len(dt) < 2:
+        return _nearest_exact(ds, dt, np.arange(len(ds))), _nearest_exact(dt, ds, np.arange(len(dt)))
     s2t, s_tie, t2s, t_tie = _nearest_gram(ds.astype(np.float64), dt.astype(np.float64))
     if s_tie.any():
-        s2t[s_tie] = cKDTree(dt).query(ds[s_tie], k=1)[1]
+        s2t[s_tie] = _nearest_exact(ds, dt, np.flatnonzero(s_tie))
     if t_tie.any():
-        t2s[t_tie] = cKDTree(ds).query(dt[t_tie], k=1)[1]
+        t2s[t_tie] = _nearest_exact(dt, ds, np.flatnonzero(t_tie))
     return s2t, t2s
+
+
+def _nearest_exact(a: np.ndarray, b: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """For rows ``rows`` of ``a`` (R,), the nearest row of ``b`` (Kb, D) on float64 squared
+    distances summed one dimension after another, the lowest among equal ones: (R,) int64."""
+    bb = b.astype(np.float64)
+    out = np.empty(len(rows), np.int64)
+    for k, i in enumerate(rows):
+        diff = bb - a[i].astype(np.float64)
+        d = np.zeros(len(bb))
+        for col in diff.T:  # dimension by dimension: the order a tree's distance sums in
+            d += col * col
+        out[k] = int(np.argmin(d))
+    return out
 
 
 def nearest_both_ways_tree(ds: np.ndarray, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -110,7 +121,7 @@ def nearest_matches(desc_source: np.ndarray, desc_target: np.ndarray) -> np.ndar
         return np.zeros((0, 2), dtype=np.int64)
     s2t, t2s = nn
     rows = np.concatenate([np.stack((np.arange(len(s2t)), s2t), 1), np.stack((t2s, np.arange(len(t2s))), 1)])
-    return np.unique(rows.astype(np.int64), axis=0)
+    return _unique_pairs(rows, len(t2s))
 
 
 def two_nearest_matches(desc_source: np.ndarray, desc_target: np.ndarray) -> np.ndarray:
@@ -128,7 +139,15 @@ def two_nearest_matches(desc_source: np.ndarray, desc_target: np.ndarray) -> np.
     t2s = cKDTree(ds).query(dt, k=kt)[1].reshape(len(dt), kt)
     rows = np.concatenate([np.stack((np.repeat(np.arange(len(ds)), ks), s2t.ravel()), 1),
                            np.stack((t2s.ravel(), np.repeat(np.arange(len(dt)), kt)), 1)])
-    return np.unique(rows.astype(np.int64), axis=0)
+    return _unique_pairs(rows, len(dt))
+
+
+def _unique_pairs(rows: np.ndarray, kt: int) -> np.ndarray:
+    """``np.unique(rows, axis=0)`` of (C, 2) rows ``(s, t)`` with ``0 <= t < kt``, from one int64
+    key per row (``np.unique`` along an axis imports numpy.ma: 15 ms a process)."""
+    key = np.sort(rows[:, 0].astype(np.int64) * kt + rows[:, 1].astype(np.int64))
+    key = key[np.r_[True, key[1:] != key[:-1]]] if len(key) else key
+    return np.stack((key // kt, key % kt), 1)
 
 
 def candidate_matches(desc_source: np.ndarray, desc_target: np.ndarray, kind: str, limit: int | None = None) -> tuple[np.ndarray, int]:

@@ -211,10 +211,10 @@ def select_seeds(score: np.ndarray, src: np.ndarray, count: int, radius: float) 
     """Up to ``count`` indices of correspondences whose ``score`` (N,) is the highest within
     ``radius`` metres of their source point (non-maximum suppression; ties go to the lower
     index), best first."""
-    from scipy.spatial import cKDTree
+    from ..ops.neighbours import RadiusIndex
 
     idx = np.arange(len(score))
-    near = cKDTree(np.asarray(src, dtype=np.float64)).query_pairs(radius, output_type="ndarray")
+    near = RadiusIndex(src).pairs(radius)
     i, j = np.concatenate([near[:, 0], near[:, 1]]), np.concatenate([near[:, 1], near[:, 0]])
     beaten = (score[j] > score[i]) | ((score[j] == score[i]) & (j < i))  # j beats its neighbour i
     local_max = np.ones(len(score), dtype=bool)

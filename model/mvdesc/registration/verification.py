@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..ops.neighbours import RadiusIndex
 from .evidence import cloud_overlap, free_space_violation, range_image
 from .options import SuccessRule
 from .pose_errors import rotation_error_deg, translation_error
@@ -29,18 +30,16 @@ AMBIGUITY_M = 2.0
 class CloudScorer:
     """Scores poses on two canonical samples, ``source`` (N, 3) and ``target`` (M, 3): the parts
     that do not depend on the pose (trees, the sensors' range images) made once.
-    ``target_tree``: a cKDTree of ``target`` the caller already has; ``distance``: the overlap's
+    ``target_tree``: a :class:`~mvdesc.ops.neighbours.RadiusIndex` of ``target`` the caller already has; ``distance``: the overlap's
     distance (m); ``sensor_origin``: each cloud's sensor in its own frame."""
 
     def __init__(self, source: np.ndarray, target: np.ndarray, target_tree, distance: float,
                  sensor_origin=(0.0, 0.0, 0.0), stride: int = SCORE_STRIDE) -> None:
-        from scipy.spatial import cKDTree
-
         self.source = np.asarray(source, dtype=np.float64)
         self.target = np.asarray(target, dtype=np.float64)
         self.target_tree, self.distance, self.stride = target_tree, float(distance), int(stride)
         self.origin = np.asarray(sensor_origin, dtype=np.float64).reshape(3)
-        self.source_tree = cKDTree(self.source) if len(self.source) else None
+        self.source_tree = RadiusIndex(self.source) if len(self.source) else None
         self.images = (range_image(self.target, self.origin), range_image(self.source, self.origin))
 
     def score(self, transformation: np.ndarray) -> dict:
