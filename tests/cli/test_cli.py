@@ -367,3 +367,25 @@ def test_register_100_keypoints_reports_no_wrong_pose_as_success(tmp_path, seed)
     else:  # the identity, and a reason
         assert out["reason"] in ("too_few_correspondences", "ransac_no_consensus", "insufficient_evidence")
         assert out["transformation"] == np.eye(4).tolist()
+
+
+def test_a_register_process_imports_only_what_the_default_path_needs(tmp_path, scene_ply, tiny_checkpoint):
+    """``mvdesc register`` as a user runs it, in a fresh process (after the checkpoint's first run,
+    which exports its network with torch): none of the modules the default path has no use for,
+    each a tenth of a second or more to import: scipy (the cloud tests' grid search stands in for
+    its k-d trees), numba (the C kernels), torch, pydantic (Typer's validation layer from 0.29 on:
+    pyproject keeps Typer below it) and multiprocessing's locks (tqdm's default lock)."""
+    keys = tmp_path / "k.txt"
+    keys.write_text("\n".join(str(i) for i in range(0, 3000, 15)) + "\n")
+    cmd = [sys.executable, "-X", "importtime", "-m", "mvdesc.cli", "register", str(scene_ply), str(scene_ply),
+           "--source-keypoints", str(keys), "--target-keypoints", str(keys), "--checkpoint", str(tiny_checkpoint),
+           "--json", str(tmp_path / "r.json")]
+    for _ in range(2):  # the first run exports the network (torch); the second is a user's every run
+        res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        assert res.returncode == 0, res.stderr[-3000:]
+    imported = {ln.split("|")[-1].strip() for ln in res.stderr.splitlines() if ln.startswith("import time:")}
+    assert "mvdesc.registration.core" in imported and "openvino" in imported  # the log is the real one
+    result = json.loads((tmp_path / "r.json").read_text())
+    assert result["success"] and result["evidence"]["overlap"] > 0.9  # the cloud tests ran
+    for top in ("scipy", "numba", "torch", "pydantic", "multiprocessing.synchronize"):
+        assert not any(m == top or m.startswith(top + ".") for m in imported), top

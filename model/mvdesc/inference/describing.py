@@ -4,6 +4,7 @@ several clouds go through one such loop (:func:`describe_clouds`)."""
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -173,7 +174,10 @@ def describe_clouds(
     show = progress if progress is not None else any(len(job.keypoints) >= 500 for job in jobs)
     bar = None
     if show:
-        from tqdm.auto import tqdm
+        if "IPython" in sys.modules:  # a notebook's widget bar (tqdm.auto also imports asyncio: 25 ms)
+            from tqdm.auto import tqdm
+        else:
+            from tqdm import tqdm
 
         bar = tqdm(total=total, unit="kp", desc=f"describe {total} keypoints")
 
