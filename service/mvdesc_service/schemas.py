@@ -104,7 +104,7 @@ class ModelInfo(BaseModel):
     device: str
     precision: str  # as configured (MVDESC_PRECISION)
     engine: str  # what the network runs on here, after auto
-    network_precision: str  # and in what precision, after auto (int8 for the bundled default on a CPU with VNNI)
+    network_precision: str  # and in what precision, after auto (int8 for the bundled default on a CPU with AVX2 or better)
 
 
 class Health(BaseModel):

@@ -193,10 +193,12 @@ def test_the_disk_cached_network_is_the_converted_one_and_bad_entries_are_rebuil
 
 def test_cpu_features_are_booleans_and_native_bf16_and_int8_follow_them():
     feats = engines.cpu_features()
-    assert set(feats) == {"amx_bf16", "amx_int8", "avx512_bf16", "avx512f", "avx512_vnni", "avx_vnni", "native_bf16", "native_int8"}
+    assert set(feats) == {"amx_bf16", "amx_int8", "avx2", "avx512_bf16", "avx512f", "avx512_vnni", "avx_vnni", "native_bf16",
+                          "native_int8", "fast_int8"}
     assert all(isinstance(v, bool) for v in feats.values())
     assert feats["native_bf16"] == (feats["amx_bf16"] or feats["avx512_bf16"])
     assert feats["native_int8"] == (feats["avx512_vnni"] or feats["avx_vnni"] or feats["amx_int8"])
+    assert feats["fast_int8"] == (feats["native_int8"] or feats["avx2"])
 
 
 @needs_openvino
@@ -221,7 +223,7 @@ def test_openvino_bf16_warns_where_the_cpu_emulates_it(fresh_model, monkeypatch,
 @needs_openvino
 def test_bf16_keeps_the_bundled_default_descriptors_and_every_model_kind_its_bits(cloud):
     """``auto`` never runs the bundled default in bf16 (it is not in ``BF16_NETWORKS``; int8 where the
-    CPU has int8 dot products, fp32 elsewhere: tests/inference/test_int8.py); its opt-in bf16
+    CPU's int8 kernels beat fp32, fp32 elsewhere: tests/inference/test_int8.py); its opt-in bf16
     path, held to fp32: cosine at least 0.995 for every keypoint and 0.9995 at the median; the same
     bits run to run and from a checkpoint read without torch (a ModelFile) as from the torch model."""
     import warnings
@@ -235,7 +237,7 @@ def test_bf16_keeps_the_bundled_default_descriptors_and_every_model_kind_its_bit
     for m in (loaded, mf):
         st = DescribeStats()
         describe(cloud, kp[:2], m, stats=st)
-        assert st.extra["precision"] == ("int8" if engines.cpu_features()["native_int8"] else "fp32"), st.extra
+        assert st.extra["precision"] == ("int8" if engines.cpu_features()["fast_int8"] else "fp32"), st.extra
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # emulated bf16 on CPUs without it: slower, same test
         fp32 = describe(cloud, kp, loaded, precision="fp32")

@@ -92,13 +92,14 @@ def test_the_bundled_default_ships_its_int8_model_and_only_it_is_listed():
 
 
 @pytest.mark.parametrize("native", [False, True])
-def test_auto_precision_is_int8_for_a_shipped_listed_network_where_the_cpu_has_int8_dot_products(monkeypatch, native):
+def test_auto_precision_is_int8_for_a_shipped_listed_network_where_int8_kernels_beat_fp32(monkeypatch, native):
     """``precision="auto"`` on the OpenVINO engine: int8 for a network of ``INT8_NETWORKS`` whose int8
-    model ships, where the CPU has VNNI or AMX int8; fp32 where it would be emulated, for a listed
-    network that ships nothing, for any other network, on torch and on CUDA; explicit precisions kept."""
+    model ships, where the CPU's int8 kernels beat fp32 (VNNI, AMX int8 or AVX2); fp32 on a CPU
+    without them, for a listed network that ships nothing, for any other network, on torch and on
+    CUDA; explicit precisions kept."""
     from mvdesc.engines import selection
 
-    feats = {**engines.cpu_features(), "native_int8": native, "native_bf16": False}
+    feats = {**engines.cpu_features(), "fast_int8": native, "native_bf16": False}
     monkeypatch.setattr(selection, "cpu_features", lambda: feats)
     monkeypatch.setattr(selection, "openvino_available", lambda: True)
     want = "int8" if native else "fp32"
@@ -133,7 +134,7 @@ def test_shipped_int8_model_runs_without_nncf_or_a_first_run_and_holds_the_descr
     st = DescribeStats()
     auto = describe(cloud, kp, loaded, stats=st)
     assert np.array_equal(auto, q if st.extra["precision"] == "int8" else describe(cloud, kp, loaded, precision="fp32"))
-    assert st.extra["precision"] == ("int8" if engines.cpu_features()["native_int8"] else "fp32")
+    assert st.extra["precision"] == ("int8" if engines.cpu_features()["fast_int8"] else "fp32")
 
 
 @needs_openvino
@@ -158,7 +159,7 @@ def test_auto_falls_back_to_fp32_where_no_int8_model_fits_the_input(monkeypatch)
     from mvdesc.checkpoint import MVDescModel
     from mvdesc.engines import selection
 
-    monkeypatch.setattr(selection, "cpu_features", lambda: {**engines.cpu_features(), "native_int8": True})
+    monkeypatch.setattr(selection, "cpu_features", lambda: {**engines.cpu_features(), "fast_int8": True})
     base = load_model(None).model
     cfg = dataclasses.replace(base.cfg, render=dataclasses.replace(base.cfg.render, num_views=4))
     net = MVDescModel(cfg)

@@ -60,7 +60,7 @@ class Candidates(str, Enum):
 FRAME_HELP = ("Keypoint frame (default: the one the model was trained in): up (the checkpoint's up vector, the cloud's "
               "-y axis: for upright scans) or local (each keypoint's own tangent axis within 0.3 m: the same descriptor "
               "however the cloud is turned, for scans that are not upright).")
-PRECISION_HELP = ("Network precision (auto: int8 for the bundled default on a CPU with VNNI or AMX int8, else fp32; "
+PRECISION_HELP = ("Network precision (auto: int8 for the bundled default on a CPU with AVX2 or better, else fp32; "
                   "fp32: the reference; bf16: OpenVINO or torch where the hardware has it, opt-in; int8: OpenVINO on "
                   "the CPU, shipped for the bundled default, made once for other checkpoints: "
                   "docs/usage.md#engines-and-precision).")

@@ -117,7 +117,7 @@ def register(
             "num_source_keypoints": int(len(src.keypoints)),
             "num_target_keypoints": int(len(tgt.keypoints)),
             "model": lm.model_id,
-            # what auto resolved to on this machine (int8 where the CPU has VNNI): results depend on it
+            # what auto resolved to on this machine (int8 for the bundled default on AVX2 and up): results depend on it
             "network": {"engine": stats.extra.get("engine"), "precision": stats.extra.get("precision")},
             "timing_s": {"total": round(time.perf_counter() - t0, 3), "render": round(stats.render_s, 3),
                          "network": round(stats.network_s, 3),

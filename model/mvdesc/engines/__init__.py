@@ -10,11 +10,11 @@ An engine maps depth images (B, V, S, S) float32 metres to (B, D) float32 unit d
 ``engine="auto"`` picks OpenVINO on CPU when the ``openvino`` package imports, torch otherwise
 and on CUDA (:func:`resolve_engine`); ``precision="auto"`` (:func:`~mvdesc.engines.selection.auto_precision`)
 is int8 on OpenVINO for a network listed in ``selection.INT8_NETWORKS`` whose int8 model ships with the
-package (the bundled default) where the CPU has int8 dot products (VNNI or AMX int8,
-:func:`cpu_features`), bf16 for a network listed in ``selection.BF16_NETWORKS`` (none today: the bundled
+package (the bundled default) where its int8 kernels beat fp32 (VNNI, AMX int8 or AVX2,
+:func:`cpu_features` ``fast_int8``), bf16 for a network listed in ``selection.BF16_NETWORKS`` (none today: the bundled
 default's bf16 path lost low-overlap registrations on Kitchen, docs/results.md, "Engines and precision")
-where it has bf16 arithmetic (AMX or AVX-512 bf16), and fp32 everywhere else: emulated int8 or bf16
-gains little or loses, and the published weights' bf16 misses the fidelity bar
+where it has bf16 arithmetic (AMX or AVX-512 bf16), and fp32 everywhere else: emulated bf16
+loses, and the published weights' bf16 misses the fidelity bar
 (``tests/inference/test_published.py``, slow). ``precision="fp32"`` is the reference.
 ``precision="int8"`` (OpenVINO, CPU) runs the network's int8 model: NNCF post-training quantisation
 calibrated on simulated training scans, shipped for the bundled default or made once and kept in the

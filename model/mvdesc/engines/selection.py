@@ -32,22 +32,23 @@ BF16_NETWORKS: frozenset[str] = frozenset()
 
 # Networks whose int8 model (engines.int8's recipe) ships with the package and kept registration
 # within the paired noise of fp32 on Kitchen and on validation rooms, so that "auto" may run them in
-# int8 where the CPU has int8 dot products: the bundled default (docs/results.md, "int8 on AVX-512 VNNI").
+# int8 where its int8 kernels beat fp32 (AVX2 and up): the bundled default (docs/results.md, "int8 on
+# AVX-512 VNNI" and "int8 without VNNI").
 INT8_NETWORKS: frozenset[str] = frozenset({"2ffe8482ac1672cda1fb8f147906529eb20dbd890a1263194f3212cdb72c49a7"})
 
 
 def auto_precision(engine: str, network: str | None = None) -> str:
     """What ``precision="auto"`` means for a resolved ``engine`` and a network of digest
     ``network``: on the OpenVINO engine, int8 for a network of :data:`INT8_NETWORKS` whose int8
-    model ships (:func:`~mvdesc.engines.int8.ships_int8`) where the CPU has int8 dot products
-    (:func:`~mvdesc.engines.cpu.cpu_features`: VNNI or AMX int8), bf16 for a network of
-    :data:`BF16_NETWORKS` where it has bf16 arithmetic (AMX or AVX-512 bf16); fp32 elsewhere
-    (emulated int8 or bf16 gains little or loses; torch's bf16 autocast on the CPU gains little,
-    and CUDA keeps the reference precision)."""
+    model ships (:func:`~mvdesc.engines.int8.ships_int8`) where OpenVINO's int8 kernels beat its
+    fp32 ones (:func:`~mvdesc.engines.cpu.cpu_features` ``fast_int8``: VNNI, AMX int8 or AVX2),
+    bf16 for a network of :data:`BF16_NETWORKS` where the CPU has bf16 arithmetic (AMX or AVX-512
+    bf16); fp32 elsewhere (emulated bf16 loses; torch's bf16 autocast on the CPU gains little, and
+    CUDA keeps the reference precision)."""
     if engine != "openvino" or network is None:
         return "fp32"
     feats = cpu_features()
-    if network in INT8_NETWORKS and feats["native_int8"] and ships_int8(network):
+    if network in INT8_NETWORKS and feats["fast_int8"] and ships_int8(network):
         return "int8"
     return "bf16" if network in BF16_NETWORKS and feats["native_bf16"] else "fp32"
 
