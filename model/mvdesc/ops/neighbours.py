@@ -243,41 +243,36 @@ class RadiusIndex:
         self._grids[radius] = handle
         return handle
 
-    @staticmethod
-    def _queries(queries: np.ndarray) -> np.ndarray:
-        return np.ascontiguousarray(queries, dtype=np.float64).reshape(-1, 3)
+    def _ask(self, queries: np.ndarray, radius: float, none, grid, tree) -> np.ndarray:
+        """One answer per query (Q, 3): ``none`` where there are no points (or the query is not
+        finite, which the tree refuses and the grid finds nothing near), else ``grid(handle, q)``
+        or, without a grid, ``tree(finite queries)``."""
+        q = np.ascontiguousarray(queries, dtype=np.float64).reshape(-1, 3)
+        out = np.full(len(q), none)
+        if not len(q) or not len(self.points):
+            return out
+        handle = self._grid(radius)
+        if handle is not None:
+            return grid(handle, q)
+        ok = np.isfinite(q).all(axis=1)
+        out[ok] = np.asarray(tree(q[ok])).reshape(-1)
+        return out
 
     def nearest(self, queries: np.ndarray, bound: float) -> np.ndarray:
         """Distance (Q,) float64 from each of ``queries`` (Q, 3) to its nearest point closer than
         ``bound`` metres, inf where none is (``cKDTree.query(q, k=1, distance_upper_bound=bound)``)."""
         from .. import _native
 
-        q = self._queries(queries)
-        if not len(q) or not len(self.points):
-            return np.full(len(q), np.inf)
-        handle = self._grid(bound)
-        if handle is not None:
-            return _native.grid_nearest(handle, q, 1, bound * bound)
-        out = np.full(len(q), np.inf)
-        ok = np.isfinite(q).all(axis=1)  # the tree refuses the rest; the grid finds them nothing
-        out[ok] = self.tree.query(q[ok], k=1, distance_upper_bound=bound)[0]
-        return out
+        return self._ask(queries, bound, np.inf, lambda h, q: _native.grid_nearest(h, q, 1, bound * bound),
+                         lambda q: self.tree.query(q, k=1, distance_upper_bound=bound)[0])
 
     def count(self, queries: np.ndarray, radius: float) -> np.ndarray:
         """How many points (Q,) int64 lie at most ``radius`` metres from each of ``queries`` (Q, 3)
         (``cKDTree.query_ball_point(q, radius, return_length=True)``)."""
         from .. import _native
 
-        q = self._queries(queries)
-        if not len(q) or not len(self.points):
-            return np.zeros(len(q), np.int64)
-        handle = self._grid(radius)
-        if handle is not None:
-            return _native.grid_count(handle, q, 1, radius * radius)
-        out = np.zeros(len(q), np.int64)
-        ok = np.isfinite(q).all(axis=1)
-        out[ok] = np.asarray(self.tree.query_ball_point(q[ok], radius, return_length=True)).reshape(-1)
-        return out
+        return self._ask(queries, radius, np.int64(0), lambda h, q: _native.grid_count(h, q, 1, radius * radius),
+                         lambda q: self.tree.query_ball_point(q, radius, return_length=True))
 
     def pairs(self, radius: float) -> np.ndarray:
         """The pairs (P, 2) int64 ``(i, j)``, i < j, of points at most ``radius`` metres apart,
