@@ -47,7 +47,7 @@ def _nearest_exact(a: np.ndarray, b: np.ndarray, rows: np.ndarray) -> np.ndarray
     for k, i in enumerate(rows):
         diff = bb - a[i].astype(np.float64)
         d = np.zeros(len(bb))
-        for col in diff.T:  # dimension by dimension: the order a tree's distance sums in
+        for col in diff.T:  # one fixed order: near-ties apart by more than the last bit are told apart alike
             d += col * col
         out[k] = int(np.argmin(d))
     return out
