@@ -421,3 +421,24 @@ def test_eval_cli_model_choice(tmp_path, tiny_checkpoint, monkeypatch):
     monkeypatch.setattr(C, "DEFAULT_CHECKPOINT", tmp_path / "no-bundled-default.safetensors")
     res = runner.invoke(app, args + ["--out", str(tmp_path / "c")], env={"MVDESC_CHECKPOINT": ""})
     assert res.exit_code == 2 and "no_checkpoint" in res.output  # never a silent baseline-only run
+
+
+@pytest.mark.parametrize("fast_int8", [True, False])
+def test_describer_cache_key_names_the_precision_auto_resolves_to(monkeypatch, fast_int8):
+    """A descriptor cache made with ``precision="auto"`` is keyed by what auto ran on that machine
+    (int8 for the bundled default where the CPU's int8 kernels beat fp32, else fp32), so fp32 and
+    int8 descriptors never share a cache entry; explicit precisions keep their own name."""
+    from mvdesc import engines
+    from mvdesc.checkpoint import load_model
+    from mvdesc.engines import selection
+    from mvdesc.evaluation.methods import MVDescDescriber
+    from mvdesc.inference import DescribeOptions
+
+    if not engines.openvino_available():
+        pytest.skip("openvino not installed: auto is torch fp32 everywhere")
+    monkeypatch.setattr(selection, "cpu_features", lambda: {**engines.cpu_features(), "fast_int8": fast_int8})
+    model = load_model(None)
+    auto = MVDescDescriber(model, DescribeOptions()).key
+    assert auto == MVDescDescriber(model, DescribeOptions(precision="int8" if fast_int8 else "fp32")).key
+    assert "-auto-int8-" in auto if fast_int8 else "-auto-fp32-" in auto
+    assert "-auto-fp32-" in MVDescDescriber(model, DescribeOptions(precision="fp32")).key

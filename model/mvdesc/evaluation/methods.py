@@ -50,11 +50,23 @@ class MVDescDescriber:
     @property
     def key(self) -> str:
         o = self.options
-        path = "exact" if o.exact else f"{o.engine}-{o.precision}"
+        path = "exact" if o.exact else f"{o.engine}-{self.precision}"
         voxel = f"-v{self.voxel_size:g}" if self.voxel_size else ""  # unsampled keys as before: their caches stay valid
         fr = frame_radius(self.model.model.cfg, o.frame, o.frame_radius)
         frame = f"-local{fr:g}" if fr is not None else ""  # likewise the up frame's
         return f"{self.model.model_id}-{path}-r{o.radius}-d{o.dist_factor}{voxel}{frame}"
+
+    @property
+    def precision(self) -> str:
+        """The precision the descriptors are computed in: the options', with ``auto`` resolved on
+        this machine (int8 or fp32 by the CPU, :func:`~mvdesc.engines.selection.auto_precision`),
+        so that a descriptor cache never serves one precision's descriptors for the other's."""
+        if self.options.precision != "auto" or self.options.exact:
+            return self.options.precision
+        from ..devices import resolve_device
+        from ..engines.selection import resolve_for
+
+        return resolve_for(self.model.model, self.options.engine, "auto", resolve_device(self.options.device))[1]
 
     def describe(self, cloud, keypoints, stats):
         return describe(cloud, keypoints, self.model, self.options, progress=len(keypoints) >= 1000, stats=stats)
