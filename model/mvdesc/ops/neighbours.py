@@ -210,8 +210,8 @@ class RadiusIndex:
     bound; counts and pairs *at most* a radius away). Where the compiled kernels are built, a
     :class:`CellGrid` of cells just over each radius asked is searched in C (one grid per radius,
     made on first use); else, or for points the grid cannot pack (not finite, or spans beyond
-    int64 keys), the tree. A query that is not finite has no neighbour. Each query looks at the 27 cells around its own, which hold every
-    point within the radius."""
+    int64 keys), the tree. A query that is not finite has no neighbour. Each query looks at the
+    27 cells around its own, which hold every point within the radius."""
 
     def __init__(self, points: np.ndarray):
         self.points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
@@ -238,6 +238,7 @@ class RadiusIndex:
                 and np.isfinite(self.points).all()):
             ext = self.points.max(axis=0) - self.points.min(axis=0)
             h = radius / CELL_MARGIN
+            # CellGrid's span, in float before it casts cell indices to int64 (where they could wrap)
             if float(np.prod(np.floor(ext / h) + 1 + 2 * _PAD)) < _MAX_CELLS:
                 handle = _native.GridHandle(CellGrid(self.points, h))
         self._grids[radius] = handle
