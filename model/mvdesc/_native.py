@@ -22,7 +22,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-ABI_VERSION = 3
+ABI_VERSION = 4
 _LOCK = threading.Lock()
 _LIB: ctypes.CDLL | None = None
 _ERROR: str | None = None
@@ -49,6 +49,9 @@ _SIGNATURES = {
     "mv_grid_nearest": ([_P, _P, _I, _I, _D, _P], None),
     "mv_grid_count": ([_P, _P, _I, _I, _D, _P], None),
     "mv_grid_pairs": ([_P, _I, _D, _P, _I], _I),
+    "mv_grid_knn": ([_P, _P, _I, _I, _D, _P, _P], None),
+    "mv_grid_within": ([_P, _P, _I, _I, _D, _P, _P, _P, _I], _I),
+    "mv_grid_nearest_index": ([_P, _P, _I, _I, _D, _P, _P], None),
 }
 
 
@@ -63,7 +66,7 @@ class _Grid(ctypes.Structure):
     """kernels.c's ``Grid``: an :class:`~mvdesc.ops.neighbours.CellGrid`'s buckets."""
 
     _fields_ = [("x", _P), ("y", _P), ("z", _P), ("keys", _P), ("order", _P), ("n", _I), ("lo", _P), ("h", _D),
-                ("top", _P), ("span", _P), ("pad", _I)]
+                ("top", _P), ("span", _P), ("pad", _I), ("cols", _P)]
 
 
 def _load() -> ctypes.CDLL | None:
@@ -301,6 +304,12 @@ def render_culled(xs, ys, zs, radii, start, clo, chi, crmax, mvp, consts, centre
 
 # ------------------------------------------------------------------ fixed-radius search (ops/neighbours.py)
 
+# A grid gets a table of its cell columns (8 bytes each) when it has at most this many per point,
+# or at most MIN_COLUMNS; sparser ones search every point's keys (the same answers, slower)
+COLUMNS_PER_POINT = 4
+MIN_COLUMNS = 1 << 16
+
+
 class GridHandle:
     """A :class:`~mvdesc.ops.neighbours.CellGrid` as kernels.c reads it (the arrays it points
     into are held here, so they live as long as the handle)."""
@@ -311,8 +320,14 @@ class GridHandle:
                       _c(grid.top, np.int64), _c(grid.span, np.int64)]
         x, y, z, keys, order, lo, top, span = self._keep
         self.n = len(keys)
+        columns = int(span[0]) * int(span[1])
+        cols = None
+        if columns <= max(COLUMNS_PER_POINT * self.n, MIN_COLUMNS):
+            # where each (x, y) column of cells starts: a column's keys are span2 consecutive ones
+            cols = np.searchsorted(keys, np.arange(columns + 1, dtype=np.int64) * int(span[2]), side="left")
+            self._keep.append(cols)
         self.struct = _Grid(_ptr(x), _ptr(y), _ptr(z), _ptr(keys), _ptr(order), self.n, _ptr(lo), float(grid.h),
-                            _ptr(top), _ptr(span), int(grid.pad))
+                            _ptr(top), _ptr(span), int(grid.pad), None if cols is None else _ptr(cols))
 
 
 def grid_nearest(handle: GridHandle, queries: np.ndarray, reach: int, bound2: float) -> np.ndarray:
@@ -343,3 +358,72 @@ def grid_pairs(handle: GridHandle, reach: int, bound2: float) -> np.ndarray:
         if total <= cap:
             return out[:total]
         cap = total
+
+
+# ------------------------------------------------------------------ neighbour lists (ops/neighbours.py)
+
+# queries below which a neighbour-list call runs on the calling thread alone
+SPLIT_QUERIES = 4096
+
+
+def _by_rows(count: int, run) -> None:
+    """``run(a, b)`` over rows ``0 .. count`` in up to :func:`get_num_threads` contiguous blocks,
+    the calling thread taking one (each row's answer is its own, so they do not depend on the split)."""
+    threads = min(get_num_threads(), max(1, count // (SPLIT_QUERIES // 2)))
+    if threads <= 1:
+        run(0, count)
+        return
+    edges = np.linspace(0, count, threads + 1).astype(np.int64)
+    helpers = [_pool().submit(run, int(a), int(b)) for a, b in zip(edges[1:-1], edges[2:])]
+    try:
+        run(0, int(edges[1]))
+    finally:
+        for h in helpers:
+            h.result()
+
+
+def grid_knn(handle: GridHandle, queries: np.ndarray, k: int, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """The ``k`` nearest grid points to each of ``queries`` (Q, 3), in (squared distance, index)
+    order: indices (Q, k) int64 and squared distances (Q, k) float64 (-1 / inf for a query that
+    is not finite). ``k`` at most the grid's points."""
+    q = _c(queries, np.float64)
+    idx = np.empty((len(q), k), np.int64)
+    d2 = np.empty((len(q), k), np.float64)
+    lib = _load()
+    _by_rows(len(q), lambda a, b: lib.mv_grid_knn(ctypes.byref(handle.struct), _ptr(q[a:b]), b - a, int(k), float(margin),
+                                                  _ptr(idx[a:b]), _ptr(d2[a:b])))
+    return idx, d2
+
+
+def grid_within(handle: GridHandle, queries: np.ndarray, reach: int, bound2: float
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The grid points strictly within squared distance ``bound2`` of each of ``queries`` (Q, 3),
+    in (squared distance, index) order, query after query: counts (Q,), indices (T,) int64 and
+    squared distances (T,) float64."""
+    lib = _load()
+    q = _c(queries, np.float64)
+    counts = np.empty(len(q), np.int64)
+    cap = 64 * max(len(q), 1)
+    while True:
+        idx = np.empty(cap, np.int64)
+        d2 = np.empty(cap, np.float64)
+        total = lib.mv_grid_within(ctypes.byref(handle.struct), _ptr(q), len(q), int(reach), float(bound2),
+                                   _ptr(counts), _ptr(idx), _ptr(d2), cap)
+        if total < 0:
+            raise MemoryError("neighbour lists: out of memory")
+        if total <= cap:
+            return counts, idx[:total], d2[:total]
+        cap = total
+
+
+def grid_nearest_index(handle: GridHandle, queries: np.ndarray, reach: int, bound2: float
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """Index (Q,) int64 of each query's nearest grid point strictly within squared distance
+    ``bound2`` (ties: the lower index; -1 where none) and its squared distance (Q,) (inf where none)."""
+    q = _c(queries, np.float64)
+    idx = np.empty(len(q), np.int64)
+    d2 = np.empty(len(q), np.float64)
+    lib = _load()
+    _by_rows(len(q), lambda a, b: lib.mv_grid_nearest_index(ctypes.byref(handle.struct), _ptr(q[a:b]), b - a, int(reach),
+                                                            float(bound2), _ptr(idx[a:b]), _ptr(d2[a:b])))
+    return idx, d2

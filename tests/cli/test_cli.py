@@ -372,8 +372,9 @@ def test_register_100_keypoints_reports_no_wrong_pose_as_success(tmp_path, seed)
 def test_a_register_process_imports_only_what_the_default_path_needs(tmp_path, scene_ply, tiny_checkpoint):
     """``mvdesc register`` as a user runs it, in a fresh process (after the checkpoint's first run,
     which exports its network with torch): none of the modules the default path has no use for,
-    each a tenth of a second or more to import: scipy (the cloud tests' grid search stands in for
-    its k-d trees), numba (the C kernels), torch, pydantic (Typer's validation layer from 0.29 on:
+    each a tenth of a second or more to import: Open3D (the neighbour lists of the normals and
+    frames, and ICP, are mvdesc's own), scipy (the cloud tests' grid search stands in for its k-d
+    trees), numba (the C kernels), torch, pydantic (Typer's validation layer from 0.29 on:
     pyproject keeps Typer below it) and multiprocessing's locks (tqdm's default lock)."""
     keys = tmp_path / "k.txt"
     keys.write_text("\n".join(str(i) for i in range(0, 3000, 15)) + "\n")
@@ -387,5 +388,6 @@ def test_a_register_process_imports_only_what_the_default_path_needs(tmp_path, s
     assert "mvdesc.registration.core" in imported and "openvino" in imported  # the log is the real one
     result = json.loads((tmp_path / "r.json").read_text())
     assert result["success"] and result["evidence"]["overlap"] > 0.9  # the cloud tests ran
-    for top in ("scipy", "numba", "torch", "pydantic", "multiprocessing.synchronize"):
+    assert result["stages"]["icp"]["accepted"]  # and ICP
+    for top in ("open3d", "scipy", "numba", "torch", "pydantic", "multiprocessing.synchronize"):
         assert not any(m == top or m.startswith(top + ".") for m in imported), top

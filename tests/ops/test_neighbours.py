@@ -1,24 +1,49 @@
-"""Neighbour queries return Open3D's KD-tree answers, with or without the tree (mvdesc.ops.neighbours)."""
+"""NeighbourSearch (mvdesc.ops.neighbours): k nearest and radius lists by one rule (squared
+distance summed as (dx dx + dy dy) + dz dz in float64, ties by the lower index, "within" strictly
+below the radius), the same from the compiled grid and from the tree it falls back on, and
+Open3D's KD-tree's lists wherever nothing is tied."""
 
 from __future__ import annotations
+
+import threading
 
 import numpy as np
 import pytest
 
+from mvdesc import _native
 from mvdesc._open3d import open3d
 from mvdesc.ops import neighbours
 from mvdesc.ops.neighbours import NeighbourSearch
 
-
-@pytest.fixture(autouse=True)
-def _direct_search(monkeypatch):
-    """These tests import Open3D for the reference answers; the direct search is what they test."""
-    monkeypatch.setattr(neighbours, "open3d_loaded", lambda: False)
+compiled = pytest.mark.skipif(not _native.available(), reason=f"compiled kernels unavailable: {_native.error()}")
 
 
-def _tree(points):
-    o3d = open3d()
-    return o3d.geometry.KDTreeFlann(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points)))
+@pytest.fixture(params=["grid", "tree"])
+def path(request, monkeypatch):
+    """Each test runs on the compiled grid and on the tree (the kernels turned off)."""
+    if request.param == "grid" and not _native.available():
+        pytest.skip(f"compiled kernels unavailable: {_native.error()}")
+    if request.param == "tree":
+        monkeypatch.setattr(neighbours, "_compiled_grid", lambda points, h: None)
+    return request.param
+
+
+def _squared(points: np.ndarray, queries: np.ndarray) -> np.ndarray:
+    d = points[None, :, :] - queries[:, None, :]
+    return (d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]) + d[..., 2] * d[..., 2]
+
+
+def _rule_knn(points: np.ndarray, queries: np.ndarray, k: int) -> np.ndarray:
+    idx = np.arange(len(points))
+    return np.stack([np.lexsort((idx, row))[:k] for row in _squared(points, queries)])
+
+
+def _rule_radius(points: np.ndarray, queries: np.ndarray, r: float) -> list[np.ndarray]:
+    out = []
+    for row in _squared(points, queries):
+        near = np.flatnonzero(row < r * r)
+        out.append(near[np.lexsort((near, row[near]))])
+    return out
 
 
 def _clouds():
@@ -31,51 +56,78 @@ def _clouds():
     return rng, scattered, gridded
 
 
-def test_knn_equals_open3d_and_asks_the_tree_only_on_ties():
-    rng, scattered, gridded = _clouds()
-    for pts, ties in ((scattered, False), (gridded, True)):
-        q = np.concatenate([pts[rng.choice(len(pts), 40, replace=False)], pts[:5] + 0.003])
-        search = NeighbourSearch(pts)
-        got = search.knn(q, 30)
-        tree = _tree(pts)
-        ref = np.stack([np.asarray(tree.search_knn_vector_3d(x, 30)[1]) for x in q])
-        np.testing.assert_array_equal(got, ref)
-        assert (search._tree is not None) == ties  # direct answers where nothing was tied
-    few = scattered[:7]
-    np.testing.assert_array_equal(NeighbourSearch(few).knn(few[:3], 7),
-                                  np.stack([np.asarray(_tree(few).search_knn_vector_3d(x, 7)[1]) for x in few[:3]]))
+def _queries(rng, pts):
+    """On the points, just off them, far outside the cloud and above it."""
+    return np.concatenate([pts[rng.choice(len(pts), 60, replace=False)], pts[:10] + 0.003,
+                           [[40.0, -3.0, 9.0], [0.2, 0.2, 0.5]]])
 
 
-def test_radius_equals_open3d_strictly_within_nearest_first():
+@pytest.mark.parametrize("k", [1, 7, 30])
+def test_knn_is_the_rule_ties_by_index(path, k):
     rng, scattered, gridded = _clouds()
     for pts in (scattered, gridded):
-        q = pts[rng.choice(len(pts), 20, replace=False)]
-        got = NeighbourSearch(pts).radius(q, 0.12)
-        tree = _tree(pts)
-        for x, g in zip(q, got):
-            np.testing.assert_array_equal(g, np.asarray(tree.search_radius_vector_3d(x, 0.12)[1]))
+        q = _queries(rng, pts)
+        np.testing.assert_array_equal(NeighbourSearch(pts).knn(q, k), _rule_knn(pts, q, k))
+    few = scattered[:7]
+    np.testing.assert_array_equal(NeighbourSearch(few).knn(few[:3], 7), _rule_knn(few, few[:3], 7))  # k = N
+
+
+@pytest.mark.parametrize("radius", [0.05, 0.12])
+def test_radius_is_strictly_within_nearest_first_ties_by_index(path, radius):
+    rng, scattered, gridded = _clouds()
+    for pts in (scattered, gridded):
+        q = _queries(rng, pts)
+        got = NeighbourSearch(pts).radius(q, radius)
+        assert all(np.array_equal(g, r) for g, r in zip(got, _rule_radius(pts, q, radius), strict=True))
     edge = np.array([[0.0, 0, 0], [0.5, 0, 0], [0, 0.25, 0], [1, 1, 1]])
     assert NeighbourSearch(edge).radius(edge[:1], 0.5)[0].tolist() == [0, 2]  # at exactly the radius: out
-    assert np.asarray(_tree(edge).search_radius_vector_3d(edge[0], 0.5)[1]).tolist() == [0, 2]
+    assert [len(x) for x in NeighbourSearch(edge).radius(edge, 0.0)] == [0] * 4
 
 
-def test_pieces_far_queries_and_a_given_tree_give_the_same_answers(monkeypatch):
+def test_the_lists_are_open3ds_where_nothing_is_tied():
+    rng, scattered, _ = _clouds()
+    q = scattered[rng.choice(len(scattered), 40, replace=False)] + 0.001
+    o3d = open3d()
+    tree = o3d.geometry.KDTreeFlann(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(scattered)))
+    search = NeighbourSearch(scattered)
+    np.testing.assert_array_equal(search.knn(q, 30), np.stack([np.asarray(tree.search_knn_vector_3d(x, 30)[1]) for x in q]))
+    for x, got in zip(q, search.radius(q, 0.1), strict=True):
+        np.testing.assert_array_equal(got, np.asarray(tree.search_radius_vector_3d(x, 0.1)[1]))
+
+
+def test_bad_queries_and_sizes_are_refused(path):
+    _, scattered, _ = _clouds()
+    search = NeighbourSearch(scattered[:50])
+    with pytest.raises(ValueError, match="k must be 1 to 50"):
+        search.knn(scattered[:2], 51)
+    with pytest.raises(ValueError, match="k must be"):
+        search.knn(scattered[:2], 0)
+    with pytest.raises(ValueError, match="finite"):
+        search.knn(np.array([[np.nan, 0.0, 0.0]]), 3)
+    with pytest.raises(ValueError, match="finite"):
+        search.radius(np.array([[0.0, np.inf, 0.0]]), 0.1)
+    assert search.knn(np.zeros((0, 3)), 3).shape == (0, 3)
+    assert search.radius(np.zeros((0, 3)), 0.1) == []
+    assert [len(x) for x in NeighbourSearch(np.zeros((0, 3))).radius(scattered[:2], 0.1)] == [0, 0]
+
+
+@compiled
+def test_split_queries_and_threads_give_the_same_lists(monkeypatch):
     rng, scattered, gridded = _clouds()
-    q = np.concatenate([scattered[:50], [[40.0, -3.0, 9.0]]])  # the last far outside the cloud
-    tree = _tree(scattered)
-    ref = np.stack([np.asarray(tree.search_knn_vector_3d(x, 10)[1]) for x in q])
-    ref_r = [np.asarray(tree.search_radius_vector_3d(x, 0.2)[1]) for x in q]
-    monkeypatch.setattr(neighbours, "CANDIDATES", 3000)  # many small pieces
-    np.testing.assert_array_equal(NeighbourSearch(scattered).knn(q, 10), ref)
-    got_r = NeighbourSearch(scattered).radius(q, 0.2)
-    assert len(got_r[-1]) == 0 and all(np.array_equal(g, r) for g, r in zip(got_r, ref_r))
-    given = NeighbourSearch(scattered, tree)  # an existing tree answers everything
-    np.testing.assert_array_equal(given.knn(q, 10), ref)
-    assert all(np.array_equal(g, r) for g, r in zip(given.radius(q, 0.2), ref_r))
-    monkeypatch.setattr(neighbours, "DIRECT_QUERIES", 10)  # many queries: the tree, built here
-    search = NeighbourSearch(scattered)
-    np.testing.assert_array_equal(search.knn(q, 10), ref)
-    assert search._tree is not None
-    monkeypatch.setattr(neighbours, "open3d_loaded", lambda: True)  # Open3D loaded: the tree
-    search = NeighbourSearch(scattered)
-    assert all(np.array_equal(g, r) for g, r in zip(search.radius(q[:5], 0.2), ref_r[:5])) and search._tree is not None
+    q = np.concatenate([gridded, scattered[:3000]])
+    search = NeighbourSearch(gridded)
+    whole = search.knn(q, 30)
+    monkeypatch.setattr(_native, "SPLIT_QUERIES", 64)  # many blocks over the helper threads
+    np.testing.assert_array_equal(NeighbourSearch(gridded).knn(q, 30), whole)
+    shared, out = NeighbourSearch(gridded), [None] * 4  # one search, its grid built by racing callers
+
+    def ask(i):
+        out[i] = shared.knn(q, 30)
+
+    workers = [threading.Thread(target=ask, args=(i,)) for i in range(4)]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join()
+    assert all(np.array_equal(o, whole) for o in out)
+    assert shared.nbytes > shared.points.nbytes  # the grid it built is counted

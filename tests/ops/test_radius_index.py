@@ -92,3 +92,28 @@ def test_points_the_grid_cannot_hold_go_to_the_tree():
     wide = np.array([[0.0, 0.0, 0.0], [1e9, 1e9, 1e9], [0.05, 0.0, 0.0]])  # too many cells for int64 keys
     assert RadiusIndex(wide)._grid(1e-6) is None
     assert RadiusIndex(wide).pairs(0.06).tolist() == [[0, 2]]
+
+
+@pytest.mark.parametrize("grid", [True, False])
+def test_nearest_index_is_the_nearest_below_the_bound_ties_by_index(grid):
+    if grid and not _native.available():
+        pytest.skip(f"compiled kernels unavailable: {_native.error()}")
+    pts = _scan(3000, 5)
+    g = np.random.default_rng(6)
+    queries = np.concatenate([pts[:300] + g.normal(scale=0.01, size=(300, 3)), pts[300:400],  # on points: d = 0
+                              pts[:50] + [0.0125, 0.0, 0.0], g.uniform(-30, 30, (20, 3)), [[np.nan, 0, 0]]])
+    for bound in (0.0125, 0.05):
+        index = RadiusIndex(pts)
+        if not grid:
+            index._grids[bound] = None  # the tree answers
+        idx, d2 = index.nearest_index(queries, bound)
+        diff = pts[None] - queries[:, None]
+        full = (diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1]) + diff[..., 2] * diff[..., 2]
+        for i, row in enumerate(full):
+            near = np.flatnonzero(row < bound * bound)
+            if not len(near):
+                assert idx[i] == -1 and d2[i] == np.inf
+            else:
+                j = near[np.lexsort((near, row[near]))[0]]
+                assert idx[i] == j and d2[i] == row[j]
+    assert RadiusIndex(pts[:0]).nearest_index(queries[:3], 0.1)[0].tolist() == [-1, -1, -1]

@@ -6,8 +6,19 @@ import numpy as np
 import pytest
 from registration_cases import apply, rigid
 
+from mvdesc._open3d import open3d
 from mvdesc.errors import InputError
-from mvdesc.registration import ICP_COARSE_SLACK, IcpOptions, icp_refine, icp_verdict, translation_error
+from mvdesc.ops.neighbours import RadiusIndex
+from mvdesc.ops.normals import estimate_normals
+from mvdesc.registration import (
+    ICP_COARSE_SLACK,
+    IcpOptions,
+    icp_refine,
+    icp_verdict,
+    rotation_error_deg,
+    translation_error,
+)
+from mvdesc.registration.refinement import euler_transform, point_to_plane_icp, point_to_plane_step
 
 
 def test_icp_refines_on_full_clouds(scene):
@@ -63,3 +74,55 @@ def test_icp_verdict_rules():
     assert icp_verdict(np.eye(4), lost) == "icp_diverged"
     assert icp_verdict(np.full((4, 4), np.nan), good) == "icp_diverged"
     assert icp_verdict(2 * np.eye(4), good) == "icp_diverged"
+
+
+def _open3d_icp(src, tgt, nrm, distance, init, iterations):
+    o3d = open3d()
+    reg = o3d.pipelines.registration
+    a = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(src))
+    b = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(tgt))
+    b.normals = o3d.utility.Vector3dVector(nrm)
+    res = reg.registration_icp(a, b, distance, init, reg.TransformationEstimationPointToPlane(),
+                               reg.ICPConvergenceCriteria(max_iteration=iterations))
+    fit = reg.evaluate_registration(a, b, distance, init)
+    return np.asarray(res.transformation), (res.fitness, res.inlier_rmse), (fit.fitness, fit.inlier_rmse)
+
+
+@pytest.mark.parametrize("iterations", [0, 1, 3, 30])
+def test_point_to_plane_icp_is_open3ds(scene, iterations):
+    """The same loop as Open3D's registration_icp: after any number of iterations the same pose
+    (to float64 rounding), and the same fitness and inlier RMSE at the start."""
+    truth = rigid(3)
+    truth[:3, 3] *= 0.2
+    # float32 values, as icp_refine's canonical samples are: other points of the same surfaces
+    src = scene[::2].astype(np.float32).astype(np.float64)
+    tgt = apply(truth, scene[1::2].astype(np.float64)).astype(np.float32).astype(np.float64)
+    nrm = estimate_normals(tgt).astype(np.float64)
+    start = truth.copy()
+    start[:3, :3] = euler_transform(np.array([0.01, -0.02, 0.015, 0, 0, 0]))[:3, :3] @ truth[:3, :3]
+    start[:3, 3] += [0.012, -0.01, 0.008]
+    for distance in (0.05, 0.02):
+        ours = point_to_plane_icp(src, RadiusIndex(tgt), nrm, distance, start, iterations)
+        ref, _, (fitness, rmse) = _open3d_icp(src, tgt, nrm, distance, start, iterations)
+        assert rotation_error_deg(ours, ref) < 1e-6 and translation_error(ours, ref) < 1e-8
+        _, info = icp_refine(src, tgt, nrm, start, IcpOptions(voxel=0.0, distance=distance, scales=(1.0,),
+                                                              max_iterations=iterations))
+        assert info["before"]["fitness"] == pytest.approx(fitness, abs=1e-12)
+        assert info["before"]["inlier_rmse"] == pytest.approx(rmse, rel=1e-9)
+    if iterations:
+        assert translation_error(ours, truth) < translation_error(start, truth)
+
+
+def test_point_to_plane_step_solves_a_planted_motion_and_refuses_nothing_to_solve():
+    rng = np.random.default_rng(4)
+    tgt = rng.normal(size=(500, 3))
+    nrm = rng.normal(size=(500, 3))
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    motion = euler_transform(np.array([1e-4, -2e-4, 1.5e-4, 1e-4, 2e-4, -1e-4]))
+    src = apply(np.linalg.inv(motion), tgt)  # the step that brings src onto tgt is the motion
+    step = point_to_plane_step(src, tgt, nrm)
+    assert rotation_error_deg(step, motion) < 1e-6 and translation_error(step, motion) < 1e-7
+    np.testing.assert_array_equal(point_to_plane_step(src[:0], tgt[:0], nrm[:0]), np.eye(4))
+    flat = np.zeros_like(nrm)
+    flat[:, 2] = 1.0  # one plane: rotations about z and in-plane shifts are unconstrained
+    np.testing.assert_array_equal(point_to_plane_step(src, tgt, flat), np.eye(4))

@@ -14,7 +14,10 @@
  * depend on which.
  *
  * The fixed-radius grid search at the end has no numba twin: it answers what scipy's cKDTree does
- * (tests/ops/test_radius_index.py holds it to the tree, boundaries included).
+ * (tests/ops/test_radius_index.py holds it to the tree, boundaries included). The neighbour lists
+ * after it (k nearest, all within a radius, the nearest with its index) order the points by
+ * squared distance, then by index, so their answers do not depend on any tree's traversal
+ * (tests/ops/test_neighbours.py holds them to a brute-force sort).
  *
  * Threads: none here. The renderer's images are independent, so the caller splits them among
  * its own threads (each call writes only its own images).
@@ -34,7 +37,7 @@
 #define MV_EXPORT __attribute__((visibility("default")))
 
 /* The ABI version the Python side checks (bump on any signature change). */
-MV_EXPORT int64_t mv_abi_version(void) { return 3; }
+MV_EXPORT int64_t mv_abi_version(void) { return 4; }
 
 /* ---------------------------------------------------------------- sampling (ops/sampling_kernels.py) */
 
@@ -634,16 +637,27 @@ typedef struct {
     double h;
     const int64_t *top, *span;
     int64_t pad;
+    const int64_t *cols; /* NULL, or per (x, y) column of cells, (cx + pad) span1 + cy + pad: the first
+                            position in cell order of a key in that column or after it ((span0 span1 + 1,)) */
 } Grid;
 
-static inline int64_t lower_bound(const int64_t *a, int64_t n, int64_t key) {
-    int64_t lo = 0, hi = n;
+static inline int64_t lower_bound(const int64_t *a, int64_t lo, int64_t hi, int64_t key) {
     while (lo < hi) {
         int64_t mid = lo + (hi - lo) / 2;
         if (a[mid] < key) lo = mid + 1;
         else hi = mid;
     }
     return lo;
+}
+
+/* The first position in cell order of a key >= key, key being in column (cx, cy) (indices within
+ * the padded grid). */
+static inline int64_t grid_find(const Grid *g, int64_t cx, int64_t cy, int64_t key) {
+    if (g->cols) {
+        int64_t c = (cx + g->pad) * g->span[1] + cy + g->pad;
+        return lower_bound(g->keys, g->cols[c], g->cols[c + 1], key);
+    }
+    return lower_bound(g->keys, 0, g->n, key);
 }
 
 /* The cell of a point (floor((q - lo) / h) per axis, as CellGrid computes it); 0 when it lies more
@@ -676,7 +690,7 @@ static inline double grid_d2(const Grid *g, int64_t j, const double *q) {
             for (int64_t oy_ = -(reach); oy_ <= (reach); oy_++) {                       \
                 int64_t k0_ = grid_key(g, c_[0] + ox_, c_[1] + oy_, c_[2] - (reach));   \
                 int64_t k1_ = k0_ + 2 * (reach);                                        \
-                for (int64_t j = lower_bound(g->keys, g->n, k0_); j < g->n && g->keys[j] <= k1_; j++) { \
+                for (int64_t j = grid_find(g, c_[0] + ox_, c_[1] + oy_, k0_); j < g->n && g->keys[j] <= k1_; j++) { \
                     __VA_ARGS__                                                         \
                 }                                                                       \
             }                                                                           \
@@ -727,4 +741,217 @@ MV_EXPORT int64_t mv_grid_pairs(const Grid *g, int64_t reach, double bound2, int
         });
     }
     return total;
+}
+
+/* ---------------------------------------------------------------- neighbour lists (ops/neighbours.py NeighbourSearch) */
+
+/* A point of a neighbour list: its squared distance and original index; lists are in (d, i) order. */
+typedef struct {
+    double d;
+    int64_t i;
+} Near;
+
+static inline int near_before(double da, int64_t ia, double db, int64_t ib) { return da < db || (da == db && ia < ib); }
+
+static int near_cmp(const void *a, const void *b) {
+    const Near *x = (const Near *)a, *y = (const Near *)b;
+    if (x->d != y->d) return x->d < y->d ? -1 : 1;
+    return (x->i > y->i) - (x->i < y->i);
+}
+
+/* Squared distance from q to cell (cx, cy, cz)'s box, less a slack of 1e-6 cells per axis
+ * (against the rounding of the points' cell indices), so no point of the cell is nearer: a cell
+ * further than the best found so far is skipped. */
+static inline double cell_gap2(const Grid *g, const double *q, int64_t cx, int64_t cy, int64_t cz) {
+    const int64_t c[3] = {cx, cy, cz};
+    double s = 0.0;
+    for (int a = 0; a < 3; a++) {
+        double lo = g->lo[a] + (double)c[a] * g->h, hi = lo + g->h;
+        double d = (q[a] < lo ? lo - q[a] : (q[a] > hi ? q[a] - hi : 0.0)) - 1e-6 * g->h;
+        if (d > 0) s += d * d;
+    }
+    return s;
+}
+
+/* Visit every point of cell (cx, cy, cz): j runs over its positions in cell order. */
+#define CELL_SCAN(g, cx, cy, cz, ...)                                                      \
+    do {                                                                                  \
+        int64_t key_ = grid_key(g, cx, cy, cz);                                           \
+        for (int64_t j = grid_find(g, cx, cy, key_); j < g->n && g->keys[j] == key_; j++) { \
+            __VA_ARGS__                                                                   \
+        }                                                                                 \
+    } while (0)
+
+/* The query's cell per axis as a double, held to +-2^40 cells (beyond that every grid cell is
+ * further than any reach tried); 0 when the query is not finite. */
+static inline int query_cell(const Grid *g, const double *q, double *c) {
+    for (int a = 0; a < 3; a++) {
+        if (!isfinite(q[a])) return 0;
+        double f = floor((q[a] - g->lo[a]) / g->h);
+        c[a] = f < -1099511627776.0 ? -1099511627776.0 : (f > 1099511627776.0 ? 1099511627776.0 : f);
+    }
+    return 1;
+}
+
+/* The grid cells within reach of cell c along one axis, clipped to the grid (0 .. top): [*a, *b];
+ * empty when *a > *b. */
+static inline void axis_range(double c, int64_t reach, int64_t top, int64_t *a, int64_t *b) {
+    double lo = c - (double)reach, hi = c + (double)reach;
+    *a = lo < 0 ? 0 : (lo > (double)top ? top + 1 : (int64_t)lo);
+    *b = hi > (double)top ? top : (hi < 0 ? -1 : (int64_t)hi);
+}
+
+/* The 27 cell offsets of reach 1, by their Manhattan length. */
+static const int8_t NEAR27[27][3] = {
+    {0, 0, 0},   {-1, 0, 0},  {1, 0, 0},   {0, -1, 0},  {0, 1, 0},   {0, 0, -1},  {0, 0, 1},
+    {-1, -1, 0}, {-1, 1, 0},  {1, -1, 0},  {1, 1, 0},   {-1, 0, -1}, {-1, 0, 1},  {1, 0, -1},
+    {1, 0, 1},   {0, -1, -1}, {0, -1, 1},  {0, 1, -1},  {0, 1, 1},   {-1, -1, -1}, {-1, -1, 1},
+    {-1, 1, -1}, {-1, 1, 1},  {1, -1, -1}, {1, -1, 1},  {1, 1, -1},  {1, 1, 1}};
+
+/* Offer cell (cx, cy, cz)'s points to a query's sorted list bd / bi of *count (at most k) entries:
+ * a point enters when the list is not full or it comes before the last (which then drops out);
+ * a cell whose box lies beyond a full list's last is skipped. */
+static inline void knn_cell(const Grid *g, const double *qi, int64_t cx, int64_t cy, int64_t cz, int64_t k,
+                            int64_t *count, double *bd, int64_t *bi) {
+    if (*count == k && cell_gap2(g, qi, cx, cy, cz) > bd[k - 1]) return;
+    CELL_SCAN(g, cx, cy, cz, {
+        double s = grid_d2(g, j, qi);
+        int64_t o = g->order[j];
+        if (*count == k && !near_before(s, o, bd[k - 1], bi[k - 1])) continue;
+        int64_t m = *count < k ? (*count)++ : k - 1;
+        while (m > 0 && near_before(s, o, bd[m - 1], bi[m - 1])) {
+            bd[m] = bd[m - 1];
+            bi[m] = bi[m - 1];
+            m--;
+        }
+        bd[m] = s;
+        bi[m] = o;
+    });
+}
+
+/* The k nearest grid points to each query, nearest first, ties by the lower original index:
+ * out_idx (nq, k) original indices and out_d2 (nq, k) squared distances ((dx dx + dy dy) + dz dz,
+ * float64). The cube of cells within reach 1, 2, 3, 5, 9, ... of the query's cell holds every
+ * point within reach * h of the query (h * margin, against the rounding of the cell index), so a
+ * query is done once its k-th point lies that near, or once the cube covers the grid. k <= n;
+ * a query that is not finite gets index -1 and distance inf. */
+MV_EXPORT void mv_grid_knn(const Grid *g, const double *q, int64_t nq, int64_t k, double margin, int64_t *out_idx,
+                           double *out_d2) {
+    for (int64_t i = 0; i < nq; i++) {
+        const double *qi = q + 3 * i;
+        int64_t *bi = out_idx + k * i;
+        double *bd = out_d2 + k * i, c[3];
+        for (int64_t m = 0; m < k; m++) {
+            bi[m] = -1;
+            bd[m] = INFINITY;
+        }
+        if (k <= 0 || !query_cell(g, qi, c)) continue;
+        int64_t reach0 = 0; /* cells from the query's to the grid along the furthest axis */
+        for (int a = 0; a < 3; a++) {
+            double off = c[a] < 0 ? -c[a] : (c[a] > (double)g->top[a] ? c[a] - (double)g->top[a] : 0.0);
+            if (off > (double)reach0) reach0 = (int64_t)off;
+        }
+        for (int64_t step = 1;; step *= 2) {
+            int64_t reach = reach0 + step, count = 0, lo[3], hi[3];
+            for (int a = 0; a < 3; a++) axis_range(c[a], reach, g->top[a], &lo[a], &hi[a]);
+            if (reach == 1 && lo[0] <= hi[0] && lo[1] <= hi[1] && lo[2] <= hi[2]) {
+                /* nearer cells first, so the list fills with near points and the far cells are skipped */
+                for (int m = 0; m < 27; m++) {
+                    int64_t cx = (int64_t)c[0] + NEAR27[m][0], cy = (int64_t)c[1] + NEAR27[m][1], cz = (int64_t)c[2] + NEAR27[m][2];
+                    if (cx < lo[0] || cx > hi[0] || cy < lo[1] || cy > hi[1] || cz < lo[2] || cz > hi[2]) continue;
+                    knn_cell(g, qi, cx, cy, cz, k, &count, bd, bi);
+                }
+            } else {
+                for (int64_t cx = lo[0]; cx <= hi[0]; cx++)
+                    for (int64_t cy = lo[1]; cy <= hi[1]; cy++)
+                        for (int64_t cz = lo[2]; cz <= hi[2]; cz++) knn_cell(g, qi, cx, cy, cz, k, &count, bd, bi);
+            }
+            int covers = 1;
+            for (int a = 0; a < 3; a++)
+                covers &= (c[a] - (double)reach <= 0.0) && (c[a] + (double)reach >= (double)g->top[a]);
+            double near = (double)reach * g->h * margin;
+            if (covers || (count == k && bd[k - 1] <= near * near)) break;
+        }
+    }
+}
+
+/* Every grid point at squared distance below bound2 from each query (strictly), nearest first,
+ * ties by the lower original index (every such point within reach cells): counts (nq,) per
+ * query; query after query, the lists' indices to out_idx and squared distances to out_d2, the
+ * first cap entries only. Returns the total (the caller asks again with a larger cap when it is
+ * over cap). A query that is not finite has none. */
+MV_EXPORT int64_t mv_grid_within(const Grid *g, const double *q, int64_t nq, int64_t reach, double bound2,
+                                 int64_t *counts, int64_t *out_idx, double *out_d2, int64_t cap) {
+    int64_t total = 0, room = 256;
+    Near *buf = (Near *)malloc(sizeof(Near) * (size_t)room);
+    if (!buf) return -1;
+    for (int64_t i = 0; i < nq; i++) {
+        const double *qi = q + 3 * i;
+        int64_t count = 0, fail = 0;
+        GRID_SCAN(g, qi, reach, {
+            double s = grid_d2(g, j, qi);
+            if (s < bound2 && !fail) {
+                if (count == room) {
+                    Near *more = (Near *)realloc(buf, sizeof(Near) * (size_t)(2 * room));
+                    if (more) {
+                        buf = more;
+                        room *= 2;
+                    } else {
+                        fail = 1;
+                    }
+                }
+                if (!fail) {
+                    buf[count].d = s;
+                    buf[count].i = g->order[j];
+                    count++;
+                }
+            }
+        });
+        if (fail) {
+            free(buf);
+            return -1;
+        }
+        qsort(buf, (size_t)count, sizeof(Near), near_cmp);
+        for (int64_t m = 0; m < count && total + m < cap; m++) {
+            out_idx[total + m] = buf[m].i;
+            out_d2[total + m] = buf[m].d;
+        }
+        counts[i] = count;
+        total += count;
+    }
+    free(buf);
+    return total;
+}
+
+/* The nearest grid point to each query at squared distance below bound2 (strictly), ties by the
+ * lower original index (every such point within reach cells): out_idx (nq,) its original index,
+ * -1 where there is none, and out_d2 (nq,) its squared distance, inf where none. */
+MV_EXPORT void mv_grid_nearest_index(const Grid *g, const double *q, int64_t nq, int64_t reach, double bound2,
+                                     int64_t *out_idx, double *out_d2) {
+    for (int64_t i = 0; i < nq; i++) {
+        const double *qi = q + 3 * i;
+        double best = INFINITY;
+        int64_t at = -1, c[3];
+        if (grid_cell(g, qi, reach, c)) {
+            /* the query's own column of cells first: columns further than what it holds are skipped */
+            for (int pass = 0; pass < 2; pass++)
+                for (int64_t ox = -reach; ox <= reach; ox++)
+                    for (int64_t oy = -reach; oy <= reach; oy++) {
+                        if ((ox == 0 && oy == 0) != (pass == 0)) continue;
+                        double gap = cell_gap2(g, qi, c[0] + ox, c[1] + oy, c[2]); /* z: the query's own layer */
+                        if (gap >= bound2 || (at >= 0 && gap > best)) continue;
+                        int64_t k0 = grid_key(g, c[0] + ox, c[1] + oy, c[2] - reach), k1 = k0 + 2 * reach;
+                        for (int64_t j = grid_find(g, c[0] + ox, c[1] + oy, k0); j < g->n && g->keys[j] <= k1; j++) {
+                            double s = grid_d2(g, j, qi);
+                            int64_t o = g->order[j];
+                            if (s < bound2 && (at < 0 || near_before(s, o, best, at))) {
+                                best = s;
+                                at = o;
+                            }
+                        }
+                    }
+        }
+        out_idx[i] = at;
+        out_d2[i] = best;
+    }
 }

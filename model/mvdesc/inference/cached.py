@@ -10,7 +10,6 @@ from __future__ import annotations
 import threading
 
 from ..io import as_cloud
-from ..ops.neighbours import open3d_loaded
 from ..pointcloud import CloudLike, PointCloud
 from .views import DrawnCloud, drawn_cloud
 
@@ -23,7 +22,7 @@ class CachedCloud:
 
     def __init__(self, cloud: CloudLike):
         self.cloud: PointCloud = as_cloud(cloud)
-        self._drawn: dict[tuple[float, float | str], tuple[DrawnCloud, bool]] = {}
+        self._drawn: dict[tuple[float, float | str], DrawnCloud] = {}
         self._lock = threading.Lock()
 
     def __len__(self) -> int:
@@ -35,25 +34,19 @@ class CachedCloud:
         with self._lock:
             entry = self._drawn.get(key)
             if entry is None:
-                d = drawn_cloud(self.cloud, voxel_size=voxel_size, radius=radius, compiled=compiled)
-                tree = open3d_loaded()
-                if tree:  # build Open3D's tree now, once, rather than in racing readers
-                    d.search.tree  # noqa: B018
-                entry = self._drawn[key] = (d, tree)
-            return entry[0]
+                entry = self._drawn[key] = drawn_cloud(self.cloud, voxel_size=voxel_size, radius=radius, compiled=compiled)
+            return entry
 
     @property
     def nbytes(self) -> int:
         """Approximate memory held, bytes: the cloud's arrays, each drawn cloud's and its search
-        (Open3D's tree counted as twice its float64 points)."""
+        (:attr:`~mvdesc.ops.neighbours.NeighbourSearch.nbytes`)."""
         pc = self.cloud
         total = pc.points.nbytes + (0 if pc.normals is None else pc.normals.nbytes)
         with self._lock:
             drawn = list(self._drawn.values())
-        for d, tree in drawn:
-            total += (0 if d.points is pc.points else d.points.nbytes) + d.radii.nbytes + d.search.points.nbytes
-            if tree:
-                total += 2 * d.search.points.nbytes
+        for d in drawn:
+            total += (0 if d.points is pc.points else d.points.nbytes) + d.radii.nbytes + d.search.nbytes
         return int(total)
 
 

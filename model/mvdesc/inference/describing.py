@@ -13,7 +13,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .._open3d import open3d
 from ..engines import model_file_engine, read_viewpoint_trig
 from ..model_file import ModelFile
 from ..ops.keypoints import check_keypoints
@@ -227,8 +226,7 @@ def warm_up(model: MVDescModel | LoadedModel | ModelFile, options: DescribeOptio
     engine is built (its export read from the disk cache, :mod:`mvdesc.engines`) and compiled;
     and load the scan of the unit check every uploaded cloud gets (:func:`~mvdesc.ops.radii.scale_warning`
     measures with it when its sample does not settle the spacing; a compiled kernel of its own,
-    otherwise set up by the first such request); and Open3D is
-    imported (the neighbour searches then use its tree). The service runs it before it reports
+    otherwise set up by the first such request). The service runs it before it reports
     ready. Returns the seconds it took."""
     t0 = time.perf_counter()
     g = np.linspace(-0.5, 0.5, 41, dtype=np.float32)
@@ -239,7 +237,4 @@ def warm_up(model: MVDescModel | LoadedModel | ModelFile, options: DescribeOptio
     # more keypoints than a cold process draws in numpy: the compiled renderer is what must load
     describe(cloud, np.arange(NUMPY_KEYPOINTS + 1) * 97, model, options, progress=False)
     nearest_other_distance(cloud, np.arange(8))
-    # a warm process finds the keypoints' neighbours with Open3D's tree, faster once it is loaded
-    # (mvdesc.ops.neighbours; the same answers as the direct search a cold process uses)
-    open3d()
     return time.perf_counter() - t0

@@ -81,7 +81,7 @@ def view_input(cloud: PointCloud, keypoints: np.ndarray, *, voxel_size: float, r
     if drawn is None:
         drawn = drawn_cloud(cloud, voxel_size=voxel_size, radius=radius, compiled=compiled)
     # one search of the drawn points for both the normals and the frames
-    tree, points = drawn.search, drawn.points
+    search, points = drawn.search, drawn.points
     if whole_cloud_normals:
         if voxel_size > 0:
             raise ValueError("whole-cloud normals are the unsampled reference path")
@@ -89,7 +89,7 @@ def view_input(cloud: PointCloud, keypoints: np.ndarray, *, voxel_size: float, r
     elif cloud.normals is not None:
         normals = cloud.normals[kp]
     else:
-        normals = normals_near(points, centres, knn, sensor_origin, tree=tree)
+        normals = normals_near(points, centres, knn, sensor_origin, search=search)
     normals = np.ascontiguousarray(normals, dtype=np.float32)
-    ups = None if frame_radius is None else tangent_axes(points, centres, normals, frame_radius, tree=tree)
+    ups = None if frame_radius is None else tangent_axes(points, centres, normals, frame_radius, search=search)
     return ViewInput(np.ascontiguousarray(points, dtype=np.float32), drawn.radii, centres, normals, ups)

@@ -15,21 +15,21 @@ from .neighbours import NeighbourSearch
 
 
 def tangent_axes(points: np.ndarray, positions: np.ndarray, normals: np.ndarray, radius: float,
-                 tree=None) -> np.ndarray:
+                 search: NeighbourSearch | None = None) -> np.ndarray:
     """Unit tangent axes (K, 3) float32 at ``positions`` (K, 3) with unit ``normals`` (K, 3): the
     major axis (PCA, float64) of the offsets to the ``points`` (N, 3) within ``radius`` metres,
     projected on the tangent plane, signed toward the side with the larger sum of projections
     (as SHOT's frame is). Fewer than 3 neighbours: the tangent direction nearest the world axis
-    least aligned with the normal (a fixed choice). The neighbours are Open3D's KD-tree's, nearest
-    first (:class:`~mvdesc.ops.neighbours.NeighbourSearch`); ``tree``: one of ``points``, or
-    :func:`~mvdesc.ops.normals.point_tree`'s, when the caller has one."""
+    least aligned with the normal (a fixed choice). The neighbours come nearest first, ties by the
+    lower index (:class:`~mvdesc.ops.neighbours.NeighbourSearch`; ``search``: one of ``points``
+    when the caller has one)."""
     pos = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
     nrm = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
     out = np.zeros_like(pos)
     if len(pos) == 0:
         return out.astype(np.float32)
     pts = np.asarray(points, dtype=np.float64)
-    search = tree if isinstance(tree, NeighbourSearch) else NeighbourSearch(pts, tree)
+    search = search if search is not None else NeighbourSearch(pts)
     for k, near in enumerate(search.radius(pos, radius)):
         q = pts[near] - pos[k]
         q -= np.outer(q @ nrm[k], nrm[k])

@@ -1,42 +1,32 @@
-"""Exact neighbour queries that return Open3D's KD-tree answers, bit for bit, without Open3D
-where there is nothing to choose (importing Open3D alone costs about a second).
+"""Exact neighbour queries over a cloud, without Open3D or scipy on the default path.
 
-The normals and keypoint frames must be the ones Open3D's tree gives: on gridded scans many
-neighbours are tied in distance, and which tied point a search keeps (and in which order the
-neighbours come, which changes the last bits of their sums) is the tree's choice. So the direct
-search answers only where the answer is unique: it computes the squared distances as Open3D
-does (float64, ``(dx*dx + dy*dy) + dz*dz``), keeps the ``k`` nearest (or those strictly within
-the radius) in distance order, and hands a query to the tree whenever two of the distances it
-kept (and, for ``k`` nearest, the next one) are equal (``tests/ops/test_neighbours.py``).
-
-The direct search buckets the points in a grid of cell ``h`` (:class:`CellGrid`): every point
-within ``h`` of a query lies in the 27 cells around the query's own, so a query whose ``k + 1``
-nearest candidates there lie within ``h`` has its exact answer, and the others try again with
-``2h``, then the tree; a radius query looks at the 125 cells of ``r / 2`` around its own, which
-hold every point within ``r``. Once Open3D is imported (or for more than
-:data:`DIRECT_QUERIES` queries) the tree answers everything: it is then the faster way (16
-keypoints' normals and frames: 20 against 34 ms). Positions in metres.
+:class:`NeighbourSearch` answers the k-nearest and fixed-radius lists the normals and keypoint
+frames need. Its answers are defined by one rule, not by a tree's traversal: squared distances
+summed as ``(dx*dx + dy*dy) + dz*dz`` in float64, the points ordered by that distance and then by
+their index (so on gridded scans, where many neighbours are tied in distance, which tied point is
+kept at the k-th place, and in which order tied points come, is fixed), and "within a radius"
+strictly below it. The compiled kernels (``mvdesc/csrc/kernels.c``) search a :class:`CellGrid`;
+without them scipy's cKDTree gives the candidates and the same rule orders them
+(``tests/ops/test_neighbours.py`` holds both to a brute-force sort).
 
 :class:`RadiusIndex` answers the registration's fixed-radius questions (the nearest point within a
 bound, how many lie within a radius, the close pairs) as scipy's cKDTree does, from the same
-grid searched by the compiled kernels (``mvdesc/csrc/kernels.c``): a register process then never
-imports scipy's spatial module (0.2-0.3 s). Without the kernels the tree answers.
+grid searched by the compiled kernels: a register process then never imports scipy's spatial
+module (0.2-0.3 s). Without the kernels the tree answers.
+
+Importing Open3D costs 0.3-0.5 s a process; nothing here needs it.
 """
 
 from __future__ import annotations
 
-import sys
+import threading
 
 import numpy as np
 
-from .._open3d import open3d
-
-CANDIDATES = 4_000_000  # (query, point) distances held at once by the direct search
-# queries above which importing Open3D and building its tree costs less than the direct search
-# (about 1 s against 0.6 ms per query on cloud_bin_0 at 2.5 cm, 2-vCPU Xeon without AMX)
-DIRECT_QUERIES = 2000
-GRID_ROUNDS = 4  # cell sizes tried (each twice the last) before a k-nearest query goes to the tree
+CANDIDATES = 4_000_000  # (query, point) distances held at once by CellGrid.candidates
 CELL_MARGIN = 0.999  # of the cell size: against the rounding of the cell indices
+# grid spans (cells) from which the packed keys could overflow int64: the tree answers instead
+_MAX_CELLS = 2.0 ** 62
 _PAD = 4  # cells of room around the grid in the key packing: neighbours up to 2 x 2 cells outside stay distinct
 
 
@@ -53,7 +43,7 @@ class CellGrid:
         self.span = self.top + 1 + 2 * _PAD
         self.pad = _PAD
         self.key = self._pack(cell)
-        self.order = np.argsort(self.key)  # the order within a cell never matters: ties go to the tree
+        self.order = np.argsort(self.key)  # the order within a cell never matters: lists come by (distance, index)
         self.sorted = self.key[self.order]
         self.xyz = [np.ascontiguousarray(points[self.order, i]) for i in range(3)]  # in cell order
 
@@ -66,8 +56,8 @@ class CellGrid:
         cells of each one's own (27 for 1: every point within ``h``; ``reach * h`` in general),
         squared distance below ``within`` (metres squared), in pieces of about :data:`CANDIDATES`:
         ``(r, idx, d)`` with ``r`` (R,) positions in ``rows`` and per row the candidates' point
-        indices ``idx`` (R, C) and float64 squared distances ``d`` (R, C), sorted by distance
-        (rows padded with -1 / inf)."""
+        indices ``idx`` (R, C) and float64 squared distances ``d`` (R, C), sorted by distance, then
+        index (rows padded with -1 / inf)."""
         if not 1 <= reach <= _PAD // 2:
             raise ValueError(f"reach must be 1 to {_PAD // 2} cells")
         cell = np.floor((queries[rows] - self.lo) / self.h).astype(np.int64)
@@ -90,7 +80,7 @@ class CellGrid:
             row = np.repeat(np.arange(b - a), counts[a:b])
             qx, qy, qz = (queries[rows[a:b], i][row] for i in range(3))
             dx, dy, dz = self.xyz[0][pos] - qx, self.xyz[1][pos] - qy, self.xyz[2][pos] - qz
-            d = (dx * dx + dy * dy) + dz * dz  # Open3D's sum, in its order
+            d = (dx * dx + dy * dy) + dz * dz  # the kernels' sum, in their order
             keep = d < within
             row, pos, d = row[keep], pos[keep], d[keep]
             per = np.bincount(row, minlength=b - a)
@@ -100,23 +90,9 @@ class CellGrid:
             ii = np.full((b - a, width), -1, dtype=np.int64)
             dd[row, col] = d
             ii[row, col] = self.order[pos]
-            o = np.argsort(dd, axis=1, kind="stable")
+            o = np.lexsort((ii, dd), axis=1)
             yield np.arange(a, b), np.take_along_axis(ii, o, axis=1), np.take_along_axis(dd, o, axis=1)
             a = b
-
-
-def _tied(d: np.ndarray, upto: np.ndarray) -> np.ndarray:
-    """(R,) whether a row of sorted distances ``d`` (R, C) has two equal ones among its first ``upto`` (R,)."""
-    if not d.shape[1]:
-        return np.zeros(len(d), bool)
-    eq = np.c_[np.zeros(len(d), np.int64), np.cumsum(d[:, 1:] == d[:, :-1], axis=1)]  # equal pairs before each
-    last = np.maximum(upto, 1) - 1
-    return eq[np.arange(len(d)), last] > 0
-
-
-def open3d_loaded() -> bool:
-    """Whether this process has imported Open3D (then its tree is cheaper than the direct search)."""
-    return "open3d" in sys.modules
 
 
 def _cell_guess(points: np.ndarray, count: int) -> float:
@@ -125,82 +101,125 @@ def _cell_guess(points: np.ndarray, count: int) -> float:
     return max(ext * np.sqrt(max(count, 1) / max(len(points), 1)), 1e-9) if ext > 0 else 1.0
 
 
-class NeighbourSearch:
-    """Nearest-neighbour and radius queries over ``points`` (N, 3) metres; Open3D's KD-tree
-    (``KDTreeFlann``, float64) is built on first need, or given as ``tree``."""
+def _compiled_grid(points: np.ndarray, h: float):
+    """The compiled search's handle of a :class:`CellGrid` of ``points`` (N, 3) float64 with
+    cells of ``h`` metres, or None where it cannot answer (no kernels, no points, points not
+    finite, or a span beyond int64 keys): then the tree does."""
+    from .. import _native
 
-    def __init__(self, points: np.ndarray, tree=None):
+    if not (_native.available() and len(points) and np.isfinite(h) and h > 0 and np.isfinite(points).all()):
+        return None
+    ext = points.max(axis=0) - points.min(axis=0)
+    # CellGrid's span, in float before it casts cell indices to int64 (where they could wrap)
+    if float(np.prod(np.floor(ext / h) + 1 + 2 * _PAD)) >= _MAX_CELLS:
+        return None
+    return _native.GridHandle(CellGrid(points, h))
+
+
+def _finite_queries(queries: np.ndarray) -> np.ndarray:
+    q = np.ascontiguousarray(queries, dtype=np.float64).reshape(-1, 3)
+    if not np.isfinite(q).all():
+        raise ValueError("neighbour queries must be finite")
+    return q
+
+
+def _squared(points: np.ndarray, idx: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Squared distances (..., C) from ``q`` (..., 3) to ``points[idx]`` (..., C), summed as the grid sums them."""
+    d = points[idx] - q[..., None, :]
+    return (d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]) + d[..., 2] * d[..., 2]
+
+
+class NeighbourSearch:
+    """k-nearest and radius queries over ``points`` (N, 3) metres, by the module's rule: nearest
+    first, ties by the lower index, "within" strictly below the radius. Searches are built on
+    first need and kept (thread-safe): a :class:`CellGrid` per cell size searched in C, or
+    scipy's cKDTree where the kernels are not built."""
+
+    def __init__(self, points: np.ndarray):
         self.points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
-        self._tree = tree
+        self._grids: dict[float, object] = {}
+        self._tree = None
+        self._lock = threading.Lock()
+
+    def _grid(self, h: float):
+        with self._lock:
+            if h not in self._grids:
+                self._grids[h] = _compiled_grid(self.points, h)
+            return self._grids[h]
 
     @property
     def tree(self):
-        if self._tree is None:
-            o3d = open3d()
-            self._tree = o3d.geometry.KDTreeFlann(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(self.points)))
-        return self._tree
+        """scipy's cKDTree of the points (made on first need, without the compiled kernels)."""
+        with self._lock:
+            if self._tree is None:
+                from scipy.spatial import cKDTree
 
-    def _direct(self, count: int) -> bool:
-        return self._tree is None and count <= DIRECT_QUERIES and not open3d_loaded()
+                self._tree = cKDTree(self.points)
+            return self._tree
+
+    @property
+    def nbytes(self) -> int:
+        """Approximate memory held, bytes: the points and every search built over them (a grid
+        or a tree holds about twice the float64 points)."""
+        with self._lock:
+            built = sum(g is not None for g in self._grids.values()) + (self._tree is not None)
+        return int(self.points.nbytes * (1 + 2 * built))
 
     def knn(self, queries: np.ndarray, k: int) -> np.ndarray:
-        """Indices (Q, k) of the ``k`` points nearest to each of ``queries`` (Q, 3), nearest first
-        (``k`` <= N)."""
-        q = np.asarray(queries, dtype=np.float64).reshape(-1, 3)
+        """Indices (Q, k) int64 of the ``k`` points nearest to each of ``queries`` (Q, 3), nearest
+        first, ties by the lower index (``1 <= k <= N``; finite queries)."""
+        q = _finite_queries(queries)
         n = len(self.points)
-        out = np.empty((len(q), k), dtype=np.int64)
-        todo = np.arange(len(q))
-        take = min(k + 1, n)  # one more than kept: a tie at the boundary is a choice too
-        if self._direct(len(q)) and n:
-            # cells of about take / 2 surface points: the take nearest then mostly lie within one
-            # cell (measured fastest on cloud_bin_0 at 2.5 cm); a query that needs more tries 2 h
-            h = _cell_guess(self.points, max(take // 2, 1))
-            for _ in range(GRID_ROUNDS):
-                if not len(todo):
-                    break
-                done = np.zeros(len(todo), bool)
-                for r, idx, d in CellGrid(self.points, h).candidates(q, todo):
-                    if d.shape[1] < take:
-                        continue  # too few candidates in every row of this piece: a larger cell
-                    complete = (d[:, take - 1] <= (CELL_MARGIN * h) ** 2) | (take == n)
-                    tied = _tied(d, np.full(len(d), take))
-                    good = complete & ~tied
-                    out[todo[r[good]]] = idx[good, :k]
-                    for i in todo[r[complete & tied]]:  # tied: the tree decides
-                        out[i] = self._tree_knn(q[i], k)
-                    done[r[complete]] = True
-                todo = todo[~done]
-                h *= 2.0
-        for i in todo:
-            out[i] = self._tree_knn(q[i], k)
-        return out
+        if not 1 <= k <= n:
+            raise ValueError(f"k must be 1 to {n} (the points), got {k}")
+        if not len(q):
+            return np.zeros((0, k), np.int64)
+        # cells of about k / 2 surface points: the k nearest then mostly lie within the 27 cells
+        # around a query's own (measured fastest on cloud_bin_0 at 2.5 cm)
+        handle = self._grid(_cell_guess(self.points, max(k // 2, 1)))
+        if handle is not None:
+            from .. import _native
 
-    def _tree_knn(self, x: np.ndarray, k: int) -> np.ndarray:
-        return np.asarray(self.tree.search_knn_vector_3d(x, k)[1], dtype=np.int64)
+            return _native.grid_knn(handle, q, k, CELL_MARGIN)[0]
+        return self._tree_knn(q, k)
+
+    def _tree_knn(self, q: np.ndarray, k: int) -> np.ndarray:
+        """:meth:`knn` from the tree's candidates: asked for more until the last one asked lies
+        beyond the k-th (then every point tied with the k-th is among them), then ordered by the rule."""
+        out = np.empty((len(q), k), np.int64)
+        n = len(self.points)
+        todo, take = np.arange(len(q)), min(k + 1, n)
+        while len(todo):
+            idx = np.asarray(self.tree.query(q[todo], k=take)[1], dtype=np.int64).reshape(len(todo), take)
+            d = _squared(self.points, idx, q[todo])
+            o = np.lexsort((idx, d), axis=1)
+            idx, d = np.take_along_axis(idx, o, axis=1), np.take_along_axis(d, o, axis=1)
+            done = (d[:, -1] > d[:, k - 1]) | (take == n)
+            out[todo[done]] = idx[done, :k]
+            todo, take = todo[~done], min(2 * take, n)
+        return out
 
     def radius(self, queries: np.ndarray, radius: float) -> list[np.ndarray]:
-        """For each of ``queries`` (Q, 3), the indices of the points strictly within ``radius``
-        metres of it, nearest first."""
-        q = np.asarray(queries, dtype=np.float64).reshape(-1, 3)
-        if not self._direct(len(q)) or not len(q) or not len(self.points):
-            return [self._tree_radius(x, radius) for x in q]
-        out: list[np.ndarray] = [np.zeros(0, np.int64)] * len(q)  # nothing within the radius
-        r2 = radius * radius
-        # one round: cells of r / 2, two around each query's own, hold every point within r
-        grid = CellGrid(self.points, max(radius / (2 * CELL_MARGIN), 1e-9))
-        for r, idx, d in grid.candidates(q, np.arange(len(q)), within=r2, reach=2):
-            count = np.isfinite(d).sum(axis=1)
-            tied = _tied(d, count)
-            for j, c, t in zip(r, count, tied):
-                out[j] = self._tree_radius(q[j], radius) if t else idx[j - r[0], :c].copy()
+        """For each of ``queries`` (Q, 3), the indices (int64) of the points strictly within
+        ``radius`` metres of it, nearest first, ties by the lower index (finite queries)."""
+        q = _finite_queries(queries)
+        if not len(q) or not len(self.points) or not radius > 0:
+            return [np.zeros(0, np.int64) for _ in range(len(q))]
+        r2 = float(radius) * float(radius)
+        handle = self._grid(max(float(radius) / CELL_MARGIN, 1e-9))  # the 27 cells around a query's own hold the radius
+        if handle is not None:
+            from .. import _native
+
+            counts, idx, _ = _native.grid_within(handle, q, 1, r2)
+            return np.split(idx, np.cumsum(counts)[:-1])
+        out = []
+        for x, near in zip(q, self.tree.query_ball_point(q, float(radius))):  # at most r: filtered below
+            idx = np.asarray(near, dtype=np.int64)
+            d = _squared(self.points, idx, x)
+            keep = d < r2
+            idx, d = idx[keep], d[keep]
+            out.append(idx[np.lexsort((idx, d))])
         return out
-
-    def _tree_radius(self, x: np.ndarray, radius: float) -> np.ndarray:
-        return np.asarray(self.tree.search_radius_vector_3d(x, radius)[1], dtype=np.int64)
-
-
-# grid spans (cells) from which the packed keys could overflow int64: the tree answers instead
-_MAX_CELLS = 2.0 ** 62
 
 
 class RadiusIndex:
@@ -229,20 +248,9 @@ class RadiusIndex:
 
     def _grid(self, radius: float):
         """The compiled search's handle for ``radius``, or None where the tree must answer."""
-        from .. import _native
-
-        if radius in self._grids:
-            return self._grids[radius]
-        handle = None
-        if (_native.available() and len(self.points) and np.isfinite(radius) and radius > 0
-                and np.isfinite(self.points).all()):
-            ext = self.points.max(axis=0) - self.points.min(axis=0)
-            h = radius / CELL_MARGIN
-            # CellGrid's span, in float before it casts cell indices to int64 (where they could wrap)
-            if float(np.prod(np.floor(ext / h) + 1 + 2 * _PAD)) < _MAX_CELLS:
-                handle = _native.GridHandle(CellGrid(self.points, h))
-        self._grids[radius] = handle
-        return handle
+        if radius not in self._grids:
+            self._grids[radius] = _compiled_grid(self.points, radius / CELL_MARGIN) if radius > 0 else None
+        return self._grids[radius]
 
     def _ask(self, queries: np.ndarray, radius: float, none, grid, tree) -> np.ndarray:
         """One answer per query (Q, 3): ``none`` where there are no points (or the query is not
@@ -266,6 +274,29 @@ class RadiusIndex:
 
         return self._ask(queries, bound, np.inf, lambda h, q: _native.grid_nearest(h, q, 1, bound * bound),
                          lambda q: self.tree.query(q, k=1, distance_upper_bound=bound)[0])
+
+    def nearest_index(self, queries: np.ndarray, bound: float) -> tuple[np.ndarray, np.ndarray]:
+        """Each of ``queries``' (Q, 3) nearest point closer than ``bound`` metres (strictly), ties
+        by the lower index: its index (Q,) int64, -1 where none is, and squared distance (Q,)
+        float64, inf where none is (the correspondences of ICP)."""
+        from .. import _native
+
+        q = np.ascontiguousarray(queries, dtype=np.float64).reshape(-1, 3)
+        idx, d2 = np.full(len(q), -1, np.int64), np.full(len(q), np.inf)
+        if not len(q) or not len(self.points) or not bound > 0:
+            return idx, d2
+        handle = self._grid(bound)
+        if handle is not None:
+            return _native.grid_nearest_index(handle, q, 1, bound * bound)
+        ok = np.flatnonzero(np.isfinite(q).all(axis=1))
+        for i, near in zip(ok, self.tree.query_ball_point(q[ok], bound)):  # at most the bound: filtered below
+            near = np.asarray(near, dtype=np.int64)
+            d = _squared(self.points, near, q[i])
+            keep = d < bound * bound
+            if keep.any():
+                j = np.lexsort((near[keep], d[keep]))[0]
+                idx[i], d2[i] = near[keep][j], d[keep][j]
+        return idx, d2
 
     def count(self, queries: np.ndarray, radius: float) -> np.ndarray:
         """How many points (Q,) int64 lie at most ``radius`` metres from each of ``queries`` (Q, 3)

@@ -1,5 +1,7 @@
-"""Surface normals: PCA of each point's nearest neighbours (Open3D's, for its tie-breaking),
-turned to face the sensor. Unit vectors, float32; positions in metres."""
+"""Surface normals: PCA of each point's nearest neighbours, turned to face the sensor, as Open3D's
+``estimate_normals`` makes them (the same 30 neighbours, the same orientation rule), with
+neighbours tied in distance taken by the lower index (:class:`~mvdesc.ops.neighbours.NeighbourSearch`).
+Unit vectors, float32; positions in metres."""
 
 from __future__ import annotations
 
@@ -7,7 +9,6 @@ from dataclasses import replace
 
 import numpy as np
 
-from .._open3d import open3d
 from ..errors import InputError
 from ..pointcloud import PointCloud
 from .neighbours import NeighbourSearch
@@ -18,17 +19,11 @@ DEFAULT_KNN = 30
 def estimate_normals(
     points: np.ndarray, knn: int = DEFAULT_KNN, sensor_origin: tuple[float, float, float] | np.ndarray = (0.0, 0.0, 0.0)
 ) -> np.ndarray:
-    """Open3D PCA normals from ``knn`` nearest neighbours, oriented toward ``sensor_origin``.
+    """Every point's PCA normal from its ``knn`` nearest neighbours (itself included), oriented
+    toward ``sensor_origin`` (:func:`normals_near` at the points' own positions).
     (N, 3) -> (N, 3) float32 unit vectors."""
-    if knn < 3:
-        raise InputError("bad_parameter", "knn must be at least 3")
-    o3d = open3d()
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
-    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(knn=knn))
-    pcd.orient_normals_towards_camera_location(np.asarray(sensor_origin, dtype=np.float64).reshape(3))
-    nrm = np.asarray(pcd.normals, dtype=np.float64)
-    length = np.linalg.norm(nrm, axis=1, keepdims=True)
-    return (nrm / np.maximum(length, 1e-12)).astype(np.float32)
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    return normals_near(pts, pts, knn, sensor_origin)
 
 
 def with_normals(
@@ -51,44 +46,42 @@ def normals_at(
     return normals_near(points, points[idx], knn, sensor_origin)
 
 
-def point_tree(points: np.ndarray):
-    """Open3D's KD-tree of ``points`` (N, 3) metres, for :func:`normals_near` and
-    :func:`~mvdesc.ops.frames.tangent_axes` over the same points."""
-    o3d = open3d()
-    return o3d.geometry.KDTreeFlann(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64))))
+# queries whose neighbourhoods (float64, k x 3 each) are held at once
+CHUNK = 32768
 
 
 def normals_near(
     points: np.ndarray, positions: np.ndarray, knn: int = DEFAULT_KNN,
-    sensor_origin: tuple[float, float, float] | np.ndarray = (0.0, 0.0, 0.0), tree=None,
+    sensor_origin: tuple[float, float, float] | np.ndarray = (0.0, 0.0, 0.0), search: NeighbourSearch | None = None,
 ) -> np.ndarray:
     """Surface normals of the cloud ``points`` at ``positions``: PCA of the ``knn`` points
-    nearest to each position (float64), the eigenvector of the smallest eigenvalue, turned to
-    face ``sensor_origin``. A position that is a point of the cloud gets exactly
-    :func:`estimate_normals`'s normal of that point. The neighbours are Open3D's KD-tree's
-    (:class:`~mvdesc.ops.neighbours.NeighbourSearch`): on gridded scans many neighbours are tied
-    in distance, and another tree would break the ties differently (and tilt some normals).
-    ``tree``: a :class:`~mvdesc.ops.neighbours.NeighbourSearch` or :func:`point_tree` of
-    ``points`` when the caller has one.
+    nearest to each position (float64, nearest first, ties by the lower index), the eigenvector
+    of the smallest eigenvalue, turned to face ``sensor_origin``. A position that is a point of
+    the cloud gets exactly :func:`estimate_normals`'s normal of that point. ``search``: a
+    :class:`~mvdesc.ops.neighbours.NeighbourSearch` of ``points`` when the caller has one.
     ``points`` (N, 3) metres, ``positions`` (K, 3) metres -> (K, 3) float32 unit vectors."""
     if knn < 3:
         raise InputError("bad_parameter", "knn must be at least 3")
     query = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if query.shape[0] == 0:
         return np.zeros((0, 3), dtype=np.float32)
-    k = min(knn, points.shape[0])
-    search = tree if isinstance(tree, NeighbourSearch) else NeighbourSearch(points, tree)
-    nb = search.knn(query, k)
-    nbr = points[nb].astype(np.float64)  # (K, k, 3)
-    centred = nbr - nbr.mean(axis=1, keepdims=True)
-    cov = np.einsum("kni,knj->kij", centred, centred) / k
-    _, vecs = np.linalg.eigh(cov)
-    nrm = vecs[:, :, 0]  # eigenvalues ascending: the smallest first
-    to_sensor = np.asarray(sensor_origin, dtype=np.float64).reshape(1, 3) - query
-    flip = (nrm * to_sensor).sum(axis=1) < 0
-    nrm[flip] *= -1.0
-    length = np.linalg.norm(nrm, axis=1, keepdims=True)
-    return (nrm / np.maximum(length, 1e-12)).astype(np.float32)
+    k = min(knn, pts.shape[0])
+    search = search if search is not None else NeighbourSearch(pts)
+    out = np.empty((len(query), 3), np.float32)
+    origin = np.asarray(sensor_origin, dtype=np.float64).reshape(1, 3)
+    for a in range(0, len(query), CHUNK):
+        q = query[a:a + CHUNK]
+        nbr = pts[search.knn(q, k)]  # (K, k, 3)
+        centred = nbr - nbr.mean(axis=1, keepdims=True)
+        cov = np.einsum("kni,knj->kij", centred, centred) / k
+        _, vecs = np.linalg.eigh(cov)
+        nrm = vecs[:, :, 0]  # eigenvalues ascending: the smallest first
+        flip = (nrm * (origin - q)).sum(axis=1) < 0
+        nrm[flip] *= -1.0
+        length = np.linalg.norm(nrm, axis=1, keepdims=True)
+        out[a:a + CHUNK] = nrm / np.maximum(length, 1e-12)
+    return out
 
 
 def keypoint_normals(

@@ -8,18 +8,97 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._open3d import open3d, point_cloud
+from ..ops.neighbours import NeighbourSearch, RadiusIndex
+from ..ops.normals import normals_near
 from .options import IcpOptions
 from .pose_errors import rotation_error_deg, translation_error
 from .result import StageFit
+
+# ICP stops at a scale once an iteration changes the fitness and the inlier RMSE (m) by less
+# than these (Open3D's ICPConvergenceCriteria defaults, so the iterations are the ones it runs)
+RELATIVE_FITNESS = 1e-6
+RELATIVE_RMSE = 1e-6
+
+
+def _moved(points: np.ndarray, transform: np.ndarray) -> np.ndarray:
+    return points @ transform[:3, :3].T + transform[:3, 3]
+
+
+def _matches(index: RadiusIndex, moved: np.ndarray, distance: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """ICP's correspondences: each point of ``moved`` (M, 3) with a target point closer than
+    ``distance`` m, its nearest (ties by the lower index). (source rows, target rows, squared distances)."""
+    idx, d2 = index.nearest_index(moved, distance)
+    rows = np.flatnonzero(idx >= 0)
+    return rows, idx[rows], d2[rows]
+
+
+def _fit_of(d2: np.ndarray, count: int) -> tuple[float, float]:
+    """Open3D's fitness (share of the ``count`` source points with a correspondence) and inlier
+    RMSE (m) of the correspondences' squared distances ``d2``."""
+    if not len(d2) or not count:
+        return 0.0, 0.0
+    return len(d2) / count, float(np.sqrt(d2.sum() / len(d2)))
+
+
+def euler_transform(x: np.ndarray) -> np.ndarray:
+    """The (4, 4) transform of a small-motion vector ``x`` (6,): rotation Rz(x2) Ry(x1) Rx(x0)
+    (radians), then translation x3..x5 (m); the parametrisation of the point-to-plane step."""
+    (ca, sa), (cb, sb), (cg, sg) = ((np.cos(v), np.sin(v)) for v in x[:3])
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, ca, -sa], [0.0, sa, ca]])
+    ry = np.array([[cb, 0.0, sb], [0.0, 1.0, 0.0], [-sb, 0.0, cb]])
+    rz = np.array([[cg, -sg, 0.0], [sg, cg, 0.0], [0.0, 0.0, 1.0]])
+    out = np.eye(4)
+    out[:3, :3] = rz @ ry @ rx
+    out[:3, 3] = x[3:]
+    return out
+
+
+def point_to_plane_step(source: np.ndarray, target: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """The Gauss-Newton update (4, 4) that moves the matched ``source`` points (M, 3) toward the
+    planes of the ``target`` points (M, 3) with unit ``normals`` (M, 3): the least-squares
+    solution of the linearised residuals ``((R s + t) - q) . n``. Identity when there is nothing
+    to solve (no matches, or a singular system)."""
+    if not len(source):
+        return np.eye(4)
+    r = ((source - target) * normals).sum(axis=1)
+    jac = np.concatenate([np.cross(source, normals), normals], axis=1)  # (M, 6)
+    try:
+        x = np.linalg.solve(jac.T @ jac, -(jac.T @ r))
+    except np.linalg.LinAlgError:
+        return np.eye(4)
+    return euler_transform(x) if np.isfinite(x).all() else np.eye(4)
+
+
+def point_to_plane_icp(source: np.ndarray, target_index: RadiusIndex, target_normals: np.ndarray, distance: float,
+                       init: np.ndarray, max_iterations: int) -> np.ndarray:
+    """Point-to-plane ICP of ``source`` (M, 3) onto the target (``target_index``'s points, with
+    unit ``target_normals``), correspondences closer than ``distance`` m, from ``init`` (4, 4):
+    Open3D's ``registration_icp`` loop (match, step, match again; stop after ``max_iterations``
+    or once fitness and inlier RMSE change by less than :data:`RELATIVE_FITNESS` /
+    :data:`RELATIVE_RMSE`). Returns the (4, 4) source -> target transform."""
+    tgt = target_index.points
+    transform = np.asarray(init, dtype=np.float64).copy()
+    moved = _moved(source, transform)
+    rows, cols, d2 = _matches(target_index, moved, distance)
+    fit = _fit_of(d2, len(source))
+    for _ in range(max_iterations):
+        update = point_to_plane_step(moved[rows], tgt[cols], target_normals[cols])
+        transform = update @ transform
+        moved = _moved(moved, update)
+        rows, cols, d2 = _matches(target_index, moved, distance)
+        before, fit = fit, _fit_of(d2, len(source))
+        if abs(before[0] - fit[0]) < RELATIVE_FITNESS and abs(before[1] - fit[1]) < RELATIVE_RMSE:
+            break
+    return transform
 
 
 def icp_refine(
     source: np.ndarray, target: np.ndarray, target_normals: np.ndarray | None, init: np.ndarray, opts: IcpOptions
 ) -> tuple[np.ndarray, dict]:
-    """Point-to-plane ICP of the clouds' canonical samples (``opts.voxel``), from ``init``,
-    coarse to fine (``opts.scales`` of ``opts.distance``). Target normals: the given ones
-    averaged per voxel, else estimated on the sample (30 neighbours).
+    """Point-to-plane ICP (:func:`point_to_plane_icp`) of the clouds' canonical samples
+    (``opts.voxel``), from ``init``, coarse to fine (``opts.scales`` of ``opts.distance``).
+    Target normals: the given ones averaged per voxel, else estimated on the sample (30
+    neighbours, :func:`~mvdesc.ops.normals.normals_near`).
 
     Returns the ICP transform and ``{"before": {fitness, inlier_rmse}, "after": {...}, voxel,
     distance, scales, "fine": {distance, before, after}}``: Open3D's fitness (share of sampled
@@ -27,31 +106,28 @@ def icp_refine(
     the result, on the same clouds at the same distance, so the two can be compared; ``fine``:
     the same at the last (smallest) ICP scale's distance, where the refinement converged.
     """
-    o3d = open3d()
-
     from ..ops.sampling import voxel_means
 
-    reg = o3d.pipelines.registration
-    src = point_cloud(voxel_means(source, opts.voxel)[0])
+    src = voxel_means(source, opts.voxel)[0].astype(np.float64)
     tgt_pts, tgt_nrm = voxel_means(target, opts.voxel, target_normals)
-    tgt = point_cloud(tgt_pts, tgt_nrm)
-    if not tgt.has_normals():
-        tgt.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(knn=30))
-    else:
-        tgt.normalize_normals()
+    tgt_pts = tgt_pts.astype(np.float64)
+    if tgt_nrm is None:
+        tgt_nrm = normals_near(tgt_pts, tgt_pts, 30, search=NeighbourSearch(tgt_pts)) if len(tgt_pts) else tgt_pts
+    tgt_nrm = np.asarray(tgt_nrm, dtype=np.float64)
+    length = np.linalg.norm(tgt_nrm, axis=1, keepdims=True)
+    tgt_nrm = np.divide(tgt_nrm, length, out=np.zeros_like(tgt_nrm), where=length > 0)  # a zero normal stays zero
+    index = RadiusIndex(tgt_pts)
     init = np.asarray(init, dtype=np.float64)
 
     def fit(distance: float, transform: np.ndarray | None) -> dict:
         if transform is None:  # ICP diverged: no fit to speak of
             return {"fitness": 0.0, "inlier_rmse": 0.0}
-        r = reg.evaluate_registration(src, tgt, distance, transform)
-        return {"fitness": float(r.fitness), "inlier_rmse": float(r.inlier_rmse)}
+        fitness, rmse = _fit_of(_matches(index, _moved(src, transform), distance)[2], len(src))
+        return {"fitness": fitness, "inlier_rmse": rmse}
 
     current = init
     for scale in opts.scales:
-        res = reg.registration_icp(src, tgt, opts.distance * scale, current, reg.TransformationEstimationPointToPlane(),
-                                   reg.ICPConvergenceCriteria(max_iteration=opts.max_iterations))
-        current = np.asarray(res.transformation, dtype=np.float64)
+        current = point_to_plane_icp(src, index, tgt_nrm, opts.distance * scale, current, opts.max_iterations)
         if not np.isfinite(current).all():
             break
     after = current if np.isfinite(current).all() else None
