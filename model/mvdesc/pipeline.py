@@ -73,8 +73,8 @@ def describe_cloud(
 
 
 def register_clouds(
-    source: CloudLike,
-    target: CloudLike,
+    source: CloudLike | CachedCloud,
+    target: CloudLike | CachedCloud,
     model: MVDescModel | LoadedModel | ModelFile,
     options: DescribeOptions | None = None,
     *,
@@ -100,22 +100,28 @@ def register_clouds(
     :class:`~mvdesc.registration.IcpOptions`; False: RANSAC only) and kept only when it does
     not make the fit worse; ``rule`` decides whether the result counts as found.
     Returns the registration and both prepared clouds (their ``warnings`` say "source: ..." /
-    "target: ...").
+    "target: ..."). Each cloud's canonical sample is made once: describing draws it, and the
+    registration's cloud tests and ICP use the same (a :class:`~mvdesc.inference.CachedCloud`
+    keeps it for later calls).
     """
     opts = ransac or RansacOptions()
     voxel = canonical_voxel(model, options)
     if icp is True:
         icp = IcpOptions(distance=opts.distance, voxel=voxel)
-    src = prepare(source, source_keypoints, num_keypoints, seed=opts.seed, what="source", default_keypoints=default_keypoints)
-    tgt = prepare(target, target_keypoints, num_keypoints, seed=opts.seed + 1, what="target",
+    src = prepare(cloud_of(source), source_keypoints, num_keypoints, seed=opts.seed, what="source",
                   default_keypoints=default_keypoints)
+    tgt = prepare(cloud_of(target), target_keypoints, num_keypoints, seed=opts.seed + 1, what="target",
+                  default_keypoints=default_keypoints)
+    # kept clouds: what describing draws of each is there afterwards for the registration
+    kept = [c if isinstance(c, CachedCloud) else CachedCloud(p.cloud) for c, p in ((source, src), (target, tgt))]
     run = dict(progress=progress, stats=stats, deadline=deadline)
     # one pipeline: the target's renderer input is prepared while the network runs the source
-    d_src, d_tgt = describe_clouds([(src.cloud, src.keypoints), (tgt.cloud, tgt.keypoints)], model, options, **run)
+    d_src, d_tgt = describe_clouds([(kept[0], src.keypoints), (kept[1], tgt.keypoints)], model, options, **run)
     result = register(
         src.cloud.points[src.keypoints], tgt.cloud.points[tgt.keypoints], d_src, d_tgt, opts, icp or None,
         source_cloud=src.cloud.points, target_cloud=tgt.cloud.points, target_normals=tgt.cloud.normals, rule=rule,
         voxel=voxel, sensor_origin=options.sensor_origin if options is not None else (0.0, 0.0, 0.0),
+        samples=(kept[0].sample(voxel), kept[1].sample(voxel)),
     )
     return result, src, tgt
 

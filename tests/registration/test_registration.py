@@ -114,11 +114,11 @@ def test_icp_kept_and_both_stages_reported(scene):
 
 def test_icp_that_makes_the_fit_worse_is_rejected(scene, monkeypatch):
     """ICP's transform must not replace RANSAC's unchecked: an ICP that lands 10 cm off (here:
-    Open3D's ICP stopped after a wrong start) is not returned."""
+    ICP stopped after a wrong start) is not returned."""
     cloud, moved, kp, codes, truth = keypoint_problem(scene)
     real_icp = icp_refine
 
-    def icp_from_a_wrong_start(source, target, normals, init, opts):
+    def icp_from_a_wrong_start(source, target, normals, init, opts, samples=None):
         off = init.copy()
         off[:3, 3] += [0.1, 0.0, 0.0]
         t, info = real_icp(source, target, normals, off, IcpOptions(distance=opts.distance, voxel=opts.voxel,

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import threading
 
+import numpy as np
+
 from ..io import as_cloud
 from ..pointcloud import CloudLike, PointCloud
 from .views import DrawnCloud, drawn_cloud
@@ -36,6 +38,16 @@ class CachedCloud:
             if entry is None:
                 entry = self._drawn[key] = drawn_cloud(self.cloud, voxel_size=voxel_size, radius=radius, compiled=compiled)
             return entry
+
+    def sample(self, voxel_size: float) -> np.ndarray | None:
+        """The canonical sample (M, 3) float32 of a drawn cloud built at ``voxel_size`` (> 0) for
+        any radius (:func:`~mvdesc.ops.sampling.voxel_centroids` of the points, the same bits),
+        or None when none was built."""
+        with self._lock:
+            for (voxel, _), d in self._drawn.items():
+                if voxel == float(voxel_size) and voxel > 0:
+                    return d.points
+        return None
 
     @property
     def nbytes(self) -> int:

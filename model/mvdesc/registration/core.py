@@ -32,13 +32,16 @@ def register(
     rule: SuccessRule | None = SuccessRule(),
     voxel: float = 0.025,
     sensor_origin=(0.0, 0.0, 0.0),
+    samples: tuple[np.ndarray | None, np.ndarray | None] | None = None,
 ) -> Registration:
     """Register source onto target from keypoint coordinates (Ks, 3), (Kt, 3) and their
     descriptors (Ks, D), (Kt, D). ICP (when ``icp`` is given) needs the full clouds (N, 3); with
     the clouds, the success verdict also weighs the overlap of their canonical samples
     (``voxel`` metres, or ``icp.voxel``) and the free space each one's sensor saw
     (:func:`~mvdesc.registration.evidence.free_space_violation`; each cloud in its own sensor's
-    frame, the sensor at ``sensor_origin``, metres).
+    frame, the sensor at ``sensor_origin``, metres). ``samples``: the clouds' canonical samples
+    at that voxel (:func:`~mvdesc.ops.sampling.voxel_centroids`, (Ms, 3), (Mt, 3)) where the
+    caller has them (describing drew them); either may be None (then made here).
 
     Candidates (``RansacOptions.candidates``) go to the estimator (``RansacOptions.estimator``);
     ``result.timing_s`` has each stage's seconds. Never fails silently: fewer candidates than a
@@ -81,11 +84,13 @@ def register(
     alternatives = info.pop("alternatives", None)
     extra["estimator"].update(info)
     timing["estimator"] = time.perf_counter() - t0
+    given = samples if samples is not None else (None, None)
     samples = None
     if have_clouds:
         v = icp.voxel if icp is not None else voxel
-        tgt_v = voxel_centroids(target_cloud, v).astype(np.float64)
-        samples = (voxel_centroids(source_cloud, v), tgt_v, RadiusIndex(tgt_v))  # one index for every cloud test
+        src_v, tgt_v = (g if g is not None else voxel_centroids(c, v) for g, c in zip(given, (source_cloud, target_cloud)))
+        tgt_v = np.asarray(tgt_v, dtype=np.float64)
+        samples = (src_v, tgt_v, RadiusIndex(tgt_v))  # one index for every cloud test, and ICP's
     ambiguity = scorer = None
     if alternatives is not None and samples is not None:
         t0 = time.perf_counter()
@@ -108,7 +113,9 @@ def register(
         # clouds' fit converges (a near-miss has the support of a right pose)
         refine = IcpOptions(distance=opts.distance, voxel=voxel if voxel > 0 else IcpOptions().voxel)
     if refine is not None:
-        icp_t, cloud = icp_refine(source_cloud, target_cloud, target_normals, estimate_fit.transformation, refine)
+        shared = samples if samples is not None and refine.voxel == v else None  # the cloud tests' samples and index
+        icp_t, cloud = icp_refine(source_cloud, target_cloud, target_normals, estimate_fit.transformation, refine,
+                                  samples=shared)
         verdict = icp_verdict(icp_t, cloud)
         icp_fit, icp_inl = keypoint_fit(src, tgt, corr, icp_t, opts.distance) if np.isfinite(icp_t).all() else (None, None)
         refinement = refinement_summary(estimate_fit.transformation, icp_t, verdict, icp_fit, returned=icp is not None)

@@ -93,12 +93,15 @@ def point_to_plane_icp(source: np.ndarray, target_index: RadiusIndex, target_nor
 
 
 def icp_refine(
-    source: np.ndarray, target: np.ndarray, target_normals: np.ndarray | None, init: np.ndarray, opts: IcpOptions
+    source: np.ndarray, target: np.ndarray, target_normals: np.ndarray | None, init: np.ndarray, opts: IcpOptions,
+    samples: tuple[np.ndarray, np.ndarray, RadiusIndex] | None = None,
 ) -> tuple[np.ndarray, dict]:
     """Point-to-plane ICP (:func:`point_to_plane_icp`) of the clouds' canonical samples
     (``opts.voxel``), from ``init``, coarse to fine (``opts.scales`` of ``opts.distance``).
     Target normals: the given ones averaged per voxel, else estimated on the sample (30
-    neighbours, :func:`~mvdesc.ops.normals.normals_near`).
+    neighbours, :func:`~mvdesc.ops.normals.normals_near`). ``samples``: the canonical samples
+    at ``opts.voxel`` and a :class:`~mvdesc.ops.neighbours.RadiusIndex` of the target's, where
+    the caller has them (the same bits; used when the target has no normals to average).
 
     Returns the ICP transform and ``{"before": {fitness, inlier_rmse}, "after": {...}, voxel,
     distance, scales, "fine": {distance, before, after}}``: Open3D's fitness (share of sampled
@@ -108,15 +111,19 @@ def icp_refine(
     """
     from ..ops.sampling import voxel_means
 
-    src = voxel_means(source, opts.voxel)[0].astype(np.float64)
-    tgt_pts, tgt_nrm = voxel_means(target, opts.voxel, target_normals)
-    tgt_pts = tgt_pts.astype(np.float64)
+    if samples is not None and target_normals is None:
+        src, tgt_pts, index = np.asarray(samples[0], dtype=np.float64), samples[2].points, samples[2]
+        tgt_nrm = None
+    else:
+        src = voxel_means(source, opts.voxel)[0].astype(np.float64)
+        tgt_pts, tgt_nrm = voxel_means(target, opts.voxel, target_normals)
+        tgt_pts = tgt_pts.astype(np.float64)
+        index = RadiusIndex(tgt_pts)
     if tgt_nrm is None:
         tgt_nrm = normals_near(tgt_pts, tgt_pts, 30, search=NeighbourSearch(tgt_pts)) if len(tgt_pts) else tgt_pts
     tgt_nrm = np.asarray(tgt_nrm, dtype=np.float64)
     length = np.linalg.norm(tgt_nrm, axis=1, keepdims=True)
     tgt_nrm = np.divide(tgt_nrm, length, out=np.zeros_like(tgt_nrm), where=length > 0)  # a zero normal stays zero
-    index = RadiusIndex(tgt_pts)
     init = np.asarray(init, dtype=np.float64)
 
     def fit(distance: float, transform: np.ndarray | None) -> dict:
