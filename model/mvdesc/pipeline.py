@@ -108,12 +108,12 @@ def register_clouds(
     voxel = canonical_voxel(model, options)
     if icp is True:
         icp = IcpOptions(distance=opts.distance, voxel=voxel)
-    src = prepare(cloud_of(source), source_keypoints, num_keypoints, seed=opts.seed, what="source",
-                  default_keypoints=default_keypoints)
-    tgt = prepare(cloud_of(target), target_keypoints, num_keypoints, seed=opts.seed + 1, what="target",
-                  default_keypoints=default_keypoints)
     # kept clouds: what describing draws of each is there afterwards for the registration
-    kept = [c if isinstance(c, CachedCloud) else CachedCloud(p.cloud) for c, p in ((source, src), (target, tgt))]
+    kept = [c if isinstance(c, CachedCloud) else CachedCloud(c) for c in (source, target)]
+    src = prepare(kept[0].cloud, source_keypoints, num_keypoints, seed=opts.seed, what="source",
+                  default_keypoints=default_keypoints)
+    tgt = prepare(kept[1].cloud, target_keypoints, num_keypoints, seed=opts.seed + 1, what="target",
+                  default_keypoints=default_keypoints)
     run = dict(progress=progress, stats=stats, deadline=deadline)
     # one pipeline: the target's renderer input is prepared while the network runs the source
     d_src, d_tgt = describe_clouds([(kept[0], src.keypoints), (kept[1], tgt.keypoints)], model, options, **run)

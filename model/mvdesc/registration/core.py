@@ -84,17 +84,17 @@ def register(
     alternatives = info.pop("alternatives", None)
     extra["estimator"].update(info)
     timing["estimator"] = time.perf_counter() - t0
-    given = samples if samples is not None else (None, None)
-    samples = None
+    sampled = None  # (source sample, target sample, the target's index) for the cloud tests and ICP
     if have_clouds:
         v = icp.voxel if icp is not None else voxel
+        given = samples if samples is not None else (None, None)
         src_v, tgt_v = (g if g is not None else voxel_centroids(c, v) for g, c in zip(given, (source_cloud, target_cloud)))
         tgt_v = np.asarray(tgt_v, dtype=np.float64)
-        samples = (src_v, tgt_v, RadiusIndex(tgt_v))  # one index for every cloud test, and ICP's
+        sampled = (src_v, tgt_v, RadiusIndex(tgt_v))  # one index for every cloud test, and ICP's
     ambiguity = scorer = None
-    if alternatives is not None and samples is not None:
+    if alternatives is not None and sampled is not None:
         t0 = time.perf_counter()
-        scorer = CloudScorer(samples[0], samples[1], samples[2], opts.distance, sensor_origin)
+        scorer = CloudScorer(sampled[0], sampled[1], sampled[2], opts.distance, sensor_origin)
         chosen_k, scored = choose(alternatives, scorer, rule if rule is not None else SuccessRule())
         pose, ambiguity = alternatives[chosen_k]["transformation"], hypothesis_ambiguity(scored, chosen_k)
         extra["estimator"]["verification"] = {"chosen": chosen_k, "hypotheses": scored}
@@ -113,7 +113,7 @@ def register(
         # clouds' fit converges (a near-miss has the support of a right pose)
         refine = IcpOptions(distance=opts.distance, voxel=voxel if voxel > 0 else IcpOptions().voxel)
     if refine is not None:
-        shared = samples if samples is not None and refine.voxel == v else None  # the cloud tests' samples and index
+        shared = sampled if sampled is not None and refine.voxel == v else None  # the cloud tests' samples and index
         icp_t, cloud = icp_refine(source_cloud, target_cloud, target_normals, estimate_fit.transformation, refine,
                                   samples=shared)
         verdict = icp_verdict(icp_t, cloud)
@@ -127,8 +127,8 @@ def register(
     timing["icp"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     overlap = free_space = None
-    if samples is not None:
-        src_v, tgt_v, target_tree = samples
+    if sampled is not None:
+        src_v, tgt_v, target_tree = sampled
         overlap = cloud_overlap(src_v, target_tree, chosen.transformation, opts.distance)
         # the scorer's source tree and range images, where verification made them, are the same here
         free_space = free_space_violation(src_v, tgt_v, chosen.transformation, sensor_origin, target_tree=target_tree,

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..ops.neighbours import NeighbourSearch, RadiusIndex
+from ..ops.neighbours import RadiusIndex
 from ..ops.normals import normals_near
 from .options import IcpOptions
 from .pose_errors import rotation_error_deg, translation_error
@@ -120,7 +120,7 @@ def icp_refine(
         tgt_pts = tgt_pts.astype(np.float64)
         index = RadiusIndex(tgt_pts)
     if tgt_nrm is None:
-        tgt_nrm = normals_near(tgt_pts, tgt_pts, 30, search=NeighbourSearch(tgt_pts)) if len(tgt_pts) else tgt_pts
+        tgt_nrm = normals_near(tgt_pts, tgt_pts, 30)
     tgt_nrm = np.asarray(tgt_nrm, dtype=np.float64)
     length = np.linalg.norm(tgt_nrm, axis=1, keepdims=True)
     tgt_nrm = np.divide(tgt_nrm, length, out=np.zeros_like(tgt_nrm), where=length > 0)  # a zero normal stays zero
