@@ -38,18 +38,18 @@ def _cloud(n: int, seed: int, dtype=np.float32) -> np.ndarray:
 @pytest.mark.parametrize("voxel", [0.025, 0.3, 1e-4])
 def test_voxel_keys_and_cells(dtype, voxel):
     from mvdesc.ops.sampling import voxel_keys_reference
-    from mvdesc.ops.sampling_kernels import _dense_cells_kernel, _keys_kernel
+    from mvdesc.ops.sampling_kernels import dense_cells, voxel_keys
 
     pts = _cloud(5000, 1, dtype) - 0.7  # negative coordinates too
     keys, span = _native.voxel_keys(pts, voxel)
-    want_keys, want_span = _keys_kernel(pts, voxel)
+    want_keys, want_span = voxel_keys(pts, voxel)
     assert np.array_equal(span, want_span) and span[0] > 0
     assert np.array_equal(keys, want_keys)
     assert np.array_equal(keys, voxel_keys_reference(pts, voxel))
     cells = int(span.prod())
     if cells <= 50_000_000:
         inverse, counts = _native.dense_cells(keys, cells)
-        want_inverse, want_counts = _dense_cells_kernel(keys, cells)
+        want_inverse, want_counts = dense_cells(keys, cells)
         assert np.array_equal(inverse, want_inverse) and np.array_equal(counts, want_counts)
         assert counts.sum() == len(pts)
 
@@ -66,9 +66,9 @@ def test_voxel_keys_span_too_large():
     pts = np.array([[0.0, 0.0, 0.0], [1e6, 1e6, 1e6]])
     _, span = _native.voxel_keys(pts, 1e-4)
     assert span[0] == -1
-    from mvdesc.ops.sampling_kernels import _keys_kernel
+    from mvdesc.ops.sampling_kernels import voxel_keys
 
-    assert _keys_kernel(pts, 1e-4)[1][0] == -1
+    assert voxel_keys(pts, 1e-4)[1][0] == -1
 
 
 def test_dense_cells_refuses_keys_outside_the_grid():
@@ -81,19 +81,19 @@ def test_dense_cells_refuses_keys_outside_the_grid():
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 def test_nearest_other(dtype):
     from mvdesc.ops.radii import _OBLIQUE, nearest_other_distance_reference
-    from mvdesc.ops.radii_kernels import _nearest_other_kernel, _project_kernel
+    from mvdesc.ops.radii_kernels import nearest_other, project
 
     pts = _cloud(4000, 3, dtype)
     pts[10] = pts[11]  # a duplicate: distance 0
     key = _native.project(pts, _OBLIQUE)
-    assert np.array_equal(key, _project_kernel(pts, _OBLIQUE))
+    assert np.array_equal(key, project(pts, _OBLIQUE))
     order = np.argsort(key)
     rank = np.empty(len(order), np.int64)
     rank[order] = np.arange(len(order))
     q = np.random.default_rng(0).choice(len(pts), 300, replace=False)
     q[0] = 10
     got = _native.nearest_other(pts, key, order, rank[q])
-    assert np.array_equal(got, _nearest_other_kernel(pts, key, order, rank[q]))
+    assert np.array_equal(got, nearest_other(pts, key, order, rank[q]))
     assert got[0] == 0.0
     np.testing.assert_allclose(got, nearest_other_distance_reference(pts, q), rtol=1e-12, atol=0)
 
@@ -237,6 +237,21 @@ def test_set_num_threads_checks_its_argument():
 
 # ------------------------------------------------------------------ processes
 
+def test_twins_are_these_kernels_else_the_numba_module(monkeypatch):
+    """One rule picks C or numba for every caller, under the same names."""
+    for module in ("mvdesc.ops.sampling_kernels", "mvdesc.ops.radii_kernels", "mvdesc.registration.sc2_kernels"):
+        assert _native.twins(module) is _native
+    monkeypatch.setattr(_native, "available", lambda: False)
+    for module, names in (("mvdesc.ops.sampling_kernels", ("voxel_keys", "dense_cells")),
+                          ("mvdesc.ops.radii_kernels", ("project", "nearest_other")),
+                          ("mvdesc.registration.sc2_kernels", ("compatibility_bits", "second_order_counts",
+                                                               "symmetric_matvec", "top_rows", "hypothesis_support"))):
+        twins = _native.twins(module)
+        assert twins.__name__ == module
+        for name in names:  # each numba kernel has its C twin's name here
+            assert hasattr(twins, name) and hasattr(_native, name), name
+
+
 def test_turned_off_by_environment():
     code = "from mvdesc import _native; print(_native.available(), _native.error())"
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
@@ -250,7 +265,7 @@ def test_register_process_never_imports_numba_or_scipy(tmp_path, tiny_checkpoint
     renderer, SC2, verification, ICP) in a fresh process on the torch-free path the CLI and the
     service take import neither numba nor scipy (the fixed-radius grid search stands in for its
     k-d trees), and give the bits the numba kernels and the trees give (MVDESC_NATIVE=0): the
-    descriptors, the estimator's pose and the evidence (ICP is Open3D's, threaded: not bit-stable)."""
+    descriptors, the estimator's pose, the evidence and the refined pose."""
     import json
 
     g = np.random.default_rng(0)
@@ -266,7 +281,7 @@ def test_register_process_never_imports_numba_or_scipy(tmp_path, tiny_checkpoint
             "r, _, _ = register_clouds(a, b, m, num_keypoints=200); np.save(sys.argv[4], d); "
             "print(json.dumps({'numba': 'numba' in sys.modules, 'scipy': 'scipy' in sys.modules, "
             "'estimate': r.stages()['estimator'], 'reason': r.reason, 'success': r.success, 'evidence': r.evidence, "
-            "'verification': r.extra['estimator'].get('verification')}, default=str))")
+            "'verification': r.extra['estimator'].get('verification'), 'pose': r.transformation.tolist()}, default=str))")
     out = {}
     # the first run exports the checkpoint's network for the torch-free engine (torch, and with
     # it numba, are imported for that once); the runs after it are what a user's runs are
@@ -279,6 +294,6 @@ def test_register_process_never_imports_numba_or_scipy(tmp_path, tiny_checkpoint
     assert out["1"]["numba"] is False and out["0"]["numba"] is True
     assert out["1"]["scipy"] is False and out["0"]["scipy"] is True
     assert out["1"]["verification"]["hypotheses"]  # the cloud tests ran (overlap, free space)
-    for key in ("estimate", "reason", "evidence", "verification"):
+    for key in ("estimate", "reason", "evidence", "verification", "pose"):
         assert out["1"][key] == out["0"][key], key
     assert np.array_equal(np.load(tmp_path / "d1.npy"), np.load(tmp_path / "d0.npy"))

@@ -17,8 +17,10 @@ from __future__ import annotations
 import ctypes
 import importlib.util
 import os
+import sys
 import threading
 from concurrent.futures import ThreadPoolExecutor
+from types import ModuleType
 
 import numpy as np
 
@@ -109,6 +111,16 @@ def any_compiled() -> bool:
     return available() or _numba.available()
 
 
+def twins(numba_module: str) -> ModuleType:
+    """The compiled twins of a module's numpy definitions, as one namespace: this module where its
+    kernels are built, else the numba module ``numba_module`` (a dotted path, imported on first
+    use; its kernels have these functions' names and arguments). The one place a caller picks C
+    or numba; whether either runs is :func:`any_compiled`."""
+    if available():
+        return sys.modules[__name__]
+    return importlib.import_module(numba_module)
+
+
 def error() -> str:
     """Why :func:`available` is False ('' where it is True)."""
     return "" if available() else str(_ERROR)
@@ -133,7 +145,7 @@ def _points(pts: np.ndarray) -> tuple[np.ndarray, int]:
 # ------------------------------------------------------------------ sampling (ops/sampling_kernels.py)
 
 def voxel_keys(pts: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
-    """``_keys_kernel``: (keys (N,) int64, span (3,) int64; span[0] = -1 when out of range)."""
+    """The numba ``voxel_keys``: (keys (N,) int64, span (3,) int64; span[0] = -1 when out of range)."""
     from .ops.sampling_constants import MAX_CELL, MAX_KEY
 
     p, f32 = _points(pts)
@@ -145,7 +157,7 @@ def voxel_keys(pts: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def dense_cells(keys: np.ndarray, cells: int) -> tuple[np.ndarray, np.ndarray]:
-    """``_dense_cells_kernel``: (inverse (N,) int64, counts (M,) int64) for keys in ``[0, cells)``."""
+    """The numba ``dense_cells``: (inverse (N,) int64, counts (M,) int64) for keys in ``[0, cells)``."""
     k = _c(keys, np.int64)
     if len(k) and (k.min() < 0 or k.max() >= cells):
         raise ValueError("keys must lie in [0, cells)")
@@ -161,7 +173,7 @@ def dense_cells(keys: np.ndarray, cells: int) -> tuple[np.ndarray, np.ndarray]:
 # ------------------------------------------------------------------ radii (ops/radii_kernels.py)
 
 def project(pts: np.ndarray, direction: np.ndarray) -> np.ndarray:
-    """``_project_kernel``: float64 projections (N,) of (N, 3) points on a unit ``direction`` (3,)."""
+    """The numba ``project``: float64 projections (N,) of (N, 3) points on a unit ``direction`` (3,)."""
     p, f32 = _points(pts)
     d = _c(direction, np.float64)
     out = np.empty(len(p), np.float64)
@@ -170,7 +182,7 @@ def project(pts: np.ndarray, direction: np.ndarray) -> np.ndarray:
 
 
 def nearest_other(pts: np.ndarray, key: np.ndarray, order: np.ndarray, start: np.ndarray) -> np.ndarray:
-    """``_nearest_other_kernel``: the distance (Q,) float64 from each point ``order[start[j]]`` to its nearest other."""
+    """The numba ``nearest_other``: the distance (Q,) float64 from each point ``order[start[j]]`` to its nearest other."""
     p, f32 = _points(pts)
     key, order, start = _c(key, np.float64), _c(order, np.int64), _c(start, np.int64)
     out = np.empty(len(start), np.float64)

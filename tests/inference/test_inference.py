@@ -162,9 +162,9 @@ def test_warm_up_compiles_the_upload_unit_check_too(tiny_checkpoint):
 
     code = ("import sys; from mvdesc.ops import radii_kernels as k; from mvdesc.checkpoint import load_checkpoint; "
             "from mvdesc.inference import warm_up; from mvdesc.render.culling import kernels_loaded; "
-            "assert not k._nearest_other_kernel.signatures and not kernels_loaded(); "
+            "assert not k.nearest_other.signatures and not kernels_loaded(); "
             "warm_up(load_checkpoint(sys.argv[1])); assert kernels_loaded(); "
-            "sigs = k._nearest_other_kernel.signatures + k._project_kernel.signatures; "
+            "sigs = k.nearest_other.signatures + k.project.signatures; "
             "print(sorted({str(s[0].dtype) for s in sigs}))")
     # numba's kernels: where the ahead-of-time ones (mvdesc._native) are not built
     res = subprocess.run([sys.executable, "-c", code, str(tiny_checkpoint)], capture_output=True, text=True, timeout=600,

@@ -69,17 +69,12 @@ def nearest_other_distance(points: np.ndarray, queries: np.ndarray, compiled: bo
     pts = np.ascontiguousarray(pts)
     if compiled is False or not _native.any_compiled():
         return _nearest_other_numpy(pts, q)
-    if _native.available():
-        project, nearest = _native.project, _native.nearest_other
-    else:
-        from .radii_kernels import _nearest_other_kernel as nearest
-        from .radii_kernels import _project_kernel as project
-
-    key = project(pts, _OBLIQUE)
+    kernels = _native.twins("mvdesc.ops.radii_kernels")
+    key = kernels.project(pts, _OBLIQUE)
     order = np.argsort(key)  # the order of equal keys does not change the distances
     rank = np.empty(len(order), np.int64)
     rank[order] = np.arange(len(order))
-    return nearest(pts, key, order, rank[q])
+    return kernels.nearest_other(pts, key, order, rank[q])
 
 
 # a unit vector with no simple relation to the axes

@@ -13,7 +13,7 @@ numba = _numba.get()
 
 
 @numba.njit(cache=True, nogil=True)
-def _project_kernel(pts, direction):  # pragma: no cover - compiled
+def project(pts, direction):  # pragma: no cover - compiled
     """float64 projections (N,) of the points (N, 3) on the unit vector ``direction``."""
     out = np.empty(pts.shape[0], np.float64)
     for i in range(pts.shape[0]):
@@ -22,7 +22,7 @@ def _project_kernel(pts, direction):  # pragma: no cover - compiled
     return out
 
 @numba.njit(cache=True, nogil=True)
-def _nearest_other_kernel(pts, key, order, start):  # pragma: no cover - compiled
+def nearest_other(pts, key, order, start):  # pragma: no cover - compiled
     """For each position ``start[j]`` of ``order`` (the points (N, 3) sorted by ``key``), the
     distance to the nearest other point: scan both ways while the key gap can still beat the
     best so far (with a margin for the keys' rounding). float64 arithmetic, as scipy's KD-tree."""

@@ -20,10 +20,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import _native, _numba
+from .. import _native
 from ..errors import InputError
 from .sampling_constants import MAX_CELL, MAX_KEY
 
+_KERNELS = "mvdesc.ops.sampling_kernels"  # the numba twins, where the C kernels are not built
 DENSE_CELLS_PER_POINT = 4  # grid boxes up to this many cells per point (plus DENSE_MIN_CELLS) skip the sort
 DENSE_MIN_CELLS = 1 << 22
 
@@ -61,12 +62,7 @@ def _keys_and_cells(points: np.ndarray, voxel: float, compiled: bool = True) -> 
     if not compiled or not _native.any_compiled() or len(pts) == 0 or pts.dtype not in (np.float32, np.float64):
         keys = voxel_keys_reference(pts, voxel)
         return keys, (int(keys.max()) + 1 if len(keys) else 0)
-    if _native.available():
-        keys, span = _native.voxel_keys(pts, float(voxel))
-    else:
-        from .sampling_kernels import _keys_kernel
-
-        keys, span = _keys_kernel(np.ascontiguousarray(pts), float(voxel))
+    keys, span = _native.twins(_KERNELS).voxel_keys(np.ascontiguousarray(pts), float(voxel))
     if span[0] < 0:
         raise _span_error(voxel)
     return keys, int(span[0] * span[1] * span[2])
@@ -111,12 +107,8 @@ def _cells(pts: np.ndarray, voxel: float, dense: bool | None, compiled: bool = T
     keys, cells = _keys_and_cells(pts, voxel, compiled)
     if dense is None:
         dense = cells <= DENSE_CELLS_PER_POINT * len(pts) + DENSE_MIN_CELLS
-    if dense and compiled and _native.available():
-        return _native.dense_cells(keys, cells)
-    if dense and compiled and _numba.available():
-        from .sampling_kernels import _dense_cells_kernel
-
-        return _dense_cells_kernel(keys, cells)
+    if dense and compiled and _native.any_compiled():
+        return _native.twins(_KERNELS).dense_cells(keys, cells)
     _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
     return inverse, counts
 

@@ -14,7 +14,7 @@ numba = _numba.get()
 
 
 @numba.njit(cache=True, nogil=True)
-def _keys_kernel(pts, voxel):  # pragma: no cover - compiled
+def voxel_keys(pts, voxel):  # pragma: no cover - compiled
     """:func:`voxel_keys_reference` in one pass: the same float64 ``floor(p / voxel)``.
     Returns (keys (N,), span (3,)); span[0] = -1 when a cell index or the packed key would be
     out of range."""
@@ -44,7 +44,7 @@ def _keys_kernel(pts, voxel):  # pragma: no cover - compiled
     return keys, span
 
 @numba.njit(cache=True, nogil=True)
-def _dense_cells_kernel(keys, cells):  # pragma: no cover - compiled
+def dense_cells(keys, cells):  # pragma: no cover - compiled
     """``np.unique(keys, return_inverse=True, return_counts=True)[1:]`` for keys in
     ``[0, cells)``: mark the occupied keys, number them in key order, look each point up."""
     slot = np.full(cells, -1, np.int32)

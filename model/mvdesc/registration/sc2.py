@@ -168,12 +168,8 @@ def _compiled(compiled: bool | None) -> bool:
 
 
 def _kernels():
-    """The compiled twins: :mod:`mvdesc._native`'s where built, else the numba kernels."""
-    if _native.available():
-        return _native
-    from . import sc2_kernels
-
-    return sc2_kernels
+    """The compiled twins (:func:`mvdesc._native.twins`)."""
+    return _native.twins("mvdesc.registration.sc2_kernels")
 
 
 def leading_vector(m: np.ndarray, iterations: int = 20) -> np.ndarray:
