@@ -126,3 +126,34 @@ def test_point_to_plane_step_solves_a_planted_motion_and_refuses_nothing_to_solv
     flat = np.zeros_like(nrm)
     flat[:, 2] = 1.0  # one plane: rotations about z and in-plane shifts are unconstrained
     np.testing.assert_array_equal(point_to_plane_step(src, tgt, flat), np.eye(4))
+
+
+def test_sample_normals_are_those_of_the_whole_sample_where_icp_reads_them(scene):
+    """Normals computed on first use are the bits of computing every one of them, and ICP with
+    them is ICP with the full array, bit for bit, having computed only the normals it matched."""
+    from mvdesc.ops.normals import normals_near
+    from mvdesc.registration.refinement import ICP_NORMALS_KNN, SampleNormals
+
+    truth = rigid(3)
+    truth[:3, 3] *= 0.2
+    src = scene[::2].astype(np.float32).astype(np.float64)
+    # half of the target only overlaps the source: a partial-overlap pair
+    tgt = apply(truth, scene[1::2].astype(np.float64)).astype(np.float32).astype(np.float64)
+    tgt = np.concatenate([tgt, tgt[:3000] + [5.0, 0.0, 0.0]])
+    full = normals_near(tgt, tgt, ICP_NORMALS_KNN).astype(np.float64)
+    full /= np.linalg.norm(full, axis=1, keepdims=True)
+    lazy = SampleNormals(tgt)
+    rows = np.random.default_rng(0).integers(0, len(tgt), 700)  # repeats too
+    np.testing.assert_array_equal(lazy[rows], full[rows])
+    assert lazy.computed == len(np.unique(rows))
+    more = np.arange(len(tgt) - 50, len(tgt))
+    np.testing.assert_array_equal(lazy[more], full[more])
+    assert len(lazy[np.zeros(0, np.int64)]) == 0
+
+    start = truth.copy()
+    start[:3, 3] += [0.012, -0.01, 0.008]
+    index = RadiusIndex(tgt)
+    fresh = SampleNormals(tgt)
+    ours = point_to_plane_icp(src, index, fresh, 0.05, start, 30)
+    np.testing.assert_array_equal(ours, point_to_plane_icp(src, index, full, 0.05, start, 30))
+    assert 0 < fresh.computed < len(tgt) - 3000  # the far copy is never matched

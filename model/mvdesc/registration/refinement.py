@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..ops.neighbours import RadiusIndex
+from ..ops.neighbours import NeighbourSearch, RadiusIndex
 from ..ops.normals import normals_near
 from .options import IcpOptions
 from .pose_errors import rotation_error_deg, translation_error
@@ -40,6 +40,50 @@ def _fit_of(d2: np.ndarray, count: int) -> tuple[float, float]:
     return len(d2) / count, float(np.sqrt(d2.sum() / len(d2)))
 
 
+def _unit_rows(n: np.ndarray) -> np.ndarray:
+    """(M, 3) rows as float64 unit vectors; a zero row stays zero."""
+    n = np.asarray(n, dtype=np.float64)
+    length = np.linalg.norm(n, axis=1, keepdims=True)
+    return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+
+
+# neighbours of the target sample's normals where the target brings none (the describe default)
+ICP_NORMALS_KNN = 30
+
+
+class SampleNormals:
+    """The target sample's normals (:func:`~mvdesc.ops.normals.normals_near`, :data:`ICP_NORMALS_KNN`
+    neighbours, unit float64), each computed the first time ICP matches its point. A normal depends
+    only on its point and the sample, so these are the values of computing them all, for the
+    points ICP uses (on a low-overlap pair, a small share of the target). Indexed like the
+    (N, 3) array it stands for: ``normals[rows]`` -> (len(rows), 3)."""
+
+    def __init__(self, points: np.ndarray):
+        self.points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+        self._values = np.zeros((len(self.points), 3))
+        self._known = np.zeros(len(self.points), dtype=bool)
+        self._search: NeighbourSearch | None = None
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    @property
+    def computed(self) -> int:
+        """How many normals have been computed so far."""
+        return int(self._known.sum())
+
+    def __getitem__(self, rows: np.ndarray) -> np.ndarray:
+        rows = np.asarray(rows, dtype=np.int64)
+        new = np.unique(rows[~self._known[rows]])
+        if len(new):
+            if self._search is None:
+                self._search = NeighbourSearch(self.points)
+            self._values[new] = _unit_rows(normals_near(self.points, self.points[new], ICP_NORMALS_KNN,
+                                                        search=self._search))
+            self._known[new] = True
+        return self._values[rows]
+
+
 def euler_transform(x: np.ndarray) -> np.ndarray:
     """The (4, 4) transform of a small-motion vector ``x`` (6,): rotation Rz(x2) Ry(x1) Rx(x0)
     (radians), then translation x3..x5 (m); the parametrisation of the point-to-plane step."""
@@ -69,10 +113,11 @@ def point_to_plane_step(source: np.ndarray, target: np.ndarray, normals: np.ndar
     return euler_transform(x) if np.isfinite(x).all() else np.eye(4)
 
 
-def point_to_plane_icp(source: np.ndarray, target_index: RadiusIndex, target_normals: np.ndarray, distance: float,
-                       init: np.ndarray, max_iterations: int) -> np.ndarray:
+def point_to_plane_icp(source: np.ndarray, target_index: RadiusIndex, target_normals: np.ndarray | SampleNormals,
+                       distance: float, init: np.ndarray, max_iterations: int) -> np.ndarray:
     """Point-to-plane ICP of ``source`` (M, 3) onto the target (``target_index``'s points, with
-    unit ``target_normals``), correspondences closer than ``distance`` m, from ``init`` (4, 4):
+    unit ``target_normals``: an (N, 3) array or :class:`SampleNormals`, read only at the matched
+    rows), correspondences closer than ``distance`` m, from ``init`` (4, 4):
     Open3D's ``registration_icp`` loop (match, step, match again; stop after ``max_iterations``
     or once fitness and inlier RMSE change by less than :data:`RELATIVE_FITNESS` /
     :data:`RELATIVE_RMSE`). Returns the (4, 4) source -> target transform."""
@@ -98,8 +143,8 @@ def icp_refine(
 ) -> tuple[np.ndarray, dict]:
     """Point-to-plane ICP (:func:`point_to_plane_icp`) of the clouds' canonical samples
     (``opts.voxel``), from ``init``, coarse to fine (``opts.scales`` of ``opts.distance``).
-    Target normals: the given ones averaged per voxel, else estimated on the sample (30
-    neighbours, :func:`~mvdesc.ops.normals.normals_near`). ``samples``: the canonical samples
+    Target normals: the given ones averaged per voxel, else estimated on the sample where ICP
+    matches it (:class:`SampleNormals`). ``samples``: the canonical samples
     at ``opts.voxel`` and a :class:`~mvdesc.ops.neighbours.RadiusIndex` of the target's, where
     the caller has them (the same bits; used when the target has no normals to average).
 
@@ -119,11 +164,7 @@ def icp_refine(
         tgt_pts, tgt_nrm = voxel_means(target, opts.voxel, target_normals)
         tgt_pts = tgt_pts.astype(np.float64)
         index = RadiusIndex(tgt_pts)
-    if tgt_nrm is None:
-        tgt_nrm = normals_near(tgt_pts, tgt_pts, 30)
-    tgt_nrm = np.asarray(tgt_nrm, dtype=np.float64)
-    length = np.linalg.norm(tgt_nrm, axis=1, keepdims=True)
-    tgt_nrm = np.divide(tgt_nrm, length, out=np.zeros_like(tgt_nrm), where=length > 0)  # a zero normal stays zero
+    tgt_nrm = SampleNormals(tgt_pts) if tgt_nrm is None else _unit_rows(tgt_nrm)
     init = np.asarray(init, dtype=np.float64)
 
     def fit(distance: float, transform: np.ndarray | None) -> dict:
