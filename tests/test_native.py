@@ -239,14 +239,18 @@ def test_set_num_threads_checks_its_argument():
 
 def test_twins_are_these_kernels_else_the_numba_module(monkeypatch):
     """One rule picks C or numba for every caller, under the same names."""
-    for module in ("mvdesc.ops.sampling_kernels", "mvdesc.ops.radii_kernels", "mvdesc.registration.sc2_kernels"):
-        assert _native.twins(module) is _native
+    from mvdesc.ops import radii, sampling
+    from mvdesc.registration import sc2
+
+    for caller in (sampling, radii, sc2):
+        assert _native.twins(caller._numba_kernels) is _native
     monkeypatch.setattr(_native, "available", lambda: False)
-    for module, names in (("mvdesc.ops.sampling_kernels", ("voxel_keys", "dense_cells")),
-                          ("mvdesc.ops.radii_kernels", ("project", "nearest_other")),
-                          ("mvdesc.registration.sc2_kernels", ("compatibility_bits", "second_order_counts",
-                                                               "symmetric_matvec", "top_rows", "hypothesis_support"))):
-        twins = _native.twins(module)
+    for caller, module, names in (
+            (sampling, "mvdesc.ops.sampling_kernels", ("voxel_keys", "dense_cells")),
+            (radii, "mvdesc.ops.radii_kernels", ("project", "nearest_other")),
+            (sc2, "mvdesc.registration.sc2_kernels", ("compatibility_bits", "second_order_counts", "symmetric_matvec",
+                                                      "top_rows", "hypothesis_support"))):
+        twins = _native.twins(caller._numba_kernels)
         assert twins.__name__ == module
         for name in names:  # each numba kernel has its C twin's name here
             assert hasattr(twins, name) and hasattr(_native, name), name

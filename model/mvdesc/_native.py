@@ -21,6 +21,7 @@ import sys
 import threading
 from concurrent.futures import ThreadPoolExecutor
 from types import ModuleType
+from typing import Callable
 
 import numpy as np
 
@@ -111,14 +112,12 @@ def any_compiled() -> bool:
     return available() or _numba.available()
 
 
-def twins(numba_module: str) -> ModuleType:
+def twins(numba_kernels: Callable[[], ModuleType]) -> ModuleType:
     """The compiled twins of a module's numpy definitions, as one namespace: this module where its
-    kernels are built, else the numba module ``numba_module`` (a dotted path, imported on first
-    use; its kernels have these functions' names and arguments). The one place a caller picks C
-    or numba; whether either runs is :func:`any_compiled`."""
-    if available():
-        return sys.modules[__name__]
-    return importlib.import_module(numba_module)
+    kernels are built, else the numba module that ``numba_kernels()`` imports (only then: numba's
+    import is what these kernels spare a process; its kernels have these functions' names and
+    arguments). The one place a caller picks C or numba; whether either runs is :func:`any_compiled`."""
+    return sys.modules[__name__] if available() else numba_kernels()
 
 
 def error() -> str:

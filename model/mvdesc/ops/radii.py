@@ -69,12 +69,18 @@ def nearest_other_distance(points: np.ndarray, queries: np.ndarray, compiled: bo
     pts = np.ascontiguousarray(pts)
     if compiled is False or not _native.any_compiled():
         return _nearest_other_numpy(pts, q)
-    kernels = _native.twins("mvdesc.ops.radii_kernels")
+    kernels = _native.twins(_numba_kernels)
     key = kernels.project(pts, _OBLIQUE)
     order = np.argsort(key)  # the order of equal keys does not change the distances
     rank = np.empty(len(order), np.int64)
     rank[order] = np.arange(len(order))
     return kernels.nearest_other(pts, key, order, rank[q])
+
+
+def _numba_kernels():
+    from . import radii_kernels
+
+    return radii_kernels
 
 
 # a unit vector with no simple relation to the axes

@@ -24,7 +24,6 @@ from .. import _native
 from ..errors import InputError
 from .sampling_constants import MAX_CELL, MAX_KEY
 
-_KERNELS = "mvdesc.ops.sampling_kernels"  # the numba twins, where the C kernels are not built
 DENSE_CELLS_PER_POINT = 4  # grid boxes up to this many cells per point (plus DENSE_MIN_CELLS) skip the sort
 DENSE_MIN_CELLS = 1 << 22
 
@@ -51,6 +50,12 @@ def voxel_keys_reference(points: np.ndarray, voxel: float) -> np.ndarray:
     return (cell[:, 0] * span[1] + cell[:, 1]) * span[2] + cell[:, 2]
 
 
+def _numba_kernels():
+    from . import sampling_kernels
+
+    return sampling_kernels
+
+
 def voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:
     """:func:`voxel_keys_reference`'s keys (N,) int64, compiled: one pass over (N, 3) metres."""
     return _keys_and_cells(points, voxel)[0]
@@ -62,7 +67,7 @@ def _keys_and_cells(points: np.ndarray, voxel: float, compiled: bool = True) -> 
     if not compiled or not _native.any_compiled() or len(pts) == 0 or pts.dtype not in (np.float32, np.float64):
         keys = voxel_keys_reference(pts, voxel)
         return keys, (int(keys.max()) + 1 if len(keys) else 0)
-    keys, span = _native.twins(_KERNELS).voxel_keys(np.ascontiguousarray(pts), float(voxel))
+    keys, span = _native.twins(_numba_kernels).voxel_keys(np.ascontiguousarray(pts), float(voxel))
     if span[0] < 0:
         raise _span_error(voxel)
     return keys, int(span[0] * span[1] * span[2])
@@ -108,7 +113,7 @@ def _cells(pts: np.ndarray, voxel: float, dense: bool | None, compiled: bool = T
     if dense is None:
         dense = cells <= DENSE_CELLS_PER_POINT * len(pts) + DENSE_MIN_CELLS
     if dense and compiled and _native.any_compiled():
-        return _native.twins(_KERNELS).dense_cells(keys, cells)
+        return _native.twins(_numba_kernels).dense_cells(keys, cells)
     _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
     return inverse, counts
 

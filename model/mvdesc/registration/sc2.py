@@ -167,9 +167,15 @@ def _compiled(compiled: bool | None) -> bool:
     return _native.any_compiled() if compiled is None else bool(compiled)
 
 
+def _numba_kernels():
+    from . import sc2_kernels
+
+    return sc2_kernels
+
+
 def _kernels():
     """The compiled twins (:func:`mvdesc._native.twins`)."""
-    return _native.twins("mvdesc.registration.sc2_kernels")
+    return _native.twins(_numba_kernels)
 
 
 def leading_vector(m: np.ndarray, iterations: int = 20) -> np.ndarray:
