@@ -406,13 +406,36 @@ def grid_knn(handle: GridHandle, queries: np.ndarray, k: int, margin: float) -> 
     return idx, d2
 
 
+# queries per thread below which a radius-list call runs on the calling thread alone: each query
+# gathers and sorts its whole list (hundreds of points for a keypoint frame), so far fewer than
+# SPLIT_QUERIES make a share worth a thread
+SPLIT_WITHIN = 64
+
+
 def grid_within(handle: GridHandle, queries: np.ndarray, reach: int, bound2: float
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The grid points strictly within squared distance ``bound2`` of each of ``queries`` (Q, 3),
     in (squared distance, index) order, query after query: counts (Q,), indices (T,) int64 and
-    squared distances (T,) float64."""
-    lib = _load()
+    squared distances (T,) float64. The queries are split into up to :func:`get_num_threads`
+    contiguous blocks (each list is its query's own, so the answer does not depend on the split)."""
     q = _c(queries, np.float64)
+    threads = min(get_num_threads(), max(1, len(q) // SPLIT_WITHIN))
+    if threads <= 1:
+        return _grid_within(handle, q, reach, bound2)
+    edges = np.linspace(0, len(q), threads + 1).astype(np.int64)
+    helpers = [_pool().submit(_grid_within, handle, q[a:b], reach, bound2) for a, b in zip(edges[1:-1], edges[2:])]
+    try:
+        first = _grid_within(handle, q[:edges[1]], reach, bound2)
+    finally:  # the helpers finish (or raise) before this thread returns or raises
+        rest = [h.result() for h in helpers]
+    parts = [first, *rest]
+    return tuple(np.concatenate([part[n] for part in parts]) for n in range(3))
+
+
+def _grid_within(handle: GridHandle, q: np.ndarray, reach: int, bound2: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`grid_within` of C-contiguous float64 queries ``q`` on the calling thread."""
+    lib = _load()
     counts = np.empty(len(q), np.int64)
     cap = 64 * max(len(q), 1)
     while True:

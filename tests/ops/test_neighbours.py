@@ -131,3 +131,22 @@ def test_split_queries_and_threads_give_the_same_lists(monkeypatch):
         w.join()
     assert all(np.array_equal(o, whole) for o in out)
     assert shared.nbytes > shared.points.nbytes  # the grid it built is counted
+
+
+@compiled
+def test_radius_lists_split_over_threads_are_the_same_lists(monkeypatch):
+    """Lists of hundreds of tied points (the sort's long runs), asked in one block and in many."""
+    rng, scattered, gridded = _clouds()
+    q = np.concatenate([gridded[::7], scattered[:200]])
+    before = _native.set_num_threads(1)
+    try:
+        one = NeighbourSearch(gridded).radius(q, 0.12)
+        _native.set_num_threads(4)
+        monkeypatch.setattr(_native, "SPLIT_WITHIN", 8)
+        many = NeighbourSearch(gridded).radius(q, 0.12)
+    finally:
+        _native.set_num_threads(before)
+    assert max(len(x) for x in one) > 400
+    assert all(np.array_equal(a, b) for a, b in zip(one, many, strict=True))
+    want = _rule_radius(gridded, q[:40], 0.12)
+    assert all(np.array_equal(a, b) for a, b in zip(many[:40], want, strict=True))

@@ -753,10 +753,66 @@ typedef struct {
 
 static inline int near_before(double da, int64_t ia, double db, int64_t ib) { return da < db || (da == db && ia < ib); }
 
-static int near_cmp(const void *a, const void *b) {
-    const Near *x = (const Near *)a, *y = (const Near *)b;
-    if (x->d != y->d) return x->d < y->d ? -1 : 1;
-    return (x->i > y->i) - (x->i < y->i);
+static inline int near_lt(const Near *x, const Near *y) { return near_before(x->d, x->i, y->d, y->i); }
+
+static void near_sift(Near *a, int64_t root, int64_t n) {
+    Near v = a[root];
+    for (int64_t child; (child = 2 * root + 1) < n; root = child) {
+        if (child + 1 < n && near_lt(&a[child], &a[child + 1])) child++;
+        if (!near_lt(&v, &a[child])) break;
+        a[root] = a[child];
+    }
+    a[root] = v;
+}
+
+/* Sorts a[0 .. n) into (d, i) order: quicksort (median of three, Hoare partition) with an inline
+ * comparison, insertion sort for short runs, heapsort past a depth limit. (d, i) pairs are
+ * distinct (each index once), so the order is total and every sort gives the same list;
+ * libc's qsort gave it too, at a function call per comparison. */
+static void near_sort(Near *a, int64_t n) {
+    int depth = 2 * (int)log2((double)(n > 1 ? n : 1)) + 2;
+    while (n > 24) {
+        if (depth-- == 0) {
+            for (int64_t r = n / 2 - 1; r >= 0; r--) near_sift(a, r, n);
+            for (int64_t e = n - 1; e > 0; e--) {
+                Near t = a[0];
+                a[0] = a[e];
+                a[e] = t;
+                near_sift(a, 0, e);
+            }
+            return;
+        }
+        Near *lo = a, *mid = a + n / 2, *hi = a + n - 1, t;
+        if (near_lt(mid, lo)) { t = *mid; *mid = *lo; *lo = t; }
+        if (near_lt(hi, mid)) { t = *hi; *hi = *mid; *mid = t; }
+        if (near_lt(mid, lo)) { t = *mid; *mid = *lo; *lo = t; }
+        Near p = *mid;
+        int64_t i = -1, j = n;
+        for (;;) {
+            do i++; while (near_lt(&a[i], &p));
+            do j--; while (near_lt(&p, &a[j]));
+            if (i >= j) break;
+            t = a[i];
+            a[i] = a[j];
+            a[j] = t;
+        }
+        /* a[0 .. j] <= p <= a[j + 1 .. n): the shorter side recursively, the longer in the loop */
+        int64_t left = j + 1;
+        if (left < n - left) {
+            near_sort(a, left);
+            a += left;
+            n -= left;
+        } else {
+            near_sort(a + left, n - left);
+            n = left;
+        }
+    }
+    for (int64_t k = 1; k < n; k++) {
+        Near v = a[k];
+        int64_t m = k;
+        for (; m > 0 && near_lt(&v, &a[m - 1]); m--) a[m] = a[m - 1];
+        a[m] = v;
+    }
 }
 
 /* Squared distance from q to cell (cx, cy, cz)'s box, less a slack of 1e-6 cells per axis
@@ -911,7 +967,7 @@ MV_EXPORT int64_t mv_grid_within(const Grid *g, const double *q, int64_t nq, int
             free(buf);
             return -1;
         }
-        qsort(buf, (size_t)count, sizeof(Near), near_cmp);
+        near_sort(buf, count);
         for (int64_t m = 0; m < count && total + m < cap; m++) {
             out_idx[total + m] = buf[m].i;
             out_d2[total + m] = buf[m].d;
