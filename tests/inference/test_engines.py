@@ -263,3 +263,36 @@ def test_openvino_engine_takes_the_worker_threads_and_keeps_its_bits(model, monk
     assert one is not free and one.threads == 1 and free.threads is None
     assert one.compiled.get_property("INFERENCE_NUM_THREADS") == 1
     np.testing.assert_array_equal(one(images).numpy(), free(images).numpy())
+
+
+@needs_openvino
+def test_openvino_engine_keeps_its_requests_and_serves_threads_alike(model):
+    """Infer requests are kept and reused (batches of other sizes among them), each call's output
+    is its own array, and calls from several threads at once give the serial bits."""
+    net = model.model
+    g = torch.Generator().manual_seed(5)
+    cfg = net.cfg.render
+    images = torch.rand(12, cfg.num_views, cfg.image_size, cfg.image_size, generator=g).numpy()
+    eng = engines.OpenVINOEngine(engines.openvino_model(net, cfg.image_size, cfg.num_views), "fp32")
+    first = eng.embed(images[:5])
+    serial = [eng.embed(images[a:a + 3]) for a in range(0, 12, 3)]
+    assert len(eng._idle) == 1  # one request served every call
+    np.testing.assert_array_equal(eng.embed(images[:5]), first)  # after batches of another size
+    assert first is not eng.embed(images[:5]) and first.flags.owndata
+    out, errors, start = [None] * 8, [], threading.Barrier(8)
+
+    def work(i):
+        try:
+            start.wait()
+            out[i] = [eng.embed(images[a:a + 3]) for a in range(0, 12, 3)]
+        except Exception as exc:  # pragma: no cover - reported below
+            errors.append(exc)
+
+    workers = [threading.Thread(target=work, args=(i,)) for i in range(8)]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join()
+    assert not errors
+    assert all(np.array_equal(a, b) for res in out for a, b in zip(res, serial, strict=True))
+    assert 1 <= len(eng._idle) <= 8

@@ -107,8 +107,9 @@ def engine_threads() -> int | None:
 
 
 class OpenVINOEngine:
-    """The network exported to OpenVINO (CPU). Each call uses its own infer request, so one
-    engine serves concurrent threads."""
+    """The network exported to OpenVINO (CPU). Each call holds an infer request of its own for its
+    duration, so one engine serves concurrent threads; requests are kept for the next calls
+    (making one costs about as much as running a batch of 32 keypoints)."""
 
     name = "openvino"
 
@@ -134,6 +135,8 @@ class OpenVINOEngine:
             config["INFERENCE_NUM_THREADS"] = threads
         self.threads = threads
         self.compiled = core.compile_model(model, "CPU", config)
+        self._idle: list = []  # infer requests no call holds now
+        self._idle_lock = threading.Lock()
 
     def __call__(self, images: torch.Tensor) -> torch.Tensor:
         import torch
@@ -142,5 +145,13 @@ class OpenVINOEngine:
 
     def embed(self, images: np.ndarray) -> np.ndarray:
         """(B, V, S, S) float32 depth images -> (B, D) float32 unit descriptors (a new array)."""
-        request = self.compiled.create_infer_request()
-        return request.infer({0: np.ascontiguousarray(images, dtype=np.float32)})[0].copy()
+        with self._idle_lock:
+            request = self._idle.pop() if self._idle else None
+        if request is None:
+            request = self.compiled.create_infer_request()
+        try:
+            # copied out: the request's output buffer is overwritten by its next call
+            return request.infer({0: np.ascontiguousarray(images, dtype=np.float32)}, share_inputs=True)[0].copy()
+        finally:
+            with self._idle_lock:
+                self._idle.append(request)
