@@ -137,9 +137,9 @@ def test_sample_normals_are_those_of_the_whole_sample_where_icp_reads_them(scene
     truth = rigid(3)
     truth[:3, 3] *= 0.2
     src = scene[::2].astype(np.float32).astype(np.float64)
-    # half of the target only overlaps the source: a partial-overlap pair
-    tgt = apply(truth, scene[1::2].astype(np.float64)).astype(np.float32).astype(np.float64)
-    tgt = np.concatenate([tgt, tgt[:3000] + [5.0, 0.0, 0.0]])
+    # a third of the target overlaps the source: a low-overlap pair
+    near = apply(truth, scene[1::2].astype(np.float64)).astype(np.float32).astype(np.float64)
+    tgt = np.concatenate([near, near + [5.0, 0.0, 0.0], near + [0.0, 5.0, 0.0]])
     full = normals_near(tgt, tgt, ICP_NORMALS_KNN).astype(np.float64)
     full /= np.linalg.norm(full, axis=1, keepdims=True)
     lazy = SampleNormals(tgt)
@@ -156,4 +156,8 @@ def test_sample_normals_are_those_of_the_whole_sample_where_icp_reads_them(scene
     fresh = SampleNormals(tgt)
     ours = point_to_plane_icp(src, index, fresh, 0.05, start, 30)
     np.testing.assert_array_equal(ours, point_to_plane_icp(src, index, full, 0.05, start, 30))
-    assert 0 < fresh.computed < len(tgt) - 3000  # the far copy is never matched
+    assert 0 < fresh.computed <= len(near)  # the far copies are never matched
+    most = SampleNormals(tgt)
+    np.testing.assert_array_equal(most[np.arange(len(tgt) * 2 // 3)], full[:len(tgt) * 2 // 3])
+    assert most.computed == len(tgt)  # past SAMPLE_NORMALS_ALL of the sample: the rest in the same call
+    np.testing.assert_array_equal(most[np.arange(len(tgt))], full)

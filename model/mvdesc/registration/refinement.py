@@ -51,11 +51,17 @@ def _unit_rows(n: np.ndarray) -> np.ndarray:
 ICP_NORMALS_KNN = 30
 
 
+# share of the target sample past which SampleNormals computes every normal it lacks at once: on a
+# pair of high overlap ICP matches most of the target, and one threaded search beats one per iteration
+SAMPLE_NORMALS_ALL = 0.5
+
+
 class SampleNormals:
     """The target sample's normals (:func:`~mvdesc.ops.normals.normals_near`, :data:`ICP_NORMALS_KNN`
     neighbours, unit float64), each computed the first time ICP matches its point. A normal depends
     only on its point and the sample, so these are the values of computing them all, for the
-    points ICP uses (on a low-overlap pair, a small share of the target). Indexed like the
+    points ICP uses (on a low-overlap pair, a small share of the target; past
+    :data:`SAMPLE_NORMALS_ALL` of it, all of them at once). Indexed like the
     (N, 3) array it stands for: ``normals[rows]`` -> (len(rows), 3)."""
 
     def __init__(self, points: np.ndarray):
@@ -75,6 +81,8 @@ class SampleNormals:
     def __getitem__(self, rows: np.ndarray) -> np.ndarray:
         rows = np.asarray(rows, dtype=np.int64)
         new = np.unique(rows[~self._known[rows]])
+        if len(new) and self.computed + len(new) > SAMPLE_NORMALS_ALL * len(self):
+            new = np.flatnonzero(~self._known)  # most of the sample: the rest in one call, not dozens
         if len(new):
             if self._search is None:
                 self._search = NeighbourSearch(self.points)
