@@ -47,24 +47,31 @@ def test_describe_leaves_the_model_untouched(fresh_model, cloud, engine):
     assert not net.training and not any(m.training for m in net.modules())
 
 
-def test_concurrent_describes_agree(model, cloud):
-    """The service's worker threads share one model: results from threads equal a serial run."""
-    ref = describe(cloud, KP, model, batch_size=3)
-    results, errors = [None] * 4, []
+def _in_threads(work, n: int) -> list:
+    """``work()`` on ``n`` threads started together: their results (the first error raised)."""
+    results, errors, start = [None] * n, [], threading.Barrier(n)
 
-    def work(i):
+    def run(i):
         try:
-            results[i] = describe(cloud, KP, model, batch_size=3)
-        except Exception as exc:  # pragma: no cover - reported below
+            start.wait()
+            results[i] = work()
+        except Exception as exc:  # pragma: no cover - raised below
             errors.append(exc)
 
-    threads = [threading.Thread(target=work, args=(i,)) for i in range(4)]
+    threads = [threading.Thread(target=run, args=(i,)) for i in range(n)]
     for t in threads:
         t.start()
     for t in threads:
         t.join()
-    assert not errors
-    for res in results:
+    if errors:
+        raise errors[0]
+    return results
+
+
+def test_concurrent_describes_agree(model, cloud):
+    """The service's worker threads share one model: results from threads equal a serial run."""
+    ref = describe(cloud, KP, model, batch_size=3)
+    for res in _in_threads(lambda: describe(cloud, KP, model, batch_size=3), 4):
         np.testing.assert_array_equal(res, ref)
 
 
@@ -279,20 +286,6 @@ def test_openvino_engine_keeps_its_requests_and_serves_threads_alike(model):
     assert len(eng._idle) == 1  # one request served every call
     np.testing.assert_array_equal(eng.embed(images[:5]), first)  # after batches of another size
     assert first is not eng.embed(images[:5]) and first.flags.owndata
-    out, errors, start = [None] * 8, [], threading.Barrier(8)
-
-    def work(i):
-        try:
-            start.wait()
-            out[i] = [eng.embed(images[a:a + 3]) for a in range(0, 12, 3)]
-        except Exception as exc:  # pragma: no cover - reported below
-            errors.append(exc)
-
-    workers = [threading.Thread(target=work, args=(i,)) for i in range(8)]
-    for w in workers:
-        w.start()
-    for w in workers:
-        w.join()
-    assert not errors
+    out = _in_threads(lambda: [eng.embed(images[a:a + 3]) for a in range(0, 12, 3)], 8)
     assert all(np.array_equal(a, b) for res in out for a, b in zip(res, serial, strict=True))
     assert 1 <= len(eng._idle) <= 8
