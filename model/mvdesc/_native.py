@@ -377,20 +377,22 @@ def grid_pairs(handle: GridHandle, reach: int, bound2: float) -> np.ndarray:
 SPLIT_QUERIES = 4096
 
 
-def _by_rows(count: int, run) -> None:
-    """``run(a, b)`` over rows ``0 .. count`` in up to :func:`get_num_threads` contiguous blocks,
-    the calling thread taking one (each row's answer is its own, so they do not depend on the split)."""
-    threads = min(get_num_threads(), max(1, count // (SPLIT_QUERIES // 2)))
+def _by_rows(count: int, run, per_thread: int | None = None) -> list:
+    """``run(a, b)`` over rows ``0 .. count`` in up to :func:`get_num_threads` contiguous blocks of
+    at least ``per_thread`` rows (default: half of :data:`SPLIT_QUERIES`), the calling thread
+    taking the first (each row's answer is its own, so they do not depend on the split). Returns
+    the blocks' results in row order."""
+    per_thread = SPLIT_QUERIES // 2 if per_thread is None else per_thread
+    threads = min(get_num_threads(), max(1, count // per_thread))
     if threads <= 1:
-        run(0, count)
-        return
+        return [run(0, count)]
     edges = np.linspace(0, count, threads + 1).astype(np.int64)
     helpers = [_pool().submit(run, int(a), int(b)) for a, b in zip(edges[1:-1], edges[2:])]
     try:
-        run(0, int(edges[1]))
-    finally:
-        for h in helpers:
-            h.result()
+        first = run(0, int(edges[1]))
+    finally:  # the helpers finish (or raise) before this thread returns or raises
+        rest = [h.result() for h in helpers]
+    return [first, *rest]
 
 
 def grid_knn(handle: GridHandle, queries: np.ndarray, k: int, margin: float) -> tuple[np.ndarray, np.ndarray]:
@@ -419,16 +421,9 @@ def grid_within(handle: GridHandle, queries: np.ndarray, reach: int, bound2: flo
     squared distances (T,) float64. The queries are split into up to :func:`get_num_threads`
     contiguous blocks (each list is its query's own, so the answer does not depend on the split)."""
     q = _c(queries, np.float64)
-    threads = min(get_num_threads(), max(1, len(q) // SPLIT_WITHIN))
-    if threads <= 1:
-        return _grid_within(handle, q, reach, bound2)
-    edges = np.linspace(0, len(q), threads + 1).astype(np.int64)
-    helpers = [_pool().submit(_grid_within, handle, q[a:b], reach, bound2) for a, b in zip(edges[1:-1], edges[2:])]
-    try:
-        first = _grid_within(handle, q[:edges[1]], reach, bound2)
-    finally:  # the helpers finish (or raise) before this thread returns or raises
-        rest = [h.result() for h in helpers]
-    parts = [first, *rest]
+    parts = _by_rows(len(q), lambda a, b: _grid_within(handle, q[a:b], reach, bound2), SPLIT_WITHIN)
+    if len(parts) == 1:
+        return parts[0]
     return tuple(np.concatenate([part[n] for part in parts]) for n in range(3))
 
 
