@@ -8,8 +8,10 @@ hardware, config, validation) with machine-specific paths removed, plus:
 ``license`` line and, with --results, the redkitchen benchmark's summary rows
 (the results.json of `python -m benchmarks.redkitchen_benchmark`) so `mvdesc info` shows them.
 It refuses a run whose lineage is not ours: a run may start (``mvdesc train --init``) from an
-earlier checkpoint of ours, but every checkpoint in the chain must come from ``mvdesc train`` and
-the chain must begin from scratch (never the published weights, nothing distilled from them).
+earlier checkpoint of ours, and every checkpoint in the chain must come from ``mvdesc train``, the
+chain beginning from scratch, or from ``mvdesc distill`` with a teacher that is one of the bundled
+checkpoints (``model/mvdesc/weights/``, by id) whose own lineage passes the same test (never the
+published weights, nothing distilled from them).
 """
 
 from __future__ import annotations
@@ -49,10 +51,33 @@ def lineage(meta: dict) -> list[dict]:
     return chain
 
 
-def ours(meta: dict) -> bool:
-    """Every checkpoint in the lineage made by ``mvdesc train``, the first from scratch."""
+def bundled_teachers(folder: Path = DEFAULT_CHECKPOINT.parent) -> dict[str, dict]:
+    """The bundled checkpoints' metadata by model id (``mvdesc-<digest>``): the teachers a
+    distilled checkpoint of ours may have."""
+    from mvdesc.model_file import read_model_file
+
+    out = {}
+    for path in sorted(folder.glob("*.safetensors")):
+        mf = read_model_file(path)
+        out[mf.model_id] = mf.meta
+    return out
+
+
+def ours(meta: dict, teachers: dict[str, dict] | None = None, _seen: frozenset = frozenset()) -> bool:
+    """Every checkpoint in the lineage made by ``mvdesc train`` (the first from scratch) or by
+    ``mvdesc distill`` from a teacher among ``teachers`` (id -> metadata; default: the bundled
+    checkpoints) whose own lineage is ours. A distilled student starts from its teacher's
+    tensors or from random ones, so it needs no earlier checkpoint of its own."""
+    teachers = bundled_teachers() if teachers is None else teachers
     chain = lineage(meta)
-    return all(m.get("source") == "mvdesc train" for m in chain) and not chain[-1].get("init")
+    for m in chain:
+        if m.get("source") == "mvdesc distill":
+            tid = m.get("teacher")
+            if tid not in teachers or tid in _seen or not ours(teachers[tid], teachers, _seen | {tid}):
+                return False
+        elif m.get("source") != "mvdesc train":
+            return False
+    return chain[-1].get("source") == "mvdesc distill" or not chain[-1].get("init")
 
 
 def benchmark_summary(path: Path) -> dict:
@@ -76,7 +101,8 @@ def main() -> int:
     meta = strip_paths(lm.meta)
     if not ours(meta):
         print("error: the bundled default must come from mvdesc train, from scratch or from earlier checkpoints of "
-              "ours that did (lineage: " + " <- ".join(str(m.get("source")) for m in lineage(meta)) + ")",
+              "ours that did, or be distilled from a bundled checkpoint of ours (lineage: "
+              + " <- ".join(str(m.get("source")) for m in lineage(meta)) + ")",
               file=sys.stderr)
         return 2
     meta["trained_on"] = args.data_recipe
