@@ -85,7 +85,7 @@ def judge(reported: bool, candidate_error: tuple[float, float] | None, consensus
     ``success`` (reported and correct: what a user gets right), ``wrong_reported`` (reported but
     wrong), ``right_rejected`` (correct but not reported) and ``rule_rejected`` (of those, the ones
     the estimator's consensus passed, ``consensus``, and the success rule turned down)."""
-    correct = candidate_error is not None and candidate_error[0] < WRONG_DEG and candidate_error[1] < WRONG_M
+    correct = candidate_error is not None and is_right(candidate_error)
     if reported and not consensus:
         raise ValueError("a registration without the estimator's consensus cannot be reported")
     return {"correct": bool(correct), "reported": bool(reported), "success": bool(reported and correct),
@@ -112,8 +112,13 @@ def summarise(rows: list[dict]) -> dict:
             "estimator s p50": round(float(np.median([r["estimator_s"] for r in rows])), 3)}
 
 
+def is_right(error: tuple[float, float]) -> bool:
+    """Whether a pose off by ``error`` (degrees, metres) from the truth counts as right."""
+    return error[0] < WRONG_DEG and error[1] < WRONG_M
+
+
 def _right(h: dict) -> bool:
-    return h["error"][0] < WRONG_DEG and h["error"][1] < WRONG_M
+    return is_right(h["error"])
 
 
 def choice_grid(rows: list[dict], ks=(1, 2, 4, 8, 16)) -> list[dict]:

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.common import machine, print_table, write_json
-from benchmarks.lowoverlap import WRONG_DEG, WRONG_M, parse_setting
+from benchmarks.lowoverlap import is_right, parse_setting
 from mvdesc.evaluation import Variant
 from mvdesc.registration import rotation_error_deg, translation_error
 from mvdesc.registration.matching import candidate_matches
@@ -61,10 +61,6 @@ def true_inliers(src: np.ndarray, tgt: np.ndarray, corr: np.ndarray, truth: np.n
     return np.linalg.norm(moved - tgt[corr[:, 1]], axis=1) < tolerance
 
 
-def is_right(t: np.ndarray, truth: np.ndarray) -> bool:
-    return rotation_error_deg(t, truth) < WRONG_DEG and translation_error(t, truth) < WRONG_M
-
-
 def pair_figures(fi, fj, truth: np.ndarray, keypoints: int, options, alternatives: int, tolerance: float) -> dict:
     """The figures of one pair (source fragment j, target i; ``fi`` / ``fj`` the cache's npz)."""
     src, tgt = fj["coords"][:keypoints].astype(np.float64), fi["coords"][:keypoints].astype(np.float64)
@@ -77,7 +73,8 @@ def pair_figures(fi, fj, truth: np.ndarray, keypoints: int, options, alternative
     truth_in = int(true_inliers(src, tgt, corr, truth, tolerance).sum())
     _, info = sc2_estimate(src, tgt, corr, options.sc2, alternatives=alternatives)
     alts = info["alternatives"]
-    rank = next((k for k, a in enumerate(alts) if is_right(a["transformation"], truth)), None)
+    rank = next((k for k, a in enumerate(alts)
+                 if is_right((rotation_error_deg(a["transformation"], truth), translation_error(a["transformation"], truth)))), None)
     moved = src @ truth[:3, :3].T + truth[:3, 3]
     reachable = int((np.linalg.norm(moved[:, None, :] - tgt[None], axis=2).min(1) < tolerance).sum())  # keypoints with a true partner
     return {**out, "estimator_true": truth_in, "best_support": int(alts[0]["support"]), "right_rank": rank,
