@@ -67,16 +67,18 @@ def ours(meta: dict, teachers: dict[str, dict] | None = None, _seen: frozenset =
     """Every checkpoint in the lineage made by ``mvdesc train`` (the first from scratch) or by
     ``mvdesc distill`` from a teacher among ``teachers`` (id -> metadata; default: the bundled
     checkpoints) whose own lineage is ours. A distilled student starts from its teacher's
-    tensors or from random ones, so it needs no earlier checkpoint of its own."""
+    tensors or from random ones, so it needs no earlier checkpoint of its own. A ``mvdesc train``
+    run with a teacher (``teacher=``: its loss pulls toward the teacher's descriptors) is held to
+    the same rule for that teacher."""
     teachers = bundled_teachers() if teachers is None else teachers
     chain = lineage(meta)
     for m in chain:
-        if m.get("source") == "mvdesc distill":
+        if m.get("source") not in ("mvdesc distill", "mvdesc train"):
+            return False
+        if m.get("source") == "mvdesc distill" or "teacher" in m:
             tid = m.get("teacher")
             if tid not in teachers or tid in _seen or not ours(teachers[tid], teachers, _seen | {tid}):
                 return False
-        elif m.get("source") != "mvdesc train":
-            return False
     return chain[-1].get("source") == "mvdesc distill" or not chain[-1].get("init")
 
 

@@ -65,3 +65,18 @@ def viewpoint_range_loss(renderer: MultiViewRenderer) -> torch.Tensor:
     for value, (lo, hi) in ((renderer.theta, c.theta_range), (renderer.phi, c.phi_range), (renderer.rho, c.rho_range)):
         total = total + F.relu((value - (lo + hi) / 2.0).abs() - (hi - lo) / 2.0).mean()
     return total
+
+
+def distill_loss(student: torch.Tensor, teacher: torch.Tensor, temperature: float, relational_weight: float) -> tuple[torch.Tensor, dict]:
+    """(B, D) unit student and teacher descriptors -> the loss and its parts: mean(1 - cos) and the
+    KL divergence of the softmaxed similarities to the batch's teacher descriptors (teacher's from
+    the student's)."""
+    cos = (student * teacher).sum(1)
+    cos_loss = (1.0 - cos).mean()
+    log_s = F.log_softmax(student @ teacher.T / temperature, dim=1)
+    log_t = F.log_softmax(teacher @ teacher.T / temperature, dim=1)
+    rel = (log_t.exp() * (log_t - log_s)).sum(1).mean()
+    loss = cos_loss + relational_weight * rel
+    top1 = (log_s.argmax(1) == torch.arange(len(student), device=student.device)).float().mean()
+    stats = {"loss": loss.item(), "cos": cos.mean().item(), "relational": rel.item(), "top1": top1.item()}
+    return loss, stats

@@ -47,6 +47,15 @@ def test_a_student_of_any_other_teacher_is_not():
     assert not B.ours(distilled("mvdesc-cccccccccccc"), loop)  # a teacher that is its own student
 
 
+def test_training_with_a_teacher_is_held_to_the_students_rule():
+    taught = {"source": "mvdesc train", "teacher": "mvdesc-aaaaaaaaaaaa", "init": {"path": "s.safetensors", "meta": SCRATCH}}
+    assert B.ours(taught, TEACHERS)
+    assert B.ours(trained_from(taught), TEACHERS)
+    for bad in ("mvdesc-a01acd4437ba", None):  # the published weights' id, or a teacher with no id
+        assert not B.ours(dict(taught, teacher=bad), TEACHERS)
+        assert not B.ours(trained_from(dict(taught, teacher=bad)), TEACHERS)
+
+
 def test_the_bundled_checkpoints_and_the_one_rotation_lineage_pass():
     teachers = B.bundled_teachers()
     assert {"mvdesc-03c2a31aebb1", "mvdesc-d128ca6d88c2", "mvdesc-110ee73fac43"} <= set(teachers)

@@ -249,3 +249,28 @@ def test_training_keeps_its_thread_count_through_the_first_compiled_backward(dat
                          capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr[-2000:]
     assert res.stdout.strip().splitlines()[-1] == "1"
+
+
+def test_a_run_with_a_teacher_records_it_and_resumes_bit_for_bit(data_root, tmp_path):
+    from mvdesc.checkpoint import load_checkpoint as load
+
+    torch.manual_seed(11)
+    base = load_config(None, tiny_overrides()).model
+    teacher = tmp_path / "teacher.safetensors"
+    save_checkpoint(MVDescModel(base), teacher, {"trained_on": "nothing"})
+    teacher_id = load(teacher).model_id
+    cfg = tiny(max_steps=2, val_pairs=0, renderer_every=1000, teacher=str(teacher), teacher_weight=0.5)
+    whole = train(data_root, tmp_path / "whole", cfg)
+    part = train(data_root, tmp_path / "part", cfg, should_stop=lambda step: step == 1)
+    assert whole["step"] == 2 and part["step"] == 1
+    train(data_root, tmp_path / "part", cfg, resume=True)
+    _assert_same_final_state(tmp_path / "whole", tmp_path / "part")
+    rows = [json.loads(x) for x in (tmp_path / "whole" / "metrics.jsonl").read_text().splitlines()]
+    assert all(r["distill"] > 0 and r["loss"] > r["metric"] for r in rows if r["kind"] == "train")
+    meta = load(tmp_path / "whole" / "checkpoints" / "last.safetensors").meta
+    assert meta["teacher"] == teacher_id and meta["config"]["teacher_weight"] == 0.5
+    # a teacher that draws other views cannot be compared on the student's: refused before any step
+    other = tmp_path / "other.safetensors"
+    save_checkpoint(MVDescModel(load_config(None, tiny_overrides(**{"model.render.image_size": 8})).model), other, {})
+    with raises_code("bad_config"):
+        train(data_root, tmp_path / "bad", tiny(max_steps=1, val_pairs=0, teacher=str(other)))

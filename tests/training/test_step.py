@@ -137,3 +137,63 @@ def test_ablation_configs_build_and_take_a_step(name, data_root, tmp_path):
     changed = [k for k, v in model.state_dict().items() if not torch.equal(v, before[k])]
     assert any(k.startswith("fusion.") for k in changed) or cfg.model.net.fusion in ("max", "mean")
     assert any(k.startswith("cnn.") for k in changed)
+
+
+def _teacher_of(cfg, seed: int, **net) -> MVDescModel:
+    from dataclasses import replace
+
+    torch.manual_seed(seed)
+    return MVDescModel(replace(cfg.model, net=replace(cfg.model.net, **net))).eval()
+
+
+def test_a_teacher_adds_its_distillation_term_and_reaches_only_the_student(data_root, tmp_path):
+    from mvdesc.losses import distill_loss
+    from mvdesc.training.step import embed, teacher_descriptors
+
+    cfg, model, batch = _setup(data_root, tmp_path, teacher_weight=0.5)
+    plain, plain_stats = batch_loss(model, batch, cfg, "cpu", renderer_grad=False)
+    # a teacher equal to the student: cos 1 and the same similarities, so the term is zero
+    twin = _teacher_of(cfg, 0)
+    twin.load_state_dict(model.state_dict())
+    same, same_stats = batch_loss(model, batch, cfg, "cpu", renderer_grad=False, teacher=twin)
+    assert same_stats["teacher_cos"] == pytest.approx(1.0, abs=1e-5) and same_stats["distill"] == pytest.approx(0.0, abs=1e-5)
+    assert float(same.detach()) == pytest.approx(float(plain.detach()), abs=1e-5)
+    # another teacher, with one in-plane rotation fewer than the student: the term by hand
+    other = _teacher_of(cfg, 7, num_rotations=1)
+    loss, stats = batch_loss(model, batch, cfg, "cpu", renderer_grad=False, teacher=other)
+    images = torch.cat([render_views(model, f, batch.rows[:, k], cfg, "cpu", a)
+                        for k, (f, a) in enumerate(((batch.frag_i, batch.aug_i), (batch.frag_j, batch.aug_j)))])
+    with torch.no_grad():
+        target = torch.nn.functional.normalize(other.embed_views(images), dim=1)
+        by_hand, _ = distill_loss(embed(model, images, cfg, "cpu"), target, cfg.teacher_temperature, cfg.teacher_relational)
+    assert torch.allclose(teacher_descriptors(other, model, batch, images, cfg, "cpu"), target)
+    assert stats["distill"] == pytest.approx(float(by_hand), rel=1e-5) and stats["distill"] > 0.01
+    assert float(loss.detach()) == pytest.approx(float(plain.detach()) + 0.5 * float(by_hand), rel=1e-5)
+    assert stats["metric"] == pytest.approx(plain_stats["metric"], rel=1e-6)
+    loss.backward()
+    assert model.cnn.layer1.conv.weight.grad is not None
+    assert all(p.grad is None for p in other.parameters())
+
+
+def test_a_teacher_with_other_viewpoints_draws_its_own_views(data_root, tmp_path):
+    from mvdesc.training.step import same_viewpoints, teacher_descriptors
+
+    cfg, model, batch = _setup(data_root, tmp_path)
+    teacher = _teacher_of(cfg, 5)
+    with torch.no_grad():
+        teacher.renderer.theta.add_(0.3)
+    assert not same_viewpoints(model, teacher)
+    images = torch.cat((render_views(model, batch.frag_i, batch.rows[:, 0], cfg, "cpu", batch.aug_i),
+                        render_views(model, batch.frag_j, batch.rows[:, 1], cfg, "cpu", batch.aug_j)))
+    own = torch.cat((render_views(teacher, batch.frag_i, batch.rows[:, 0], cfg, "cpu", batch.aug_i),
+                     render_views(teacher, batch.frag_j, batch.rows[:, 1], cfg, "cpu", batch.aug_j)))
+    assert not torch.equal(images, own)
+    with torch.no_grad():
+        want = torch.nn.functional.normalize(teacher.embed_views(own), dim=1)
+    assert torch.equal(teacher_descriptors(teacher, model, batch, images, cfg, "cpu"), want)
+
+
+def test_teacher_settings_are_checked():
+    for bad in (["teacher_weight=-1"], ["teacher_relational=-0.5"], ["teacher_temperature=0"]):
+        with raises_code("bad_config"):
+            load_config(None, bad)

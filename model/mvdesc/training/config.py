@@ -56,6 +56,13 @@ class TrainConfig:
     warmup_steps: int = 0
     temperature: float = 0.1  # info_nce temperature on cosine similarities
     range_weight: float = 1.0
+    # a teacher the descriptors are also pulled toward (a checkpoint or bundled name; "": none): the
+    # loss adds teacher_weight x (mean(1 - cos) + teacher_relational x KL of the batch's similarities at
+    # teacher_temperature), on the same views; so a student of another shape keeps what the teacher knows
+    teacher: str = ""
+    teacher_weight: float = 1.0
+    teacher_relational: float = 1.0
+    teacher_temperature: float = 0.05
     # data
     min_overlap: float = 0.3  # pairs kept for training/validation
     overlap_voxel: float = 0.025  # voxel of the downsampled clouds the overlap is computed on
@@ -130,6 +137,8 @@ class TrainConfig:
             (self.loss in METRIC_LOSSES and self.warmup_loss in METRIC_LOSSES + ("",),
              f"loss and warmup_loss must be one of {METRIC_LOSSES}"),
             (self.warmup_steps >= 0 and self.temperature > 0, "warmup_steps must be >= 0 and temperature > 0"),
+            (self.teacher_weight >= 0 and self.teacher_relational >= 0 and self.teacher_temperature > 0,
+             "teacher_weight and teacher_relational must be >= 0 and teacher_temperature > 0"),
             (self.device in DEVICES, f"device must be one of {DEVICES}"),
             (self.precision in PRECISIONS, f"precision must be one of {PRECISIONS}"),
             (self.log_every >= 1 and self.threads >= 0, "log_every >= 1, threads >= 0"),

@@ -28,7 +28,6 @@ from typing import Any, Callable, get_type_hints
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from .. import _numba
 from ..checkpoint import load_model, save_checkpoint
@@ -42,6 +41,7 @@ from ..inference.options import DescribeStats
 from ..inference.stages import compiled_stages
 from ..io import read_cloud
 from ..io.atomic import save_npz
+from ..losses import distill_loss
 from ..model_file import part_sha256
 from ..network import MVDescModel, rot90_images
 from ..ops.sampling import voxel_centroids
@@ -244,21 +244,6 @@ def turned_stacks(images: torch.Tensor, rotations: int, generator: torch.Generat
         if bool(sel.any()):
             out[sel] = rot90_images(images[sel], q)
     return out
-
-
-def distill_loss(student: torch.Tensor, teacher: torch.Tensor, temperature: float, relational_weight: float) -> tuple[torch.Tensor, dict]:
-    """(B, D) unit student and teacher descriptors -> the loss and its parts: mean(1 - cos) and the
-    KL divergence of the softmaxed similarities to the batch's teacher descriptors (teacher's from
-    the student's)."""
-    cos = (student * teacher).sum(1)
-    cos_loss = (1.0 - cos).mean()
-    log_s = F.log_softmax(student @ teacher.T / temperature, dim=1)
-    log_t = F.log_softmax(teacher @ teacher.T / temperature, dim=1)
-    rel = (log_t.exp() * (log_t - log_s)).sum(1).mean()
-    loss = cos_loss + relational_weight * rel
-    top1 = (log_s.argmax(1) == torch.arange(len(student))).float().mean()
-    stats = {"loss": loss.item(), "cos": cos.mean().item(), "relational": rel.item(), "top1": top1.item()}
-    return loss, stats
 
 
 def learning_rate(step: int, cfg: DistillConfig) -> float:

@@ -53,7 +53,7 @@ from .schedule import (
     step_rng,
     train_weights,
 )
-from .setup import build_model, make_optimizers
+from .setup import build_model, load_teacher, make_optimizers
 from .state import read_train_state, restore_train_state, save_train_state
 from .step import Batch, batch_loss, embed, make_batch, render_views  # noqa: F401 - re-exported
 from .validate import choose_val_pairs, validate
@@ -78,14 +78,17 @@ def hardware(ctx: D.DistContext) -> dict:
 # ---------------------------------------------------------------------------- run bookkeeping
 
 def checkpoint_meta(cfg: TrainConfig, data: TrainingData, step: int, steps_per_epoch: int, elapsed: float,
-                    ctx: D.DistContext, metrics: dict, init: dict) -> dict:
-    return {
+                    ctx: D.DistContext, metrics: dict, init: dict, teacher: str | None = None) -> dict:
+    meta = {
         "source": "mvdesc train", "trained_on": f"{data.root} (scenes: {', '.join(data.train_scenes[:20])}"
                                                 f"{' ...' if len(data.train_scenes) > 20 else ''})",
         "data": data.summary(), "steps": step, "epochs": round(step / steps_per_epoch, 3),
         "point_pairs_seen": step * cfg.point_pairs * ctx.world, "train_time_s": round(elapsed, 1),
         "hardware": hardware(ctx), "config": cfg.to_dict(), "metrics": metrics, "init": init,
     }
+    if teacher:  # the model id the descriptors were also pulled toward (the bundling rule checks its lineage)
+        meta["teacher"] = teacher
+    return meta
 
 
 def run_config(out: str | Path, config: str | Path | None, overrides: list[str], *, resume: bool = False) -> TrainConfig:
@@ -117,6 +120,8 @@ class Run:
     steps_per_epoch: int
     total: int
     runlog: RunLog
+    teacher: MVDescModel | None = None
+    teacher_id: str | None = None
 
 
 @dataclass
@@ -140,7 +145,8 @@ def save_run(run: Run, progress: Progress, tag: str | None) -> None:
         return
     cfg, data, step = run.cfg, run.data, progress.step
     metrics = dict(progress.last_val, train_loss_recent=progress.recent_loss())
-    meta = checkpoint_meta(cfg, data, step, run.steps_per_epoch, progress.elapsed, run.ctx, metrics, run.init_info)
+    meta = checkpoint_meta(cfg, data, step, run.steps_per_epoch, progress.elapsed, run.ctx, metrics, run.init_info,
+                           run.teacher_id)
     ckpt_dir = run.out / "checkpoints"
     if tag:
         save_checkpoint(run.model, ckpt_dir / f"{tag}.safetensors", meta)
@@ -240,7 +246,8 @@ def train(data_root: str | Path, out: str | Path, cfg: TrainConfig, *, init: str
     val_low = low_val_pairs(data.val, val_pairs, cfg)
     weights = train_weights(cfg, data)
     runlog = RunLog(out, ctx.main, cfg.tensorboard, progress.step if saved is not None else None)
-    run = Run(out, cfg, data, ctx, model, opts, init_info, steps_per_epoch, total, runlog)
+    teacher, teacher_id = load_teacher(cfg, model, ctx.device)
+    run = Run(out, cfg, data, ctx, model, opts, init_info, steps_per_epoch, total, runlog, teacher, teacher_id)
     if ctx.main:
         (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
     stop = StopRequest()
@@ -267,7 +274,8 @@ def train(data_root: str | Path, out: str | Path, cfg: TrainConfig, *, init: str
             for opt in opts.values():
                 opt.zero_grad(set_to_none=True)
             loss_name = loss_at(step, cfg)
-            loss, stats = batch_loss(model, batch, cfg, ctx.device, renderer_grad=with_renderer, loss_name=loss_name)
+            loss, stats = batch_loss(model, batch, cfg, ctx.device, renderer_grad=with_renderer, loss_name=loss_name,
+                                     teacher=teacher)
             loss.backward()
             want_stop = stop.requested or bool(should_stop and should_stop(step + 1))
             want_stop = D.average_gradients(net_params + (rend_params if with_renderer else []), ctx, want_stop)

@@ -68,6 +68,28 @@ def build_model(cfg: TrainConfig, init: str | Path | None,
                                                           "meta": loaded.meta}
 
 
+def load_teacher(cfg: TrainConfig, model: MVDescModel, device) -> tuple[MVDescModel | None, str | None]:
+    """The frozen teacher of ``cfg.teacher`` on ``device`` and its model id (None, None without one).
+    It must take its views as the student does and give descriptors of the same length
+    (``InputError("bad_config")`` otherwise): the loss compares the two on the same drawing."""
+    from .step import same_input
+
+    if not cfg.teacher:
+        return None, None
+    loaded = load_model(cfg.teacher)
+    teacher = loaded.model.to(device).eval()
+    for p in teacher.parameters():
+        p.requires_grad_(False)
+    if not same_input(model, teacher):
+        raise InputError("bad_config", "the teacher takes its views otherwise than the student (renderer, voxel size, "
+                                       "radius or keypoint frame): a teacher of another input cannot be compared on "
+                                       "the same views")
+    if teacher.cfg.net.desc_dim != model.cfg.net.desc_dim:
+        raise InputError("bad_config", f"the teacher gives {teacher.cfg.net.desc_dim}-d descriptors, the student "
+                                       f"{model.cfg.net.desc_dim}-d")
+    return teacher, loaded.model_id
+
+
 def make_optimizers(model: MVDescModel, cfg: TrainConfig) -> dict[str, torch.optim.Optimizer]:
     """Adam for the network; the renderer's own Adam (learned viewpoints only)."""
     net = [p for n, p in model.named_parameters() if not n.startswith("renderer.")]

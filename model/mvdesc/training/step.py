@@ -20,7 +20,7 @@ import torch
 import torch.nn.functional as F
 
 from ..inference import frame_radius, view_input
-from ..losses import descriptor_loss, pairwise_distances, viewpoint_range_loss
+from ..losses import descriptor_loss, distill_loss, pairwise_distances, viewpoint_range_loss
 from ..network import MVDescModel
 from ..render.rasterize import resolve_backend
 from .augment import Augmentation, augment_fragment, draw_augmentation
@@ -126,25 +126,59 @@ def learned_viewpoints(model: MVDescModel) -> bool:
     return model.cfg.render.viewpoints == "learned"
 
 
+def same_input(student: MVDescModel, teacher: MVDescModel) -> bool:
+    """Whether ``teacher`` takes its views as ``student`` does (renderer settings, canonical sampling,
+    radii and keypoint frame), so that one drawing serves both where their viewpoints agree."""
+    a, b = student.cfg, teacher.cfg
+    return ((a.render, a.voxel_size, a.default_radius, a.frame) == (b.render, b.voxel_size, b.default_radius, b.frame)
+            and frame_radius(a) == frame_radius(b))
+
+
+def same_viewpoints(student: MVDescModel, teacher: MVDescModel) -> bool:
+    return all(torch.equal(x.detach().cpu(), y.detach().cpu())
+               for x, y in zip(student.renderer.clamped_viewpoints(), teacher.renderer.clamped_viewpoints()))
+
+
+def teacher_descriptors(teacher: MVDescModel, student: MVDescModel, batch: Batch, images: torch.Tensor,
+                        cfg: TrainConfig, device) -> torch.Tensor:
+    """The teacher's (2B, D) unit descriptors of the batch's points, fp32, without a graph: on the
+    student's ``images`` (2B, V, S, S) while both have the same viewpoints, else on views drawn by
+    the teacher's renderer (:func:`same_input` holds: the trainer checks it when it loads the teacher)."""
+    with torch.no_grad():
+        if not same_viewpoints(student, teacher):
+            images = torch.cat((render_views(teacher, batch.frag_i, batch.rows[:, 0], cfg, device, batch.aug_i),
+                                render_views(teacher, batch.frag_j, batch.rows[:, 1], cfg, device, batch.aug_j)), 0)
+        return F.normalize(teacher.embed_views(images.detach()).float(), dim=1)
+
+
 def batch_loss(model: MVDescModel, batch: Batch, cfg: TrainConfig, device,
-               renderer_grad: bool = True, loss_name: str | None = None) -> tuple[torch.Tensor, dict]:
-    """Loss of one batch and its parts: ``metric + range_weight * range``, the metric loss
-    ``loss_name`` (default ``cfg.loss``; the published batch-hard triplet loss). With
-    ``renderer_grad`` false (or fixed viewpoints) the views are rendered without a graph and
-    the range loss is left out: the loss then reaches the network only."""
+               renderer_grad: bool = True, loss_name: str | None = None,
+               teacher: MVDescModel | None = None) -> tuple[torch.Tensor, dict]:
+    """Loss of one batch and its parts: ``metric + range_weight * range`` (+ ``teacher_weight *
+    distill`` with a ``teacher``), the metric loss ``loss_name`` (default ``cfg.loss``; the published
+    batch-hard triplet loss). With ``renderer_grad`` false (or fixed viewpoints) the views are
+    rendered without a graph and the range loss is left out: the loss then reaches the network only."""
     renderer_grad = renderer_grad and learned_viewpoints(model)
     with torch.set_grad_enabled(renderer_grad and torch.is_grad_enabled()):
         img_i = render_views(model, batch.frag_i, batch.rows[:, 0], cfg, device, batch.aug_i)
         img_j = render_views(model, batch.frag_j, batch.rows[:, 1], cfg, device, batch.aug_j)
-    desc = embed(model, torch.cat((img_i, img_j), 0), cfg, device)  # instance norm: per view, so one call is exact
+    images = torch.cat((img_i, img_j), 0)
+    desc = embed(model, images, cfg, device)  # instance norm: per view, so one call is exact
     d_i, d_j = desc[:len(img_i)], desc[len(img_i):]
     metric = descriptor_loss(loss_name or cfg.loss, d_i, d_j, cfg.margin, cfg.temperature)
     range_loss = viewpoint_range_loss(model.renderer) if renderer_grad else metric.new_zeros(())
     loss = metric + cfg.range_weight * range_loss
+    extra = {}
+    if teacher is not None and cfg.teacher_weight > 0:
+        target = teacher_descriptors(teacher, model, batch, images, cfg, device)
+        distil, parts = distill_loss(desc, target, cfg.teacher_temperature, cfg.teacher_relational)
+        loss = loss + cfg.teacher_weight * distil
+        extra = {"distill": parts["loss"], "teacher_cos": parts["cos"], "teacher_top1": parts["top1"]}
     with torch.no_grad():
         dist = pairwise_distances(d_i, d_j)
         pos = dist.diagonal()
         neg = dist.masked_fill(torch.eye(len(pos), dtype=torch.bool, device=dist.device), float("inf")).min(1).values
     stats = {"loss": float(loss.detach()), "metric": float(metric.detach()), "range": float(range_loss.detach()),
-             "pos_dist": float(pos.mean()), "neg_dist": float(neg.mean()), "batch_acc": float((pos < neg).float().mean())}
+             "pos_dist": float(pos.mean()), "neg_dist": float(neg.mean()), "batch_acc": float((pos < neg).float().mean()),
+             **extra}
     return loss, stats
