@@ -14,6 +14,7 @@ from ..config import ModelConfig
 from ..errors import InputError
 from ..network import MVDescModel
 from .config import TrainConfig
+from .step import same_input
 
 
 def build_model(cfg: TrainConfig, init: str | Path | None,
@@ -72,8 +73,6 @@ def load_teacher(cfg: TrainConfig, model: MVDescModel, device) -> tuple[MVDescMo
     """The frozen teacher of ``cfg.teacher`` on ``device`` and its model id (None, None without one).
     It must take its views as the student does and give descriptors of the same length
     (``InputError("bad_config")`` otherwise): the loss compares the two on the same drawing."""
-    from .step import same_input
-
     if not cfg.teacher:
         return None, None
     loaded = load_model(cfg.teacher)
