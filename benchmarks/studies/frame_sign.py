@@ -20,7 +20,8 @@ as ``describe`` draws them (:func:`mvdesc.inference.views.view_input`, the 2.5 c
     python -m benchmarks.studies.frame_sign --data /work/data/synth-v2 --scenes synth-s31-0000,...,synth-s31-0007 \\
         --pair-stride 6 --out /work/runs12/frame-sign.json
 
-Prints the shares, naming the CPU; writes them and every pair's as JSON.
+Prints the shares over all pairs and by overlap band (``gt_overlap.log``, where the scenes have one), naming
+the CPU; writes them and every pair's as JSON.
 """
 
 from __future__ import annotations
@@ -34,10 +35,11 @@ from benchmarks.common import machine, print_table, write_json
 from mvdesc.inference.views import view_input
 from mvdesc.io import read_cloud
 from mvdesc.ops.neighbours import NeighbourSearch, RadiusIndex
-from mvdesc.threedmatch import read_gt_log, read_info
+from mvdesc.threedmatch import read_gt_log, read_gt_overlap, read_info
 
 RULES = ("sum", "count", "weighted", "cube")
 AXIS_OFF_DEG = 30.0
+OVERLAP_BANDS = ((0.0, 0.3), (0.3, 0.5), (0.5, 1.01))  # 3DLoMatch's band first
 
 
 def signed_axes(points: np.ndarray, centres: np.ndarray, normals: np.ndarray, radius: float) -> dict[str, np.ndarray]:
@@ -114,18 +116,24 @@ def main() -> None:
     rows = []
     for scene in args.scenes.split(","):
         folder = Path(args.data) / scene
+        overlaps = read_gt_overlap(folder / "gt_overlap.log") if (folder / "gt_overlap.log").is_file() else {}
         pose = {}
         for i, j in sorted(read_gt_log(folder / "gt.log"))[::args.pair_stride]:
             for k in (i, j):
                 pose.setdefault(k, read_info(folder / f"cloud_bin_{k}.info.txt")["base_pose"])
             truth = np.linalg.inv(pose[i]) @ pose[j]
             ci, cj = (read_cloud(folder / f"cloud_bin_{k}.ply") for k in (i, j))
-            rows.append({"scene": scene, "i": i, "j": j, **pair_frames(ci, cj, truth, rng, points=args.points,
+            rows.append({"scene": scene, "i": i, "j": j, "overlap": overlaps.get((i, j)), **pair_frames(ci, cj, truth, rng, points=args.points,
                                                                        match=args.match, radius=args.radius, voxel=args.voxel)})
     summary = shares(rows)
-    print_table([{k: (round(v, 3) if isinstance(v, float) else v) for k, v in summary.items()}], list(summary))
+    table = [{"overlap": "all", **summary}]
+    for lo, hi in OVERLAP_BANDS:  # pairs without an overlap on record are in "all" only
+        band = [r for r in rows if r["overlap"] is not None and lo <= r["overlap"] < hi]
+        if band:
+            table.append({"overlap": f"[{lo}, {min(hi, 1.0)})", **shares(band)})
+    print_table([{k: (round(v, 3) if isinstance(v, float) else v) for k, v in r.items()} for r in table], list(table[0]))
     print(machine())
-    write_json(Path(args.out), {"config": vars(args), "summary": summary, "pairs": rows})
+    write_json(Path(args.out), {"config": vars(args), "summary": summary, "by_overlap": table[1:], "pairs": rows})
 
 
 if __name__ == "__main__":
