@@ -120,8 +120,7 @@ class Run:
     steps_per_epoch: int
     total: int
     runlog: RunLog
-    teacher: MVDescModel | None = None
-    teacher_id: str | None = None
+    teacher_id: str | None = None  # the model id of cfg.teacher (recorded in every checkpoint)
 
 
 @dataclass
@@ -247,7 +246,7 @@ def train(data_root: str | Path, out: str | Path, cfg: TrainConfig, *, init: str
     weights = train_weights(cfg, data)
     runlog = RunLog(out, ctx.main, cfg.tensorboard, progress.step if saved is not None else None)
     teacher, teacher_id = load_teacher(cfg, model, ctx.device)
-    run = Run(out, cfg, data, ctx, model, opts, init_info, steps_per_epoch, total, runlog, teacher, teacher_id)
+    run = Run(out, cfg, data, ctx, model, opts, init_info, steps_per_epoch, total, runlog, teacher_id)
     if ctx.main:
         (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
     stop = StopRequest()

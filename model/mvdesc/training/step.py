@@ -148,7 +148,7 @@ def teacher_descriptors(teacher: MVDescModel, student: MVDescModel, batch: Batch
         if not same_viewpoints(student, teacher):
             images = torch.cat((render_views(teacher, batch.frag_i, batch.rows[:, 0], cfg, device, batch.aug_i),
                                 render_views(teacher, batch.frag_j, batch.rows[:, 1], cfg, device, batch.aug_j)), 0)
-        return F.normalize(teacher.embed_views(images.detach()).float(), dim=1)
+        return F.normalize(teacher.embed_views(images).float(), dim=1)
 
 
 def batch_loss(model: MVDescModel, batch: Batch, cfg: TrainConfig, device,
